@@ -1,0 +1,7 @@
+add_executable(marangoni main.cc simulate_command.cc plot_command.cc progress.cc)
+target_link_libraries(marangoni PRIVATE marangoni::io CLI11::CLI11 fmt::fmt marangoni_warnings)
+# The plot script sits beside the executable in the build tree and under
+# share/marangoni once installed.
+configure_file(plot_archive.py ${CMAKE_CURRENT_BINARY_DIR}/plot_archive.py COPYONLY)
+install(TARGETS marangoni RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES plot_archive.py DESTINATION ${CMAKE_INSTALL_DATADIR}/marangoni)

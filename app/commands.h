@@ -1,0 +1,27 @@
+// The marangoni subcommands. Exit codes: 0 success, 1 runtime failure,
+// 2 bad input (scenario, data file, CLI argument).
+#pragma once
+
+#include <string>
+
+namespace marangoni::app {
+
+constexpr int kExitOk = 0;
+constexpr int kExitFailure = 1;
+constexpr int kExitBadInput = 2;
+
+struct SimulateArgs {
+  std::string scenario;
+  std::string output;  // empty: <scenario stem>.h5 in the working directory
+  bool quiet = false;
+  bool no_progress = false;
+};
+int run_simulate(const SimulateArgs& args, const std::string& command_line);
+
+struct PlotArgs {
+  std::string archive;
+  std::string output_dir;  // empty: beside the archive, <stem>_plots/
+};
+int run_plot(const PlotArgs& args);
+
+}  // namespace marangoni::app

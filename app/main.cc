@@ -1,0 +1,45 @@
+// marangoni: simulate, verify and control laser-driven droplets.
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "commands.h"
+#include "marangoni/config.h"
+
+int main(int argc, char** argv) {
+  using namespace marangoni::app;
+  std::string command_line;
+  for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
+
+  CLI::App app{"marangoni: moves droplets with light (thermocapillary laser control)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("marangoni ") + MARANGONI_VERSION);
+
+  SimulateArgs simulate;
+  auto* sim = app.add_subcommand("simulate", "Run an open-loop laser program and archive it (HDF5)");
+  sim->add_option("scenario", simulate.scenario, "Scenario file (TOML)")->required();
+  sim->add_option("-o,--output", simulate.output, "Archive to write (default: <scenario>.h5)");
+  sim->add_flag("-q,--quiet", simulate.quiet, "Print nothing but errors");
+  sim->add_flag("--no-progress", simulate.no_progress, "No progress bar");
+
+  PlotArgs plot;
+  auto* plt = app.add_subcommand("plot", "Write PNG figures of an archive (matplotlib)");
+  plt->add_option("archive", plot.archive, "Archive written by simulate")->required();
+  plt->add_option("-o,--output-dir", plot.output_dir, "Folder for the PNGs (default: <archive>_plots)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    fmt::print(stderr, "marangoni: {}\nRun 'marangoni --help' for the commands and their options.\n",
+               e.what());
+    return kExitBadInput;
+  }
+  if (sim->parsed()) return run_simulate(simulate, command_line);
+  if (plt->parsed()) return run_plot(plot);
+  return kExitBadInput;
+}

@@ -1,0 +1,2 @@
+add_executable(marangoni_bench bench_pulse_sum.cc)
+target_link_libraries(marangoni_bench PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)

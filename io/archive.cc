@@ -1,0 +1,307 @@
+#include "marangoni/io/archive.h"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <ctime>
+#include <stdexcept>
+
+#include "marangoni/config.h"
+
+namespace marangoni::io {
+namespace internal {
+const char* git_commit();  // generated at build time
+}
+namespace {
+
+constexpr const char* kFormat = "marangoni-archive";
+constexpr int kFormatVersion = 1;
+
+struct H5Failure : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Owns one HDF5 identifier.
+class Handle {
+ public:
+  Handle(hid_t id, herr_t (*close)(hid_t), const std::string& what) : id_(id), close_(close) {
+    if (id_ < 0) throw H5Failure(what);
+  }
+  ~Handle() {
+    if (id_ >= 0) close_(id_);
+  }
+  Handle(Handle&& other) noexcept : id_(other.id_), close_(other.close_) { other.id_ = -1; }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  operator hid_t() const { return id_; }
+
+ private:
+  hid_t id_;
+  herr_t (*close_)(hid_t);
+};
+
+void check(herr_t status, const std::string& what) {
+  if (status < 0) throw H5Failure(what);
+}
+
+Handle string_type(std::size_t length) {
+  Handle type(H5Tcopy(H5T_C_S1), H5Tclose, "string type");
+  check(H5Tset_size(type, std::max<std::size_t>(length, 1)), "string size");
+  check(H5Tset_strpad(type, H5T_STR_NULLTERM), "string padding");
+  check(H5Tset_cset(type, H5T_CSET_UTF8), "string charset");
+  return type;
+}
+
+void write_string_attribute(hid_t object, const std::string& name, const std::string& value) {
+  Handle type = string_type(value.size() + 1);
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose, "scalar space");
+  Handle attr(H5Acreate2(object, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+              "attribute " + name);
+  check(H5Awrite(attr, type, value.c_str()), "attribute " + name);
+}
+
+void write_number_attribute(hid_t object, const std::string& name, double value) {
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose, "scalar space");
+  Handle attr(H5Acreate2(object, name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, H5P_DEFAULT),
+              H5Aclose, "attribute " + name);
+  check(H5Awrite(attr, H5T_NATIVE_DOUBLE, &value), "attribute " + name);
+}
+
+void write_string_dataset(hid_t group, const std::string& name, const std::string& value) {
+  Handle type = string_type(value.size() + 1);
+  Handle space(H5Screate(H5S_SCALAR), H5Sclose, "scalar space");
+  Handle ds(H5Dcreate2(group, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+            H5Dclose, "dataset " + name);
+  check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, value.c_str()), "dataset " + name);
+}
+
+// A double dataset of shape `dims` with a "units" attribute; chunked and
+// deflate-compressed when `chunk` is given.
+void write_doubles(hid_t group, const std::string& name, const std::vector<hsize_t>& dims,
+                   const std::vector<double>& data, const std::string& units,
+                   const std::vector<hsize_t>& chunk = {}) {
+  hsize_t count = 1;
+  for (hsize_t d : dims) count *= d;
+  if (count != data.size()) throw H5Failure("dataset " + name + ": size mismatch");
+  Handle space(H5Screate_simple(int(dims.size()), dims.data(), nullptr), H5Sclose, "space " + name);
+  Handle props(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "properties " + name);
+  if (!chunk.empty() && count > 0) {
+    check(H5Pset_chunk(props, int(chunk.size()), chunk.data()), "chunk " + name);
+    if (H5Zfilter_avail(H5Z_FILTER_DEFLATE) > 0) check(H5Pset_deflate(props, 4), "deflate " + name);
+  }
+  Handle ds(H5Dcreate2(group, name.c_str(), H5T_IEEE_F64LE, space, H5P_DEFAULT, props, H5P_DEFAULT),
+            H5Dclose, "dataset " + name);
+  if (count > 0) {
+    check(H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()),
+          "dataset " + name);
+  }
+  write_string_attribute(ds, "units", units);
+}
+
+Handle create_group(hid_t parent, const std::string& name) {
+  return Handle(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                "group " + name);
+}
+
+std::string read_string(hid_t object, bool attribute, const std::string& name) {
+  hid_t id = attribute ? H5Aopen(object, name.c_str(), H5P_DEFAULT)
+                       : H5Dopen2(object, name.c_str(), H5P_DEFAULT);
+  Handle h(id, attribute ? H5Aclose : H5Dclose, "cannot open " + name);
+  Handle type(attribute ? H5Aget_type(h) : H5Dget_type(h), H5Tclose, "type of " + name);
+  if (H5Tget_class(type) != H5T_STRING || H5Tis_variable_str(type) > 0)
+    throw H5Failure(name + " is not a fixed-length string");
+  std::string buffer(H5Tget_size(type), '\0');
+  Handle mem = string_type(buffer.size());
+  check(attribute ? H5Aread(h, mem, buffer.data())
+                  : H5Dread(h, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()),
+        "read " + name);
+  return std::string(buffer.c_str());
+}
+
+std::vector<double> read_doubles(hid_t group, const std::string& name) {
+  Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose, "cannot open dataset " + name);
+  Handle space(H5Dget_space(ds), H5Sclose, "space of " + name);
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  std::vector<double> out(static_cast<std::size_t>(n));
+  if (n > 0) check(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + name);
+  return out;
+}
+
+herr_t collect_attribute(hid_t object, const char* name, const H5A_info_t*, void* data) {
+  auto* out = static_cast<std::map<std::string, double>*>(data);
+  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose, name);
+  double v = 0.0;
+  if (H5Aread(attr, H5T_NATIVE_DOUBLE, &v) < 0) return -1;
+  (*out)[name] = v;
+  return 0;
+}
+
+void write_file(const std::string& path, const Archive& a) {
+  Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+              "cannot create the file");
+  const Provenance& p = a.provenance;
+  write_string_attribute(file, "format", kFormat);
+  write_number_attribute(file, "format_version", kFormatVersion);
+  write_string_attribute(file, "engine_version", p.engine_version);
+  write_string_attribute(file, "git_commit", p.git_commit);
+  write_string_attribute(file, "created_utc", p.created_utc);
+  write_string_attribute(file, "host", p.host);
+  write_string_attribute(file, "command_line", p.command_line);
+  {
+    Handle g = create_group(file, "scenario");
+    write_string_attribute(g, "path", p.scenario_path);
+    write_string_dataset(g, "text", p.scenario_text);
+  }
+  {
+    const TimeSeries& s = a.series;
+    const hsize_t n = s.size();
+    Handle g = create_group(file, "timeseries");
+    write_doubles(g, "t", {n}, s.time, "s");
+    write_doubles(g, "laser_position", {n, 2}, s.laser_position, "m");
+    write_doubles(g, "laser_target", {n, 2}, s.laser_target, "m");
+    write_doubles(g, "laser_power", {n}, s.laser_power, "W");
+    write_doubles(g, "gantry_velocity", {n, 2}, s.gantry_velocity, "m/s");
+    write_doubles(g, "gantry_current", {n, 2}, s.gantry_current, "A");
+    write_doubles(g, "droplet_position", {n, 2}, s.droplet_position, "m");
+    write_doubles(g, "droplet_velocity", {n, 2}, s.droplet_velocity, "m/s");
+    write_doubles(g, "temperature", {n}, s.temperature, "K");
+    write_doubles(g, "gradient", {n, 2}, s.gradient, "K/m");
+  }
+  {
+    const Snapshots& s = a.snapshots;
+    Handle g = create_group(file, "snapshots");
+    const hsize_t nx = s.x.size(), ny = s.y.size(), m = s.time.size();
+    write_doubles(g, "x", {nx}, s.x, "m");
+    write_doubles(g, "y", {ny}, s.y, "m");
+    write_doubles(g, "t", {m}, s.time, "s");
+    write_doubles(g, "temperature", {m, ny, nx}, s.temperature, "K", {1, ny, nx});
+  }
+  {
+    Handle g = create_group(file, "summary");
+    for (const auto& [k, v] : a.summary) write_number_attribute(g, k, v);
+  }
+  check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush");
+}
+
+std::string timestamp_utc() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+}  // namespace
+
+void TimeSeries::append(const solvers::PlantState& s) {
+  auto push2 = [](std::vector<double>& v, const solvers::Vec2& x) {
+    v.push_back(x.x());
+    v.push_back(x.y());
+  };
+  time.push_back(s.time);
+  push2(laser_position, s.gantry.position);
+  push2(laser_target, s.laser_target);
+  laser_power.push_back(s.laser_power);
+  push2(gantry_velocity, s.gantry.velocity);
+  push2(gantry_current, s.gantry.current);
+  push2(droplet_position, s.droplet.position);
+  push2(droplet_velocity, s.droplet.velocity);
+  temperature.push_back(s.temperature);
+  push2(gradient, s.gradient);
+}
+
+bool write_archive(const std::string& path, const Archive& archive, std::string* error) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const std::string temporary = fmt::format("{}.partial-{}", path, getpid());
+  try {
+    write_file(temporary, archive);
+    // The bytes must be on disk before the rename makes them the archive.
+    const int fd = ::open(temporary.c_str(), O_RDONLY);
+    if (fd < 0 || ::fsync(fd) != 0) {
+      if (fd >= 0) ::close(fd);
+      throw H5Failure("cannot sync the temporary file");
+    }
+    ::close(fd);
+    if (std::rename(temporary.c_str(), path.c_str()) != 0)
+      throw H5Failure("cannot rename the temporary file into place");
+  } catch (const H5Failure& e) {
+    std::remove(temporary.c_str());
+    *error = fmt::format("{}: cannot write the archive: {}", path, e.what());
+    return false;
+  }
+  return true;
+}
+
+bool read_archive(const std::string& path, Archive* archive, std::string* error) {
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  try {
+    if (H5Fis_hdf5(path.c_str()) <= 0) throw H5Failure("not an HDF5 file (or missing)");
+    Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
+    if (read_string(file, true, "format") != kFormat) throw H5Failure("not a marangoni archive");
+    Archive a;
+    Provenance& p = a.provenance;
+    p.engine_version = read_string(file, true, "engine_version");
+    p.git_commit = read_string(file, true, "git_commit");
+    p.created_utc = read_string(file, true, "created_utc");
+    p.host = read_string(file, true, "host");
+    p.command_line = read_string(file, true, "command_line");
+    {
+      Handle g(H5Gopen2(file, "scenario", H5P_DEFAULT), H5Gclose, "group /scenario");
+      p.scenario_path = read_string(g, true, "path");
+      p.scenario_text = read_string(g, false, "text");
+    }
+    {
+      Handle g(H5Gopen2(file, "timeseries", H5P_DEFAULT), H5Gclose, "group /timeseries");
+      TimeSeries& s = a.series;
+      s.time = read_doubles(g, "t");
+      s.laser_position = read_doubles(g, "laser_position");
+      s.laser_target = read_doubles(g, "laser_target");
+      s.laser_power = read_doubles(g, "laser_power");
+      s.gantry_velocity = read_doubles(g, "gantry_velocity");
+      s.gantry_current = read_doubles(g, "gantry_current");
+      s.droplet_position = read_doubles(g, "droplet_position");
+      s.droplet_velocity = read_doubles(g, "droplet_velocity");
+      s.temperature = read_doubles(g, "temperature");
+      s.gradient = read_doubles(g, "gradient");
+    }
+    {
+      Handle g(H5Gopen2(file, "snapshots", H5P_DEFAULT), H5Gclose, "group /snapshots");
+      a.snapshots.x = read_doubles(g, "x");
+      a.snapshots.y = read_doubles(g, "y");
+      a.snapshots.time = read_doubles(g, "t");
+      a.snapshots.temperature = read_doubles(g, "temperature");
+    }
+    {
+      Handle g(H5Gopen2(file, "summary", H5P_DEFAULT), H5Gclose, "group /summary");
+      hsize_t index = 0;
+      check(H5Aiterate2(g, H5_INDEX_NAME, H5_ITER_INC, &index, collect_attribute, &a.summary),
+            "summary attributes");
+    }
+    *archive = std::move(a);
+  } catch (const H5Failure& e) {
+    *error = fmt::format("{}: cannot read the archive: {}", path, e.what());
+    return false;
+  }
+  return true;
+}
+
+Provenance current_provenance(const std::string& scenario_path, const std::string& scenario_text,
+                              const std::string& command_line) {
+  Provenance p;
+  p.engine_version = MARANGONI_VERSION;
+  p.git_commit = internal::git_commit();
+  p.scenario_path = scenario_path;
+  p.scenario_text = scenario_text;
+  p.command_line = command_line;
+  p.created_utc = timestamp_utc();
+  char host[256] = {0};
+  if (gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
+  p.host = host;
+  return p;
+}
+
+}  // namespace marangoni::io

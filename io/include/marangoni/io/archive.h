@@ -1,0 +1,67 @@
+// HDF5 run archives: one file per run, readable by h5py and MATLAB. The
+// schema is documented in README.md ("Archive schema"). Files are written
+// atomically: into a temporary file beside the target, flushed to disk, then
+// renamed over it, so a killed run leaves either no file or the previous one.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "marangoni/solvers/plant.h"
+
+namespace marangoni::io {
+
+struct Provenance {
+  std::string engine_version;
+  std::string git_commit;
+  std::string scenario_path;
+  std::string scenario_text;  // the full scenario file as read
+  std::string command_line;
+  std::string created_utc;    // ISO 8601
+  std::string host;
+  bool operator==(const Provenance&) const = default;
+};
+
+// One row per recorded plant step; vectors are stored as N x 2 (row-major).
+struct TimeSeries {
+  std::vector<double> time;              // s
+  std::vector<double> laser_position;    // m
+  std::vector<double> laser_target;      // m
+  std::vector<double> laser_power;       // W
+  std::vector<double> gantry_velocity;   // m/s
+  std::vector<double> gantry_current;    // A
+  std::vector<double> droplet_position;  // m
+  std::vector<double> droplet_velocity;  // m/s
+  std::vector<double> temperature;       // K, rise at the droplet
+  std::vector<double> gradient;          // K/m, at the droplet
+  std::size_t size() const { return time.size(); }
+  void append(const solvers::PlantState& s);
+  bool operator==(const TimeSeries&) const = default;
+};
+
+// Temperature-rise fields on a regular grid at chosen times.
+struct Snapshots {
+  std::vector<double> x, y;         // grid coordinates, m (nx, ny)
+  std::vector<double> time;         // s (M)
+  std::vector<double> temperature;  // K, M x ny x nx, row-major
+  bool operator==(const Snapshots&) const = default;
+};
+
+struct Archive {
+  Provenance provenance;
+  TimeSeries series;
+  Snapshots snapshots;
+  std::map<std::string, double> summary;  // stored as attributes of /summary
+  bool operator==(const Archive&) const = default;
+};
+
+// Returns false with a message naming the file on failure; `path` is then untouched.
+bool write_archive(const std::string& path, const Archive& archive, std::string* error);
+bool read_archive(const std::string& path, Archive* archive, std::string* error);
+
+// Provenance for this process: version, commit, UTC time, host.
+Provenance current_provenance(const std::string& scenario_path, const std::string& scenario_text,
+                              const std::string& command_line);
+
+}  // namespace marangoni::io

@@ -1,0 +1,95 @@
+// Scenario files (TOML): every parameter of one run, in SI units. The format
+// and each key's unit are documented in README.md ("Scenario format").
+//
+// Loading validates everything before anything runs: an unknown key (a typo
+// must not be ignored), a missing required key, a value of the wrong type or
+// out of range, a laser or droplet outside the domain: each yields one
+// ScenarioError naming the file, the line, the key path and what is allowed.
+#pragma once
+
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "marangoni/mpc/laser_program.h"
+#include "marangoni/solvers/droplet.h"
+#include "marangoni/solvers/gantry.h"
+#include "marangoni/solvers/pulse_sum_model.h"
+
+namespace marangoni::io {
+
+using solvers::Vec2;
+
+enum class ProgramType { kFixed, kLine, kWaypoints, kCsv };
+enum class ThermalModelType { kPulseSum };
+
+struct ProgramSpec {
+  ProgramType type = ProgramType::kFixed;
+  double power = 0.0;   // W (defaults to laser.max_power)
+  double on = 0.0;      // s, laser switched on
+  double off = std::numeric_limits<double>::infinity();  // s, switched off
+  Vec2 position = Vec2::Zero();   // fixed: the spot, m
+  Vec2 start = Vec2::Zero();      // line: the spot at t = 0, m
+  Vec2 velocity = Vec2::Zero();   // line: m/s
+  double stop = std::numeric_limits<double>::infinity();  // line: the spot stops, s
+  std::vector<Vec2> points;       // waypoints, m
+  double speed = 0.0;             // waypoints, m/s
+  double start_time = 0.0;        // waypoints: leaves the first point, s
+  std::string file;               // csv: as written (relative to the scenario file)
+  std::vector<mpc::LaserSample> samples;  // csv: loaded rows
+  bool operator==(const ProgramSpec&) const;
+};
+
+struct Scenario {
+  std::string name;
+  std::string description;
+  solvers::LiquidProperties liquid;
+  solvers::DropletParameters droplet;
+  Vec2 droplet_position = Vec2::Zero();
+  Vec2 droplet_velocity = Vec2::Zero();
+  solvers::DropletIntegrator integrator = solvers::DropletIntegrator::kHeun;
+  bool point_source = false;  // laser.profile = "point"
+  solvers::LaserBeam beam;
+  double max_power = 0.0;  // W
+  bool gantry_dynamics = false;
+  solvers::GantryParameters gantry;
+  bool gantry_position_given = false;
+  Vec2 gantry_position = Vec2::Zero();
+  double position_gain = 0.0;  // 1/s, 0 = 1/dt
+  solvers::Box domain;
+  bool stop_at_boundary = true;  // end the run when the droplet leaves the domain
+  double duration = 0.0;  // s
+  double step = 0.0;      // s
+  ThermalModelType thermal_model = ThermalModelType::kPulseSum;
+  solvers::PulseQuadrature quadrature = solvers::PulseQuadrature::kLeft;
+  ProgramSpec program;
+  double snapshot_interval = 0.0;  // s; 0: no field snapshots
+  std::size_t snapshot_nx = 101, snapshot_ny = 101;
+  long record_every = 1;
+  bool operator==(const Scenario&) const;
+};
+
+struct ScenarioError {
+  std::string file;
+  int line = 0;     // 0 when unknown
+  std::string key;  // dotted path, e.g. "droplet.mass"
+  std::string message;
+  std::string what() const;  // "file:line: key: message"
+};
+
+// Parses and validates `text`; `file` names it in messages and anchors a CSV
+// program's relative path. Returns false and fills *error on bad input.
+bool parse_scenario(const std::string& text, const std::string& file, Scenario* scenario,
+                    ScenarioError* error);
+bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* error,
+                   std::string* text = nullptr);
+
+// The scenario as TOML that parse_scenario reads back to an equal Scenario.
+std::string to_toml(const Scenario& scenario);
+
+// The objects a scenario describes.
+std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s);
+std::unique_ptr<mpc::Controller> make_program(const Scenario& s);
+solvers::Plant make_plant(const Scenario& s);
+
+}  // namespace marangoni::io

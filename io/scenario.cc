@@ -1,0 +1,619 @@
+#include "marangoni/io/scenario.h"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <algorithm>
+#include <map>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "marangoni/io/csv.h"
+
+namespace marangoni::io {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+struct Invalid {  // thrown inside this file only; parse_scenario returns it
+  int line;
+  std::string key;
+  std::string message;
+};
+
+// Allowed interval of a number, printed in messages.
+struct Range {
+  double lo = -kInf, hi = kInf;
+  bool lo_open = false, hi_open = false;
+  bool contains(double v) const {
+    return (lo_open ? v > lo : v >= lo) && (hi_open ? v < hi : v <= hi);
+  }
+  std::string text() const {
+    if (lo == -kInf && hi == kInf) return "any finite number";
+    if (hi == kInf) return fmt::format("{} {}", lo_open ? ">" : ">=", lo);
+    if (lo == -kInf) return fmt::format("{} {}", hi_open ? "<" : "<=", hi);
+    return fmt::format("in {}{}, {}{}", lo_open ? "(" : "[", lo, hi, hi_open ? ")" : "]");
+  }
+};
+const Range kAny{};
+const Range kPositive{0.0, kInf, true, false};
+const Range kNonNegative{0.0, kInf, false, false};
+
+int line_of(const toml::node& n) { return static_cast<int>(n.source().begin.line); }
+
+// One TOML table being read: remembers which keys were consumed so that every
+// other key is reported as unknown (typos must not be silently ignored).
+class Section {
+ public:
+  Section(const toml::table* table, std::string path, int line)
+      : table_(table), path_(std::move(path)), line_(line) {}
+
+  bool present() const { return table_ != nullptr; }
+  bool has(const std::string& key) const { return table_ && table_->get(key); }
+  std::string key_path(const std::string& key) const {
+    return path_.empty() ? key : path_ + "." + key;
+  }
+  [[noreturn]] void fail(const std::string& key, const std::string& message) const {
+    const toml::node* n = table_ ? table_->get(key) : nullptr;
+    throw Invalid{n ? line_of(*n) : line_, key_path(key), message};
+  }
+
+  const toml::node* node(const std::string& key, bool required) {
+    used_.insert(key);
+    const toml::node* n = table_ ? table_->get(key) : nullptr;
+    if (!n && required) {
+      // A required key that is missing is most often a typo of it: say so.
+      if (table_) {
+        for (auto&& [k, v] : *table_) {
+          const std::string other(k.str());
+          if (!used_.count(other) && edit_distance(other, key) <= 2) {
+            throw Invalid{line_of(v), key_path(other),
+                          fmt::format("unknown key (did you mean '{}'?)", key)};
+          }
+        }
+      }
+      throw Invalid{line_, key_path(key), fmt::format("required key is missing (in [{}])",
+                                                      path_.empty() ? "top level" : path_)};
+    }
+    return n;
+  }
+
+  double number(const std::string& key, const Range& range, const std::string& unit,
+                std::optional<double> fallback = std::nullopt) {
+    const toml::node* n = node(key, !fallback);
+    if (!n) return *fallback;
+    return check_number(key, *n, range, unit);
+  }
+
+  double check_number(const std::string& key, const toml::node& n, const Range& range,
+                      const std::string& unit) const {
+    if (!n.is_number()) fail(key, fmt::format("must be a number ({}), got {}", unit, type_of(n)));
+    const double v = *n.value<double>();
+    if (!std::isfinite(v)) fail(key, fmt::format("must be finite ({}), got {}", unit, v));
+    if (!range.contains(v)) {
+      fail(key, fmt::format("= {} is out of range: must be {} ({})", v, range.text(), unit));
+    }
+    return v;
+  }
+
+  long integer(const std::string& key, long lo, long hi, long fallback) {
+    const toml::node* n = node(key, false);
+    if (!n) return fallback;
+    if (!n->is_integer()) fail(key, fmt::format("must be an integer, got {}", type_of(*n)));
+    const long v = static_cast<long>(*n->value<int64_t>());
+    if (v < lo || v > hi) fail(key, fmt::format("= {} is out of range: must be in [{}, {}]", v, lo, hi));
+    return v;
+  }
+
+  bool boolean(const std::string& key, bool fallback) {
+    const toml::node* n = node(key, false);
+    if (!n) return fallback;
+    if (!n->is_boolean()) fail(key, fmt::format("must be true or false, got {}", type_of(*n)));
+    return *n->value<bool>();
+  }
+
+  std::string string(const std::string& key, std::optional<std::string> fallback = std::nullopt) {
+    const toml::node* n = node(key, !fallback);
+    if (!n) return *fallback;
+    if (!n->is_string()) fail(key, fmt::format("must be a string, got {}", type_of(*n)));
+    return *n->value<std::string>();
+  }
+
+  // One of `allowed` (the first is listed first in the message).
+  std::string choice(const std::string& key, const std::vector<std::string>& allowed,
+                     std::optional<std::string> fallback = std::nullopt) {
+    const std::string v = string(key, fallback);
+    for (const auto& a : allowed)
+      if (v == a) return v;
+    std::string list;
+    for (const auto& a : allowed) list += (list.empty() ? "\"" : ", \"") + a + "\"";
+    fail(key, fmt::format("= \"{}\" is not allowed: must be one of {}", v, list));
+  }
+
+  Vec2 vec2(const std::string& key, const Range& range, const std::string& unit,
+            const Vec2* fallback = nullptr) {
+    const toml::node* n = node(key, fallback == nullptr);
+    if (!n) return *fallback;
+    return check_vec2(key, *n, range, unit);
+  }
+
+  Vec2 check_vec2(const std::string& key, const toml::node& n, const Range& range,
+                  const std::string& unit) const {
+    const toml::array* a = n.as_array();
+    if (!a || a->size() != 2) fail(key, fmt::format("must be an array of two numbers [x, y] ({})", unit));
+    return {check_number(key, *a->get(0), range, unit), check_number(key, *a->get(1), range, unit)};
+  }
+
+  std::vector<Vec2> vec2_list(const std::string& key, const std::string& unit, std::size_t min) {
+    const toml::node* n = node(key, true);
+    const toml::array* a = n->as_array();
+    if (!a || a->size() < min) {
+      fail(key, fmt::format("must be an array of at least {} points [[x, y], ...] ({})", min, unit));
+    }
+    std::vector<Vec2> out;
+    for (const toml::node& p : *a) out.push_back(check_vec2(key, p, kAny, unit));
+    return out;
+  }
+
+  Section table(const std::string& key, bool required) {
+    const toml::node* n = node(key, required);
+    if (!n) return Section(nullptr, key_path(key), line_);
+    if (!n->is_table()) fail(key, "must be a table [" + key_path(key) + "]");
+    return Section(n->as_table(), key_path(key), line_of(*n));
+  }
+
+  // Every key that nobody asked for is an error.
+  void finish() const {
+    if (!table_) return;
+    for (auto&& [k, v] : *table_) {
+      const std::string key(k.str());
+      if (!used_.count(key)) {
+        throw Invalid{line_of(v), key_path(key),
+                      fmt::format("unknown key (allowed in [{}]: {})",
+                                  path_.empty() ? "top level" : path_, allowed_list())};
+      }
+    }
+  }
+
+ private:
+  // Levenshtein distance, for "did you mean".
+  static std::size_t edit_distance(const std::string& a, const std::string& b) {
+    std::vector<std::size_t> row(b.size() + 1);
+    for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+    for (std::size_t i = 1; i <= a.size(); ++i) {
+      std::size_t diagonal = row[0];
+      row[0] = i;
+      for (std::size_t j = 1; j <= b.size(); ++j) {
+        const std::size_t up = row[j];
+        row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+        diagonal = up;
+      }
+    }
+    return row[b.size()];
+  }
+  static std::string type_of(const toml::node& n) {
+    switch (n.type()) {
+      case toml::node_type::string: return "a string";
+      case toml::node_type::integer: return "an integer";
+      case toml::node_type::floating_point: return "a number";
+      case toml::node_type::boolean: return "a boolean";
+      case toml::node_type::array: return "an array";
+      case toml::node_type::table: return "a table";
+      default: return "a date or time";
+    }
+  }
+  std::string allowed_list() const {
+    std::string s;
+    for (const auto& k : used_) s += (s.empty() ? "" : ", ") + k;
+    return s;
+  }
+  const toml::table* table_;
+  std::string path_;
+  int line_;
+  std::set<std::string> used_;
+};
+
+template <typename E>
+E enum_of(const std::string& v, const std::map<std::string, E>& names) {
+  return names.at(v);
+}
+const std::map<std::string, solvers::DropletIntegrator> kIntegrators = {
+    {"heun", solvers::DropletIntegrator::kHeun},
+    {"euler", solvers::DropletIntegrator::kEuler},
+    {"trapezoid", solvers::DropletIntegrator::kTrapezoid},
+    {"trapezoid_seed", solvers::DropletIntegrator::kTrapezoidSeed}};
+const std::map<std::string, solvers::DragLaw> kDragLaws = {
+    {"quadratic", solvers::DragLaw::kQuadratic}, {"linear", solvers::DragLaw::kLinear}};
+const std::map<std::string, solvers::PulseQuadrature> kQuadratures = {
+    {"left", solvers::PulseQuadrature::kLeft}, {"midpoint", solvers::PulseQuadrature::kMidpoint}};
+const std::map<std::string, ProgramType> kPrograms = {{"fixed", ProgramType::kFixed},
+                                                      {"line", ProgramType::kLine},
+                                                      {"waypoints", ProgramType::kWaypoints},
+                                                      {"csv", ProgramType::kCsv}};
+
+template <typename E>
+std::vector<std::string> names_of(const std::map<std::string, E>& m, const std::string& first) {
+  std::vector<std::string> out{first};
+  for (const auto& [k, v] : m)
+    if (k != first) out.push_back(k);
+  return out;
+}
+template <typename E>
+std::string name_of(E value, const std::map<std::string, E>& m) {
+  for (const auto& [k, v] : m)
+    if (v == value) return k;
+  return "?";
+}
+
+std::string fmt_vec(const Vec2& v) { return fmt::format("[{}, {}]", v.x(), v.y()); }
+
+void read_program(Section& root, const std::string& file, Scenario& s) {
+  Section p = root.table("program", true);
+  ProgramSpec& g = s.program;
+  g.type = enum_of(p.choice("type", names_of(kPrograms, "fixed")), kPrograms);
+  g.power = p.number("power", Range{0.0, s.max_power}, "W, at most laser.max_power", s.max_power);
+  g.on = p.number("on", kNonNegative, "s", 0.0);
+  g.off = p.number("off", kPositive, "s", kInf);
+  if (g.off <= g.on) p.fail("off", fmt::format("= {} must be later than program.on = {} (s)", g.off, g.on));
+  auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
+    if (!s.domain.contains(x)) {
+      p.fail(key, fmt::format("{} {} m lies outside the domain x in [{}, {}], y in [{}, {}] m",
+                              what, fmt_vec(x), s.domain.lower.x(), s.domain.upper.x(),
+                              s.domain.lower.y(), s.domain.upper.y()));
+    }
+  };
+  switch (g.type) {
+    case ProgramType::kFixed:
+      g.position = p.vec2("position", kAny, "m");
+      inside("position", g.position, "the laser spot");
+      break;
+    case ProgramType::kLine: {
+      g.start = p.vec2("start", kAny, "m");
+      g.velocity = p.vec2("velocity", kAny, "m/s");
+      g.stop = p.number("stop", kNonNegative, "s", kInf);
+      inside("start", g.start, "the laser spot");
+      // The domain is convex: both ends inside keep the whole segment inside.
+      const double t_end = std::min(g.stop, s.duration);
+      inside("velocity", g.start + t_end * g.velocity,
+             fmt::format("at t = {} s the laser spot", t_end));
+      break;
+    }
+    case ProgramType::kWaypoints: {
+      g.points = p.vec2_list("points", "m", 2);
+      g.speed = p.number("speed", kPositive, "m/s");
+      g.start_time = p.number("start", kNonNegative, "s", 0.0);
+      for (std::size_t i = 0; i < g.points.size(); ++i)
+        inside("points", g.points[i], fmt::format("waypoint {}", i + 1));
+      break;
+    }
+    case ProgramType::kCsv: {
+      g.file = p.string("file");
+      const auto base = std::filesystem::path(file).parent_path();
+      const std::string csv_path = (base / g.file).string();
+      CsvError csv_error;
+      if (!read_laser_csv(csv_path, &g.samples, &csv_error)) {
+        p.fail("file", csv_error.what());
+      }
+      for (std::size_t i = 0; i < g.samples.size(); ++i) {
+        const auto& row = g.samples[i];
+        if (!s.domain.contains(row.position)) {
+          p.fail("file", fmt::format("{}: row {} puts the laser at {} m, outside the domain",
+                                     csv_path, i + 1, fmt_vec(row.position)));
+        }
+        if (row.power > s.max_power) {
+          p.fail("file", fmt::format("{}: row {} has power {} W, above laser.max_power = {} W",
+                                     csv_path, i + 1, row.power, s.max_power));
+        }
+      }
+      break;
+    }
+  }
+  p.finish();
+}
+
+void read(const toml::table& doc, const std::string& file, Scenario& s) {
+  Section root(&doc, "", 1);
+
+  Section meta = root.table("meta", false);
+  s.name = meta.string("name", std::string());
+  s.description = meta.string("description", std::string());
+  meta.finish();
+
+  Section liquid = root.table("liquid", true);
+  s.liquid.density = liquid.number("density", kPositive, "kg/m^3");
+  s.liquid.specific_heat = liquid.number("specific_heat", kPositive, "J/(kg K)");
+  s.liquid.conductivity = liquid.number("conductivity", kPositive, "W/(m K)");
+  s.liquid.thickness = liquid.number("thickness", kPositive, "m");
+  s.liquid.absorption = liquid.number("absorption", kPositive, "1/m");
+  liquid.finish();
+
+  Section domain = root.table("domain", true);
+  const Vec2 dx = domain.vec2("x", kAny, "m");
+  const Vec2 dy = domain.vec2("y", kAny, "m");
+  if (!(dx.x() < dx.y())) domain.fail("x", "must be [min, max] with min < max (m)");
+  if (!(dy.x() < dy.y())) domain.fail("y", "must be [min, max] with min < max (m)");
+  s.domain = {{dx.x(), dy.x()}, {dx.y(), dy.y()}};
+  s.stop_at_boundary = domain.boolean("stop_at_boundary", true);
+  domain.finish();
+
+  Section time = root.table("time", true);
+  s.duration = time.number("duration", kPositive, "s");
+  s.step = time.number("step", Range{0.0, s.duration, true, false}, "s, at most time.duration");
+  time.finish();
+
+  Section droplet = root.table("droplet", true);
+  s.droplet.mass = droplet.number("mass", kPositive, "kg");
+  s.droplet.thermal_gain = droplet.number("thermal_gain", kAny, "N m/K");
+  s.droplet.drag_law =
+      enum_of(droplet.choice("drag_law", names_of(kDragLaws, "quadratic"), "quadratic"), kDragLaws);
+  s.droplet.drag = droplet.number(
+      "drag", kPositive,
+      s.droplet.drag_law == solvers::DragLaw::kQuadratic ? "kg/m (quadratic)" : "kg/s (linear)");
+  s.droplet_position = droplet.vec2("position", kAny, "m");
+  if (!s.domain.contains(s.droplet_position)) {
+    droplet.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.droplet_position)));
+  }
+  const Vec2 at_rest = Vec2::Zero();
+  s.droplet_velocity = droplet.vec2("velocity", kAny, "m/s", &at_rest);
+  s.integrator = enum_of(droplet.choice("integrator", names_of(kIntegrators, "heun"), "heun"),
+                         kIntegrators);
+  droplet.finish();
+
+  Section laser = root.table("laser", true);
+  s.max_power = laser.number("max_power", kPositive, "W");
+  s.point_source = laser.choice("profile", {"gaussian", "point"}, "gaussian") == "point";
+  if (s.point_source) {
+    if (laser.has("radius")) laser.fail("radius", "applies to profile = \"gaussian\" only");
+    laser.node("radius", false);
+    s.beam.radius = 0.0;
+  } else {
+    s.beam.radius = laser.number("radius", kPositive, "m");
+  }
+  laser.finish();
+
+  Section gantry = root.table("gantry", false);
+  s.gantry_dynamics = gantry.boolean("dynamics", false);
+  if (s.gantry_dynamics) {
+    s.gantry.mass = gantry.number("mass", kPositive, "kg");
+    s.gantry.friction = gantry.number("friction", kNonNegative, "N s/m");
+    s.gantry.gain = gantry.number("gain", kPositive, "N/A");
+    s.gantry.max_current = gantry.number("max_current", kPositive, "A");
+    s.gantry.max_speed = gantry.number("max_speed", kPositive, "m/s");
+    s.position_gain = gantry.number("position_gain", kNonNegative, "1/s, 0 = 1/time.step", 0.0);
+    s.gantry_position_given = gantry.has("position");
+    if (s.gantry_position_given) {
+      s.gantry_position = gantry.vec2("position", kAny, "m");
+      if (!s.domain.contains(s.gantry_position))
+        gantry.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.gantry_position)));
+    }
+  } else {
+    for (const char* k : {"mass", "friction", "gain", "max_current", "max_speed", "position_gain", "position"})
+      if (gantry.has(k)) gantry.fail(k, "applies only with gantry.dynamics = true");
+  }
+  gantry.finish();
+
+  Section thermal = root.table("thermal", false);
+  thermal.choice("model", {"pulse_sum"}, "pulse_sum");
+  s.thermal_model = ThermalModelType::kPulseSum;
+  s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
+                         kQuadratures);
+  thermal.finish();
+
+  read_program(root, file, s);
+
+  Section output = root.table("output", false);
+  s.snapshot_interval = output.number("snapshot_interval", kNonNegative, "s, 0 = none", 0.0);
+  s.record_every = output.integer("record_every", 1, 1000000, 1);
+  if (output.has("snapshot_grid")) {
+    const Vec2 g = output.vec2("snapshot_grid", Range{2.0, 2000.0}, "points along x and y");
+    if (g.x() != std::floor(g.x()) || g.y() != std::floor(g.y()))
+      output.fail("snapshot_grid", "must be two whole numbers of points [nx, ny] in [2, 2000]");
+    s.snapshot_nx = static_cast<std::size_t>(g.x());
+    s.snapshot_ny = static_cast<std::size_t>(g.y());
+  } else {
+    output.node("snapshot_grid", false);
+  }
+  output.finish();
+
+  root.finish();
+}
+
+}  // namespace
+
+bool ProgramSpec::operator==(const ProgramSpec& o) const {
+  auto same_samples = [](const std::vector<mpc::LaserSample>& a, const std::vector<mpc::LaserSample>& b) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t i = 0; i < a.size(); ++i)
+      if (a[i].time != b[i].time || a[i].position != b[i].position || a[i].power != b[i].power)
+        return false;
+    return true;
+  };
+  return type == o.type && power == o.power && on == o.on && off == o.off &&
+         position == o.position && start == o.start && velocity == o.velocity && stop == o.stop &&
+         points == o.points && speed == o.speed && start_time == o.start_time && file == o.file &&
+         same_samples(samples, o.samples);
+}
+
+bool Scenario::operator==(const Scenario& o) const {
+  return name == o.name && description == o.description && liquid == o.liquid &&
+         droplet == o.droplet && droplet_position == o.droplet_position &&
+         droplet_velocity == o.droplet_velocity && integrator == o.integrator &&
+         point_source == o.point_source && beam == o.beam && max_power == o.max_power &&
+         gantry_dynamics == o.gantry_dynamics && gantry == o.gantry &&
+         gantry_position_given == o.gantry_position_given &&
+         gantry_position == o.gantry_position && position_gain == o.position_gain &&
+         domain.lower == o.domain.lower && domain.upper == o.domain.upper &&
+         stop_at_boundary == o.stop_at_boundary &&
+         duration == o.duration && step == o.step && thermal_model == o.thermal_model &&
+         quadrature == o.quadrature && program == o.program &&
+         snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
+         snapshot_ny == o.snapshot_ny && record_every == o.record_every;
+}
+
+std::string ScenarioError::what() const {
+  std::string out = file;
+  if (line > 0) out += fmt::format(":{}", line);
+  out += ": ";
+  if (!key.empty()) out += key + ": ";
+  return out + message;
+}
+
+bool parse_scenario(const std::string& text, const std::string& file, Scenario* scenario,
+                    ScenarioError* error) {
+  Scenario s;
+  try {
+    toml::table doc = toml::parse(text, file);
+    read(doc, file, s);
+  } catch (const toml::parse_error& e) {
+    *error = {file, static_cast<int>(e.source().begin.line), "",
+              fmt::format("not valid TOML: {}", e.description())};
+    return false;
+  } catch (const Invalid& e) {
+    *error = {file, e.line, e.key, e.message};
+    return false;
+  }
+  *scenario = std::move(s);
+  return true;
+}
+
+bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* error,
+                   std::string* text) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    *error = {path, 0, "", "cannot open the scenario file"};
+    return false;
+  }
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  if (text) *text = buffer.str();
+  return parse_scenario(buffer.str(), path, scenario, error);
+}
+
+std::string to_toml(const Scenario& s) {
+  std::string o;
+  auto line = [&o](const std::string& l) { o += l + "\n"; };
+  auto num = [](double v) { return fmt::format("{}", v); };
+  auto vec = [](const Vec2& v) { return fmt::format("[{}, {}]", v.x(), v.y()); };
+  auto str = [](const std::string& v) {
+    std::string q = "\"";
+    for (char c : v) {
+      if (c == '"' || c == '\\') q += '\\';
+      if (c == '\n') { q += "\\n"; continue; }
+      q += c;
+    }
+    return q + "\"";
+  };
+  line("# marangoni scenario (SI units: m, s, W, K, kg)");
+  line("[meta]");
+  line("name = " + str(s.name));
+  line("description = " + str(s.description));
+  line("\n[liquid]");
+  line("density = " + num(s.liquid.density) + "        # rho, kg/m^3");
+  line("specific_heat = " + num(s.liquid.specific_heat) + "  # c_p, J/(kg K)");
+  line("conductivity = " + num(s.liquid.conductivity) + "   # k, W/(m K)");
+  line("thickness = " + num(s.liquid.thickness) + "      # l_z, m");
+  line("absorption = " + num(s.liquid.absorption) + "     # beta, 1/m (2.11)");
+  line("\n[droplet]");
+  line("mass = " + num(s.droplet.mass) + "           # m_D, kg");
+  line("thermal_gain = " + num(s.droplet.thermal_gain) + "  # b_D, N m/K");
+  line("drag = " + num(s.droplet.drag) + "           # c_D");
+  line("drag_law = " + str(name_of(s.droplet.drag_law, kDragLaws)));
+  line("position = " + vec(s.droplet_position) + "  # m");
+  line("velocity = " + vec(s.droplet_velocity) + "  # m/s");
+  line("integrator = " + str(name_of(s.integrator, kIntegrators)));
+  line("\n[laser]");
+  line("max_power = " + num(s.max_power) + "  # W");
+  line(std::string("profile = ") + (s.point_source ? "\"point\"" : "\"gaussian\""));
+  if (!s.point_source) line("radius = " + num(s.beam.radius) + "  # r_L, m");
+  line("\n[gantry]");
+  line(std::string("dynamics = ") + (s.gantry_dynamics ? "true" : "false"));
+  if (s.gantry_dynamics) {
+    line("mass = " + num(s.gantry.mass) + "         # m_L, kg");
+    line("friction = " + num(s.gantry.friction) + "     # c_L, N s/m");
+    line("gain = " + num(s.gantry.gain) + "        # b_L, N/A");
+    line("max_current = " + num(s.gantry.max_current) + "  # A");
+    line("max_speed = " + num(s.gantry.max_speed) + "    # m/s");
+    line("position_gain = " + num(s.position_gain) + "  # 1/s, 0 = 1/time.step");
+    if (s.gantry_position_given) line("position = " + vec(s.gantry_position) + "  # m");
+  }
+  line("\n[domain]");
+  line("x = " + vec({s.domain.lower.x(), s.domain.upper.x()}) + "  # m");
+  line("y = " + vec({s.domain.lower.y(), s.domain.upper.y()}) + "  # m");
+  line(std::string("stop_at_boundary = ") + (s.stop_at_boundary ? "true" : "false"));
+  line("\n[time]");
+  line("duration = " + num(s.duration) + "  # s");
+  line("step = " + num(s.step) + "      # s");
+  line("\n[thermal]");
+  line("model = \"pulse_sum\"");
+  line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
+  line("\n[program]");
+  const ProgramSpec& g = s.program;
+  line("type = " + str(name_of(g.type, kPrograms)));
+  line("power = " + num(g.power) + "  # W");
+  line("on = " + num(g.on) + "  # s");
+  if (std::isfinite(g.off)) line("off = " + num(g.off) + "  # s");
+  switch (g.type) {
+    case ProgramType::kFixed: line("position = " + vec(g.position) + "  # m"); break;
+    case ProgramType::kLine:
+      line("start = " + vec(g.start) + "  # m");
+      line("velocity = " + vec(g.velocity) + "  # m/s");
+      if (std::isfinite(g.stop)) line("stop = " + num(g.stop) + "  # s");
+      break;
+    case ProgramType::kWaypoints: {
+      std::string pts;
+      for (const auto& p : g.points) pts += (pts.empty() ? "" : ", ") + vec(p);
+      line("points = [" + pts + "]  # m");
+      line("speed = " + num(g.speed) + "  # m/s");
+      line("start = " + num(g.start_time) + "  # s");
+      break;
+    }
+    case ProgramType::kCsv: line("file = " + str(g.file)); break;
+  }
+  line("\n[output]");
+  line("snapshot_interval = " + num(s.snapshot_interval) + "  # s, 0 = none");
+  line(fmt::format("snapshot_grid = [{}, {}]", s.snapshot_nx, s.snapshot_ny));
+  line(fmt::format("record_every = {}", s.record_every));
+  return o;
+}
+
+std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s) {
+  return std::make_unique<solvers::PulseSumModel>(s.liquid, s.beam,
+                                                  solvers::PulseSumOptions{s.quadrature});
+}
+
+std::unique_ptr<mpc::Controller> make_program(const Scenario& s) {
+  const ProgramSpec& g = s.program;
+  const mpc::PowerWindow power{g.power, g.on, g.off};
+  switch (g.type) {
+    case ProgramType::kFixed: return std::make_unique<mpc::FixedSpotProgram>(g.position, power);
+    case ProgramType::kLine:
+      return std::make_unique<mpc::StraightLineProgram>(g.start, g.velocity, g.stop, power);
+    case ProgramType::kWaypoints:
+      return std::make_unique<mpc::WaypointProgram>(mpc::Polyline(g.points), g.speed, g.start_time,
+                                                    power);
+    case ProgramType::kCsv: return std::make_unique<mpc::TableProgram>(g.samples);
+  }
+  return nullptr;
+}
+
+solvers::Plant make_plant(const Scenario& s) {
+  solvers::PlantOptions options;
+  options.step = s.step;
+  options.gantry_dynamics = s.gantry_dynamics;
+  options.position_gain = s.position_gain;
+  options.integrator = s.integrator;
+  auto program = make_program(s);
+  solvers::PlantState initial;
+  const solvers::LaserCommand first = program->command(0.0, initial);
+  initial.gantry.position =
+      s.gantry_dynamics && s.gantry_position_given ? s.gantry_position : first.target;
+  initial.laser_target = first.target;
+  initial.laser_power = first.power;
+  initial.droplet = {s.droplet_position, s.droplet_velocity};
+  return solvers::Plant(options, s.gantry, s.droplet, make_thermal_model(s), initial);
+}
+
+}  // namespace marangoni::io

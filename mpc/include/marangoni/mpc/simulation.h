@@ -1,0 +1,38 @@
+// The open (or closed) loop: a Controller drives the Plant for a duration.
+#pragma once
+
+#include <functional>
+#include <optional>
+#include <string>
+
+#include "marangoni/mpc/controller.h"
+
+namespace marangoni::mpc {
+
+struct SimulationOptions {
+  double duration = 1.0;  // s; the run takes round(duration / dt) steps
+  // Called with the plant at t = 0 and after every step (archive recording).
+  std::function<void(const solvers::Plant&)> observe;
+  // Called about every 1% of the run with the fraction done; return false to stop.
+  std::function<bool(double)> progress;
+  // When set, the run ends once the droplet leaves this box (the dish wall).
+  std::optional<solvers::Box> droplet_bounds;
+};
+
+struct SimulationSummary {
+  enum class Termination { kCompleted, kStopped, kLeftDomain };
+  Termination termination = Termination::kCompleted;
+  long steps = 0;
+  double final_time = 0.0;                       // s
+  solvers::Vec2 final_position = solvers::Vec2::Zero();  // droplet, m
+  double distance_travelled = 0.0;              // droplet path length, m
+  double peak_temperature = 0.0;                // max rise at the droplet, K
+  double peak_laser_distance = 0.0;             // max laser-droplet distance, m
+  double wall_time = 0.0;                       // s
+  std::string message;
+};
+
+SimulationSummary simulate(solvers::Plant& plant, Controller& controller,
+                           const SimulationOptions& options);
+
+}  // namespace marangoni::mpc

@@ -1,0 +1,48 @@
+#include "marangoni/solvers/plant.h"
+
+namespace marangoni::solvers {
+
+Plant::Plant(const PlantOptions& options, const GantryParameters& gantry,
+             const DropletParameters& droplet, std::unique_ptr<ThermalModel> thermal,
+             const PlantState& initial)
+    : options_(options), gantry_(gantry), droplet_(droplet), thermal_(std::move(thermal)),
+      state_(initial) {
+  state_.time = thermal_->time();
+  probe_droplet();
+}
+
+void Plant::probe_droplet() {
+  state_.temperature = thermal_->temperature_at(state_.droplet.position);
+  state_.gradient = thermal_->gradient_at(state_.droplet.position);
+}
+
+void Plant::step(const LaserCommand& command) {
+  const double dt = options_.step;
+  const GantryState before = state_.gantry;
+  GantryState after;
+  if (options_.gantry_dynamics) {
+    const Vec2 current =
+        p_control_current(gantry_, before, command.target, dt, options_.position_gain);
+    after = gantry_step(gantry_, before, current, dt);
+  } else {
+    after.position = command.target;
+    after.velocity = (command.target - before.position) / dt;
+    after.current = Vec2::Zero();
+  }
+
+  // The laser sweeps from the old to the new spot while its power ramps.
+  thermal_->step(dt, before.position, after.position, state_.laser_power, command.power);
+
+  // grad w(t_k, z_k) is the cached probe; the end-of-step field is the stepped model's.
+  const ThermalModel& field = *thermal_;
+  state_.droplet = droplet_step(droplet_, options_.integrator, state_.droplet, dt,
+                                state_.gradient,
+                                [&field](const Vec2& x) { return field.gradient_at(x); });
+  state_.gantry = after;
+  state_.laser_target = command.target;
+  state_.laser_power = command.power;
+  state_.time = thermal_->time();
+  probe_droplet();
+}
+
+}  // namespace marangoni::solvers

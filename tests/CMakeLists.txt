@@ -1,0 +1,36 @@
+include(GoogleTest)
+set(MARANGONI_TESTS kernels_test gantry_test droplet_test pulse_sum_model_test scenario_test archive_test)
+foreach(t ${MARANGONI_TESTS})
+  add_executable(${t} ${t}.cc)
+  target_link_libraries(${t} PRIVATE marangoni::io GTest::gtest GTest::gtest_main fmt::fmt marangoni_warnings)
+  target_compile_definitions(${t} PRIVATE
+    MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MARANGONI_BINARY="$<TARGET_FILE:marangoni>")
+  gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60)
+endforeach()
+
+# ---- End to end: the CLI, an independent NumPy/h5py check, the plots --------
+set(E2E_DIR ${CMAKE_BINARY_DIR}/e2e)
+add_test(NAME e2e_simulate_appA
+  COMMAND $<TARGET_FILE:marangoni> simulate
+          ${CMAKE_SOURCE_DIR}/scenarios/appA_moving_line.toml -o ${E2E_DIR}/appA.h5 --no-progress)
+add_test(NAME e2e_simulate_csv
+  COMMAND $<TARGET_FILE:marangoni> simulate ${CMAKE_SOURCE_DIR}/scenarios/exp1_tracked.toml
+          -o ${E2E_DIR}/exp1.h5 --no-progress)
+add_test(NAME e2e_simulate_gantry
+  COMMAND $<TARGET_FILE:marangoni> simulate ${CMAKE_SOURCE_DIR}/scenarios/tab4_1_gantry_corner.toml
+          -o ${E2E_DIR}/gantry.h5 --no-progress)
+set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROPERTIES FIXTURES_SETUP e2e_archives)
+add_test(NAME e2e_make_dir COMMAND ${CMAKE_COMMAND} -E make_directory ${E2E_DIR})
+set_tests_properties(e2e_make_dir PROPERTIES FIXTURES_SETUP e2e_dir)
+set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROPERTIES FIXTURES_REQUIRED e2e_dir)
+add_test(NAME h5py_archive_check
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_archive.py
+          ${E2E_DIR}/appA.h5 ${E2E_DIR}/exp1.h5 ${E2E_DIR}/gantry.h5)
+add_test(NAME plot_archive
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni> ${E2E_DIR}/appA.h5 ${E2E_DIR}/appA_plots)
+set_tests_properties(h5py_archive_check plot_archive PROPERTIES FIXTURES_REQUIRED "e2e_archives;e2e_dir")
+
+# ---- An embedder's build against the installed package ----------------------
+add_test(NAME install_and_find_package
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
+set_tests_properties(install_and_find_package PROPERTIES LABELS no_sanitize TIMEOUT 600)

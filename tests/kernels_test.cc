@@ -1,0 +1,176 @@
+// Pulse kernels against the closed forms of seed §2.3.1 and the laws they obey.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include "marangoni/kernels/pulse_kernels.h"
+
+namespace mk = marangoni::kernels;
+using std::numbers::pi;
+
+namespace {
+
+// Tab. 3.2 water: rho = 997, c_p = 4186, k = 0.6; beta = 70.7 1/m.
+constexpr double kRho = 997.0, kCp = 4186.0, kK = 0.6, kBeta = 70.7;
+constexpr double kAlpha = kK / (kRho * kCp);
+
+mk::PulseConstants constants(double beam_radius) {
+  return {kAlpha, kRho * kCp, kBeta, beam_radius * beam_radius};
+}
+
+// Lemma 1 (2.20), typed from the seed.
+double lemma1(double E, double t, double r) {
+  return kBeta * E / (4.0 * pi * kK) / t * std::exp(-r * r / (4.0 * kAlpha * t));
+}
+// Lemma 2 with erratum 1 applied (exponent -2 r^2 / s, as in 2.42-2.45).
+double lemma2(double E, double t, double r, double rl) {
+  const double s = 8.0 * kAlpha * t + rl * rl;
+  return kBeta * E / (pi * kRho * kCp) * 2.0 / s * std::exp(-2.0 * r * r / s);
+}
+
+// rho c_p * integral(w dA) on [-L, L]^2 by the trapezoid rule (spectrally
+// accurate for a Gaussian that has decayed at the edges).
+double heat_content(const std::function<double(double, double)>& w, double L, int n) {
+  const double h = 2.0 * L / n;
+  double sum = 0.0;
+  for (int i = 0; i <= n; ++i) {
+    for (int j = 0; j <= n; ++j) {
+      const double wi = (i == 0 || i == n) ? 0.5 : 1.0;
+      const double wj = (j == 0 || j == n) ? 0.5 : 1.0;
+      sum += wi * wj * w(-L + i * h, -L + j * h);
+    }
+  }
+  return kRho * kCp * sum * h * h;
+}
+
+TEST(PulseKernels, PointPulseIsLemma1AtRandomPointsAndAges) {
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> age(1e-3, 100.0), pos(-5e-3, 5e-3), energy(1e-4, 1.0);
+  const auto c = constants(0.0);
+  for (int n = 0; n < 1000; ++n) {
+    const double t = age(rng), dx = pos(rng), dy = pos(rng), E = energy(rng);
+    const auto f = mk::pulse_field(c, E, t, dx, dy);
+    const double expected = lemma1(E, t, std::hypot(dx, dy));
+    EXPECT_NEAR(f.temperature, expected, 1e-13 * lemma1(E, t, 0.0));
+  }
+}
+
+TEST(PulseKernels, GaussianPulseIsCorrectedLemma2AtRandomPointsAndAges) {
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> age(1e-3, 100.0), pos(-5e-3, 5e-3), energy(1e-4, 1.0),
+      radius(0.1e-3, 2e-3);
+  for (int n = 0; n < 1000; ++n) {
+    const double t = age(rng), dx = pos(rng), dy = pos(rng), E = energy(rng), rl = radius(rng);
+    const auto f = mk::pulse_field(constants(rl), E, t, dx, dy);
+    EXPECT_NEAR(f.temperature, lemma2(E, t, std::hypot(dx, dy), rl),
+                1e-13 * lemma2(E, t, 0.0, rl));
+  }
+}
+
+// The kernel solves the heat equation dw/dt = alpha lap(w) (2.30) away from t = 0:
+// central differences in t and x, y; the residual is small against dw/dt.
+TEST(PulseKernels, GaussianPulseSolvesTheHeatEquation) {
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> age(0.05, 20.0), pos(-3e-3, 3e-3);
+  const auto c = constants(1e-3);
+  for (int n = 0; n < 50; ++n) {
+    const double t = age(rng), x = pos(rng), y = pos(rng);
+    auto w = [&](double tt, double xx, double yy) {
+      return mk::pulse_field(c, 1.0, tt, xx, yy).temperature;
+    };
+    const double ht = 1e-4 * t, hx = 2e-6;
+    const double dwdt = (w(t + ht, x, y) - w(t - ht, x, y)) / (2 * ht);
+    const double lap = (w(t, x + hx, y) + w(t, x - hx, y) + w(t, x, y + hx) + w(t, x, y - hx) -
+                        4 * w(t, x, y)) / (hx * hx);
+    const double scale = std::abs(dwdt) + std::abs(kAlpha * lap) + 1e-3 * w(t, 0, 0) / t;
+    EXPECT_LT(std::abs(dwdt - kAlpha * lap), 1e-4 * scale) << "t=" << t << " x=" << x;
+  }
+}
+
+// (2.40): as t -> 0+ the Gaussian pulse is the absorbed energy density of (2.29).
+TEST(PulseKernels, GaussianPulseStartsAsTheBeamProfile) {
+  const double rl = 1e-3, E = 0.01;
+  const auto c = constants(rl);
+  for (double r : {0.0, 0.3e-3, 1e-3, 2e-3}) {
+    const double initial = 2.0 * kBeta * E / (pi * rl * rl * kRho * kCp) * std::exp(-2 * r * r / (rl * rl));
+    EXPECT_NEAR(mk::pulse_field(c, E, 1e-12, r, 0.0).temperature, initial, 1e-7 * initial + 1e-300);
+  }
+}
+
+// rho c_p integral(w dA) = beta E at every age (the energy balance 2.36), to
+// 1e-6; with the exponent as printed in (2.32) it would be 2 beta E.
+TEST(PulseKernels, AbsorbedEnergyIsConservedAtEveryAge) {
+  const double E = 0.42 * 0.01;
+  for (double rl : {0.0, 0.25e-3, 1.02e-3}) {
+    const auto c = constants(rl);
+    for (double t : {1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0}) {
+      const double s = 8 * kAlpha * t + rl * rl;
+      const double L = 6.0 * std::sqrt(s);
+      const double q = heat_content(
+          [&](double x, double y) { return mk::pulse_field(c, E, t, x, y).temperature; }, L, 400);
+      EXPECT_NEAR(q / (kBeta * E), 1.0, 1e-6) << "r_L=" << rl << " t=" << t;
+      if (rl > 0) {
+        const double printed = heat_content(
+            [&](double x, double y) {
+              return kBeta * E / (pi * kRho * kCp) * 2 / s * std::exp(-(x * x + y * y) / s);
+            },
+            2 * L, 400);
+        EXPECT_NEAR(printed / (kBeta * E), 2.0, 1e-6) << "erratum 1: (2.32) as printed";
+      }
+    }
+  }
+}
+
+TEST(PulseKernels, GradientIsTheDerivativeOfTemperature) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> age(0.01, 30.0), pos(-4e-3, 4e-3);
+  const auto c = constants(0.5e-3);
+  for (int n = 0; n < 200; ++n) {
+    const double t = age(rng), x = pos(rng), y = pos(rng), h = 1e-7;
+    const auto f = mk::pulse_field(c, 1.0, t, x, y);
+    const double gx = (mk::pulse_field(c, 1.0, t, x + h, y).temperature -
+                       mk::pulse_field(c, 1.0, t, x - h, y).temperature) / (2 * h);
+    const double gy = (mk::pulse_field(c, 1.0, t, x, y + h).temperature -
+                       mk::pulse_field(c, 1.0, t, x, y - h).temperature) / (2 * h);
+    const double scale = std::hypot(gx, gy) + 1e-6 * f.temperature / std::sqrt(kAlpha * t);
+    EXPECT_NEAR(f.gradient_x, gx, 1e-5 * scale);
+    EXPECT_NEAR(f.gradient_y, gy, 1e-5 * scale);
+  }
+}
+
+// r_L -> 0: the Gaussian kernel tends to the point kernel, at rate r_L^2.
+TEST(PulseKernels, GaussianTendsToPointSourceAsRadiusVanishes) {
+  const double t = 0.5, x = 0.4e-3, y = -0.2e-3;
+  const auto point = mk::pulse_field(constants(0.0), 1.0, t, x, y);
+  double previous = 0.0;
+  for (double rl = 0.1e-3; rl > 1e-6; rl /= 2) {
+    const auto g = mk::pulse_field(constants(rl), 1.0, t, x, y);
+    const double error = std::abs(g.temperature - point.temperature) / point.temperature;
+    if (previous > 0.0) {
+      EXPECT_NEAR(previous / error, 4.0, 0.15) << "r_L=" << rl;
+    }
+    previous = error;
+  }
+  EXPECT_LT(previous, 1e-5);
+}
+
+// Erratum 3: a pulse acts only after its emission; the naive sum skips it.
+TEST(PulseKernels, FuturePulsesDoNotContribute) {
+  const auto c = constants(1e-3);
+  std::vector<double> x{0.0, 1e-3}, y{0.0, 0.0}, e{1e-3, 5e-3}, t{0.0, 2.0};
+  const mk::PulseView both{x, y, e, t};
+  const mk::PulseView first{std::span(x).first(1), std::span(y).first(1), std::span(e).first(1),
+                            std::span(t).first(1)};
+  for (double now : {1.0, 2.0}) {
+    const auto a = mk::pulse_sum_naive(both, c, now, 0.5e-3, 0.2e-3);
+    const auto b = mk::pulse_sum_naive(first, c, now, 0.5e-3, 0.2e-3);
+    EXPECT_EQ(a.temperature, b.temperature);
+    EXPECT_EQ(a.gradient_x, b.gradient_x);
+  }
+  EXPECT_GT(mk::pulse_sum_naive(both, c, 2.5, 0.5e-3, 0.2e-3).temperature,
+            mk::pulse_sum_naive(first, c, 2.5, 0.5e-3, 0.2e-3).temperature);
+}
+
+}  // namespace
