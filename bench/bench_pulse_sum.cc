@@ -1,44 +1,147 @@
-// Baselines of the reference models: cost per pulse term of the scalar
-// pulse sum (2.45) and per plant step. The fast engine is measured against these.
+// Pulse-sum engine benchmarks (results/pulse-sum.md): ns per pulse-term of
+// the scalar reference, the direct and prepared SIMD kernels per ISA and exp,
+// threads, batches of candidates, and compressed histories.
 #include <benchmark/benchmark.h>
 
 #include <random>
 
-#include "marangoni/kernels/pulse_kernels.h"
-#include "marangoni/solvers/plant.h"
+#include "marangoni/kernels/parallel_for.h"
+#include "marangoni/kernels/pulse_simd.h"
 #include "marangoni/solvers/pulse_sum_model.h"
 
 namespace {
 
+namespace mk = marangoni::kernels;
 using marangoni::solvers::Vec2;
 
-marangoni::solvers::PulseSumModel make_history(std::size_t pulses, double dt) {
-  marangoni::solvers::LiquidProperties liquid;
-  marangoni::solvers::LaserBeam beam;
-  marangoni::solvers::PulseSumModel model(liquid, beam);
+// A random-walk laser history of n pulses at dt = 10 ms (0.42 W, r_L = 1.02 mm).
+struct History {
+  std::vector<double> x, y, e, t;
+  mk::PulseConstants c{0.6 / (997.0 * 4186.0), 997.0 * 4186.0, 70.7, 1.02e-3 * 1.02e-3};
+  mk::PulseView view() const { return {x, y, e, t}; }
+  double now = 0.0;
+};
+
+History make_history(std::size_t n) {
+  History h;
   std::mt19937_64 rng(7);
-  std::uniform_real_distribution<double> u(-5e-3, 5e-3);
-  for (std::size_t k = 0; k < pulses; ++k) {
-    model.step(dt, Vec2(u(rng), u(rng)), Vec2(u(rng), u(rng)), 0.42, 0.42);
+  std::normal_distribution<double> step(0.0, 1e-5);
+  double x = 0.0, y = 0.0;
+  for (std::size_t j = 0; j < n; ++j) {
+    x += step(rng);
+    y += step(rng);
+    h.x.push_back(x);
+    h.y.push_back(y);
+    h.e.push_back(0.42 * 0.01);
+    h.t.push_back(0.01 * double(j));
   }
-  return model;
+  h.now = 0.01 * double(n);
+  return h;
 }
 
-// ns per pulse term: the scalar reference sum at one query point.
-void BM_PulseSumNaive(benchmark::State& state) {
-  const auto pulses = static_cast<std::size_t>(state.range(0));
-  const auto model = make_history(pulses, 0.01);
-  double x = 1e-3;
-  for (auto _ : state) {
-    auto f = marangoni::kernels::pulse_sum_naive(model.pulses(), model.constants(), model.time(), x, 2e-3);
-    benchmark::DoNotOptimize(f);
-    x += 1e-9;
-  }
-  state.SetItemsProcessed(state.iterations() * state.range(0));
-  state.counters["ns_per_term"] = benchmark::Counter(
-      double(state.range(0)), benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+// Query points around the laser's last position, several buffers' worth.
+std::vector<double> queries(std::size_t k, std::uint64_t seed, double centre) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-4e-3, 4e-3);
+  std::vector<double> q(k);
+  for (auto& v : q) v = centre + u(rng);
+  return q;
 }
-BENCHMARK(BM_PulseSumNaive)->Arg(1000)->Arg(6000)->Arg(30000);
+
+void set_counters(benchmark::State& state, double terms_per_iteration) {
+  state.counters["ns_per_term"] = benchmark::Counter(
+      terms_per_iteration, benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+  state.counters["terms_per_s"] =
+      benchmark::Counter(terms_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+// The scalar reference: one query, every term.
+void BM_Naive(benchmark::State& state) {
+  const auto h = make_history(std::size_t(state.range(0)));
+  const auto qx = queries(64, 1, h.x.back()), qy = queries(64, 2, h.y.back());
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto f = mk::pulse_sum_naive(h.view(), h.c, h.now, qx[i % 64], qy[i % 64]);
+    benchmark::DoNotOptimize(f);
+    ++i;
+  }
+  set_counters(state, double(state.range(0)));
+}
+BENCHMARK(BM_Naive)->Arg(6000);
+
+// Direct SIMD, one query: args (pulses, isa, exp, threads).
+void BM_Direct(benchmark::State& state) {
+  const auto h = make_history(std::size_t(state.range(0)));
+  const mk::KernelOptions options{mk::Isa(state.range(1)), mk::ExpKind(state.range(2)), int(state.range(3))};
+  if (!mk::isa_available(options.isa)) {
+    state.SkipWithError("ISA not available");
+    return;
+  }
+  const auto qx = queries(64, 1, h.x.back()), qy = queries(64, 2, h.y.back());
+  double w = 0, gx = 0, gy = 0;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    mk::pulse_sum_direct(h.view(), h.c, h.now, std::span(qx).subspan(i % 64, 1),
+                         std::span(qy).subspan(i % 64, 1), {{&w, 1}, {&gx, 1}, {&gy, 1}}, options);
+    benchmark::DoNotOptimize(w);
+    ++i;
+  }
+  state.SetLabel(std::string(mk::isa_name(options.isa)) + (options.exp == mk::ExpKind::kLibmvec ? "/libmvec" : "/xsimd"));
+  set_counters(state, double(state.range(0)));
+}
+BENCHMARK(BM_Direct)
+    ->ArgNames({"pulses", "isa", "exp", "threads"})
+    ->Args({6000, 1, 0, 1})->Args({6000, 2, 0, 1})->Args({6000, 3, 0, 1})->Args({6000, 3, 1, 1})
+    ->Args({6000, 3, 0, 2})->Args({30000, 3, 0, 1})->Args({30000, 3, 0, 2})
+    ->UseRealTime();
+
+// Prepared SIMD over a batch of K candidate queries: args (pulses, K, isa, exp, threads).
+void BM_Prepared(benchmark::State& state) {
+  const auto h = make_history(std::size_t(state.range(0)));
+  const std::size_t k = std::size_t(state.range(1));
+  const mk::KernelOptions options{mk::Isa(state.range(2)), mk::ExpKind(state.range(3)), int(state.range(4))};
+  if (!mk::isa_available(options.isa)) {
+    state.SkipWithError("ISA not available");
+    return;
+  }
+  mk::PreparedPulses prepared;
+  mk::prepare_pulses(h.view(), h.c, h.now, &prepared, options);
+  // Four query buffers so that the cache does not flatter.
+  std::vector<std::vector<double>> qx, qy;
+  for (std::uint64_t b = 0; b < 4; ++b) {
+    qx.push_back(queries(k, 10 + b, h.x.back()));
+    qy.push_back(queries(k, 20 + b, h.y.back()));
+  }
+  std::vector<double> w(k), gx(k), gy(k);
+  std::size_t i = 0;
+  for (auto _ : state) {
+    mk::pulse_sum_prepared(prepared, qx[i % 4], qy[i % 4], {w, gx, gy}, options);
+    benchmark::DoNotOptimize(w.data());
+    ++i;
+  }
+  state.SetLabel(std::string(mk::isa_name(options.isa)) + (options.exp == mk::ExpKind::kLibmvec ? "/libmvec" : "/xsimd"));
+  set_counters(state, double(state.range(0)) * double(k));
+}
+BENCHMARK(BM_Prepared)
+    ->ArgNames({"pulses", "K", "isa", "exp", "threads"})
+    ->Args({6000, 1, 3, 0, 1})->Args({6000, 8, 3, 0, 1})->Args({6000, 64, 3, 0, 1})
+    ->Args({6000, 1024, 3, 0, 1})
+    ->Args({6000, 1024, 0, 0, 1})->Args({6000, 1024, 1, 0, 1})->Args({6000, 1024, 2, 0, 1})
+    ->Args({6000, 1024, 3, 1, 1})
+    ->Args({6000, 1024, 3, 0, 2})->Args({6000, 64, 3, 0, 2})
+    ->UseRealTime();
+
+// Preparing a history for one evaluation time (division + log per pulse).
+void BM_Prepare(benchmark::State& state) {
+  const auto h = make_history(std::size_t(state.range(0)));
+  mk::PreparedPulses prepared;
+  for (auto _ : state) {
+    mk::prepare_pulses(h.view(), h.c, h.now, &prepared, {mk::best_isa(), mk::ExpKind::kLibmvec, 1});
+    benchmark::DoNotOptimize(prepared.l.data());
+  }
+  set_counters(state, double(state.range(0)));
+}
+BENCHMARK(BM_Prepare)->Arg(6000);
 
 }  // namespace
 

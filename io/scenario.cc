@@ -400,6 +400,8 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   s.thermal_model = ThermalModelType::kPulseSum;
   s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
                          kQuadratures);
+  s.compression_tolerance =
+      thermal.number("compression_tolerance", Range{0.0, 0.1}, "relative, 0 = exact", 0.0);
   thermal.finish();
 
   read_program(root, file, s);
@@ -448,7 +450,8 @@ bool Scenario::operator==(const Scenario& o) const {
          domain.lower == o.domain.lower && domain.upper == o.domain.upper &&
          stop_at_boundary == o.stop_at_boundary &&
          duration == o.duration && step == o.step && thermal_model == o.thermal_model &&
-         quadrature == o.quadrature && program == o.program &&
+         quadrature == o.quadrature && compression_tolerance == o.compression_tolerance &&
+         program == o.program &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
 }
@@ -549,6 +552,7 @@ std::string to_toml(const Scenario& s) {
   line("\n[thermal]");
   line("model = \"pulse_sum\"");
   line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
+  line("compression_tolerance = " + num(s.compression_tolerance) + "  # relative, 0 = exact");
   line("\n[program]");
   const ProgramSpec& g = s.program;
   line("type = " + str(name_of(g.type, kPrograms)));
@@ -580,8 +584,10 @@ std::string to_toml(const Scenario& s) {
 }
 
 std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s) {
-  return std::make_unique<solvers::PulseSumModel>(s.liquid, s.beam,
-                                                  solvers::PulseSumOptions{s.quadrature});
+  solvers::PulseSumOptions options;
+  options.quadrature = s.quadrature;
+  options.compression_tolerance = s.compression_tolerance;
+  return std::make_unique<solvers::PulseSumModel>(s.liquid, s.beam, options);
 }
 
 std::unique_ptr<mpc::Controller> make_program(const Scenario& s) {

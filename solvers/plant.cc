@@ -12,8 +12,7 @@ Plant::Plant(const PlantOptions& options, const GantryParameters& gantry,
 }
 
 void Plant::probe_droplet() {
-  state_.temperature = thermal_->temperature_at(state_.droplet.position);
-  state_.gradient = thermal_->gradient_at(state_.droplet.position);
+  thermal_->probe(state_.droplet.position, &state_.temperature, &state_.gradient);
 }
 
 void Plant::step(const LaserCommand& command) {

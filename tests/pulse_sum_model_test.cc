@@ -16,6 +16,12 @@ namespace {
 const ms::LiquidProperties kWater{};  // Tab. 3.2, beta = 70.7 1/m
 const ms::LaserBeam kBeam{0.5e-3};
 
+ms::PulseSumOptions with(ms::PulseQuadrature q) {
+  ms::PulseSumOptions o;
+  o.quadrature = q;
+  return o;
+}
+
 // The gradient (2.43) of a laser moving at constant velocity u from x0 with
 // constant power p, integrated over the emission time by composite
 // Gauss-Legendre (written here, independently of the model).
@@ -38,7 +44,7 @@ Vec2 exact_gradient(double t, const Vec2& x, const Vec2& x0, const Vec2& u, doub
 }
 
 double moving_line_error(ms::PulseQuadrature q, double dt) {
-  ms::PulseSumModel model(kWater, kBeam, {q});
+  ms::PulseSumModel model(kWater, kBeam, with(q));
   const Vec2 x0(0.0, 0.0), u(5e-3, 0.0);  // App. A: u = 5 mm/s
   const double p = 0.5, T = 2.0;
   const long n = std::lround(T / dt);
@@ -79,7 +85,8 @@ TEST(PulseSumModel, SampleAgreesWithPointQueries) {
   model.sample(grid, out);
   for (std::size_t j = 0; j < grid.ny; ++j)
     for (std::size_t i = 0; i < grid.nx; ++i)
-      EXPECT_DOUBLE_EQ(out[j * grid.nx + i], model.temperature_at(grid.point(i, j)));
+      EXPECT_NEAR(out[j * grid.nx + i], model.temperature_at(grid.point(i, j)),
+                  1e-12 * model.temperature_at(grid.point(i, j)));
 }
 
 // A prediction through the Forecast interface equals stepping a copy of the
@@ -87,7 +94,7 @@ TEST(PulseSumModel, SampleAgreesWithPointQueries) {
 class ForecastTest : public ::testing::TestWithParam<ms::PulseQuadrature> {};
 
 TEST_P(ForecastTest, BatchEqualsSteppingACopiedModel) {
-  ms::PulseSumModel model(kWater, kBeam, {GetParam()});
+  ms::PulseSumModel model(kWater, kBeam, with(GetParam()));
   for (int k = 0; k < 200; ++k)
     model.step(0.01, Vec2(2e-5 * k, 0), Vec2(2e-5 * (k + 1), 0), 0.42, 0.42);
   ms::Horizon horizon{0.03, 20, {0.42, 0.42, 0.42, 0.42, 0.0, 0.42}};

@@ -62,6 +62,7 @@ struct Scenario {
   double step = 0.0;      // s
   ThermalModelType thermal_model = ThermalModelType::kPulseSum;
   solvers::PulseQuadrature quadrature = solvers::PulseQuadrature::kLeft;
+  double compression_tolerance = 0.0;  // 0: exact pulse sum
   ProgramSpec program;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;

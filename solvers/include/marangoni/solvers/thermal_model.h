@@ -47,6 +47,11 @@ class ThermalModel {
   virtual double time() const = 0;
   virtual double temperature_at(const Vec2& x) const = 0;  // K above the boundary
   virtual Vec2 gradient_at(const Vec2& x) const = 0;       // K/m
+  // Both at once (one pass where the model can).
+  virtual void probe(const Vec2& x, double* temperature, Vec2* gradient) const {
+    *temperature = temperature_at(x);
+    *gradient = gradient_at(x);
+  }
   // Temperature rise on `grid`, row-major (out[j * nx + i]).
   virtual void sample(const Grid& grid, std::span<double> out) const = 0;
   virtual std::unique_ptr<Forecast> forecast(const Horizon& horizon) const = 0;
