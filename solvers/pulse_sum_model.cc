@@ -123,6 +123,8 @@ std::unique_ptr<ThermalModel> PulseSumModel::clone() const {
 
 // ---- History compression -----------------------------------------------------
 
+PulseSumModel::BoundConstants PulseSumModel::bound_constants() { return {kC1, kCyy, kCys, kCss}; }
+
 PulseSumModel::Group PulseSumModel::group(std::size_t i) const {
   return {energy_[i], x_[i], y_[i], time_of_[i], spread_x_[i], spread_t_[i], youngest_[i]};
 }

@@ -77,6 +77,12 @@ class PulseSumModel final : public ThermalModel {
   // sum_G R_G: the reference the tolerance is relative to (K/m).
   double gradient_scale() const;
 
+  // The sups C_1, C_yy, C_ys, C_ss the bound uses (see above).
+  struct BoundConstants {
+    double c1, cyy, cys, css;
+  };
+  static BoundConstants bound_constants();
+
   kernels::PulseView pulses() const { return {x_, y_, energy_, time_of_}; }
   const kernels::PulseConstants& constants() const { return constants_; }
   const PulseSumOptions& options() const { return options_; }
