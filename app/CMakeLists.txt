@@ -1,7 +1,9 @@
-add_executable(marangoni main.cc simulate_command.cc plot_command.cc progress.cc)
+add_executable(marangoni main.cc simulate_command.cc plot_command.cc verify_command.cc progress.cc)
 target_link_libraries(marangoni PRIVATE marangoni::io CLI11::CLI11 fmt::fmt marangoni_warnings)
 # The plot script sits beside the executable in the build tree and under
 # share/marangoni once installed.
-configure_file(plot_archive.py ${CMAKE_CURRENT_BINARY_DIR}/plot_archive.py COPYONLY)
+foreach(script plot_archive.py plot_verify.py)
+  configure_file(${script} ${CMAKE_CURRENT_BINARY_DIR}/${script} COPYONLY)
+endforeach()
 install(TARGETS marangoni RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(FILES plot_archive.py DESTINATION ${CMAKE_INSTALL_DATADIR}/marangoni)
+install(FILES plot_archive.py plot_verify.py DESTINATION ${CMAKE_INSTALL_DATADIR}/marangoni)

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 namespace marangoni::app {
 
@@ -23,5 +24,16 @@ struct PlotArgs {
   std::string output_dir;  // empty: beside the archive, <stem>_plots/
 };
 int run_plot(const PlotArgs& args);
+
+struct VerifyArgs {
+  std::string output_dir = "results/verify";
+  bool quiet = false;
+  bool no_plots = false;
+};
+int run_verify(const VerifyArgs& args);
+
+// Runs share/marangoni/<script> (or the build or source tree's copy) with
+// Debian's /usr/bin/python3 (or $MARANGONI_PYTHON); returns its exit code.
+int run_python_script(const std::string& script, const std::vector<std::string>& args);
 
 }  // namespace marangoni::app

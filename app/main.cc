@@ -26,6 +26,13 @@ int main(int argc, char** argv) {
   plt->add_option("archive", plot.archive, "Archive written by simulate")->required();
   plt->add_option("-o,--output-dir", plot.output_dir, "Folder for the PNGs (default: <archive>_plots)");
 
+  VerifyArgs verify;
+  auto* ver = app.add_subcommand("verify", "Check the models against their analytic solutions (App. A)");
+  ver->add_option("-o,--output-dir", verify.output_dir, "Folder for tables and figures")
+      ->capture_default_str();
+  ver->add_flag("-q,--quiet", verify.quiet, "No progress bar");
+  ver->add_flag("--no-plots", verify.no_plots, "Tables only");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -41,5 +48,6 @@ int main(int argc, char** argv) {
   }
   if (sim->parsed()) return run_simulate(simulate, command_line);
   if (plt->parsed()) return run_plot(plot);
+  if (ver->parsed()) return run_verify(verify);
   return kExitBadInput;
 }

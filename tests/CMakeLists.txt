@@ -34,3 +34,6 @@ set_tests_properties(h5py_archive_check plot_archive PROPERTIES FIXTURES_REQUIRE
 add_test(NAME install_and_find_package
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})
 set_tests_properties(install_and_find_package PROPERTIES LABELS no_sanitize TIMEOUT 600)
+
+# ---- marangoni verify (App. A T1) passes its own checks ------------------------
+add_test(NAME verify_t1 COMMAND $<TARGET_FILE:marangoni> verify -q -o ${CMAKE_BINARY_DIR}/verify)

@@ -174,3 +174,53 @@ TEST(PulseKernels, FuturePulsesDoNotContribute) {
 }
 
 }  // namespace
+
+#include "marangoni/kernels/moving_source.h"
+#include "marangoni/kernels/pulse_simd.h"
+
+namespace {
+
+// Lemma 3 against a long pulse sum (2.44) of point pulses emitted along the
+// path at 1 ms (midpoint rule), away from the source, App. A's u = 5 mm/s.
+TEST(MovingSource, Lemma3AgreesWithALongExactPulseSum) {
+  const auto c = constants(0.0);
+  const double u = 5e-3, p = 0.5, dt = 1e-3, T = 12.0;
+  std::vector<double> x, y, e, t;
+  for (int k = 0; k * dt < T; ++k) {
+    x.push_back(u * (k + 0.5) * dt);
+    y.push_back(0.0);
+    e.push_back(p * dt);
+    t.push_back((k + 0.5) * dt);
+  }
+  const mk::PulseView pulses{x, y, e, t};
+  const double source = u * T;
+  for (auto [xi, eta] : {std::pair{-3e-3, 0.5e-3}, {-1e-3, 0.3e-3}, {1e-3, 0.2e-3}, {0.5e-3, -1e-3},
+                         {-6e-3, 0.0}, {0.0, 2e-3}}) {
+    const auto lemma = mk::moving_point_source(c, p, u, xi, eta);
+    double w = 0, gx = 0, gy = 0;
+    const double qx = source + xi, qy = eta;
+    mk::pulse_sum_direct(pulses, c, T, {&qx, 1}, {&qy, 1}, {{&w, 1}, {&gx, 1}, {&gy, 1}});
+    EXPECT_NEAR(w / lemma.temperature, 1.0, 2e-3) << xi << " " << eta;
+    EXPECT_NEAR(gx, lemma.gradient_x, 3e-3 * std::hypot(lemma.gradient_x, lemma.gradient_y));
+    EXPECT_NEAR(gy, lemma.gradient_y, 3e-3 * std::hypot(lemma.gradient_x, lemma.gradient_y));
+  }
+}
+
+// (3.11) on the axis is the derivative of (2.49).
+TEST(MovingSource, GradientIsTheDerivativeOfLemma3) {
+  const auto c = constants(0.0);
+  for (auto [xi, eta] : {std::pair{-2e-3, 0.4e-3}, {1e-3, -0.7e-3}, {-0.3e-3, 0.0}}) {
+    const double h = 1e-8;
+    const auto f = mk::moving_point_source(c, 0.5, 5e-3, xi, eta);
+    const double gx = (mk::moving_point_source(c, 0.5, 5e-3, xi + h, eta).temperature -
+                       mk::moving_point_source(c, 0.5, 5e-3, xi - h, eta).temperature) / (2 * h);
+    EXPECT_NEAR(f.gradient_x, gx, 1e-6 * std::abs(gx) + 1e-9);
+    if (eta != 0.0) {
+      const double gy = (mk::moving_point_source(c, 0.5, 5e-3, xi, eta + h).temperature -
+                         mk::moving_point_source(c, 0.5, 5e-3, xi, eta - h).temperature) / (2 * h);
+      EXPECT_NEAR(f.gradient_y, gy, 1e-6 * std::abs(gy));
+    }
+  }
+}
+
+}  // namespace
