@@ -3,7 +3,10 @@
 // threads, batches of candidates, and compressed histories.
 #include <benchmark/benchmark.h>
 
+#include <cmath>
+#include <cstdio>
 #include <random>
+#include <string>
 
 #include "marangoni/kernels/parallel_for.h"
 #include "marangoni/kernels/pulse_simd.h"
@@ -124,11 +127,12 @@ void BM_Prepared(benchmark::State& state) {
 }
 BENCHMARK(BM_Prepared)
     ->ArgNames({"pulses", "K", "isa", "exp", "threads"})
-    ->Args({6000, 1, 3, 0, 1})->Args({6000, 8, 3, 0, 1})->Args({6000, 64, 3, 0, 1})
-    ->Args({6000, 1024, 3, 0, 1})
+    // 1 and 2 threads back to back, so that the shared machine's noise hits both alike.
+    ->Args({6000, 1024, 3, 0, 1})->Args({6000, 1024, 3, 0, 2})
+    ->Args({6000, 64, 3, 0, 1})->Args({6000, 64, 3, 0, 2})
+    ->Args({6000, 1, 3, 0, 1})->Args({6000, 8, 3, 0, 1})
     ->Args({6000, 1024, 0, 0, 1})->Args({6000, 1024, 1, 0, 1})->Args({6000, 1024, 2, 0, 1})
     ->Args({6000, 1024, 3, 1, 1})
-    ->Args({6000, 1024, 3, 0, 2})->Args({6000, 64, 3, 0, 2})
     ->UseRealTime();
 
 // Preparing a history for one evaluation time (division + log per pulse).
@@ -143,6 +147,85 @@ void BM_Prepare(benchmark::State& state) {
 }
 BENCHMARK(BM_Prepare)->Arg(6000);
 
+// The plant's query (direct kernel, one point) on exact and compressed
+// histories: args (duration s, speed um/s, tolerance 1e-4 units; 0 = exact).
+// Counters: terms in the sum, compression ratio, relative gradient error at
+// a droplet 2-5 mm from the laser, and the derived bound relative to it.
+void BM_History(benchmark::State& state) {
+  const double duration = double(state.range(0)), speed = 1e-6 * double(state.range(1));
+  const double tol = 1e-4 * double(state.range(2));
+  marangoni::solvers::LiquidProperties liquid;
+  marangoni::solvers::LaserBeam beam{1.02e-3};
+  marangoni::solvers::PulseSumOptions o;
+  o.compression_tolerance = tol;
+  marangoni::solvers::PulseSumModel exact(liquid, beam), model(liquid, beam, o);
+  std::mt19937_64 rng(99);
+  std::normal_distribution<double> turn(0.0, 0.3);
+  double heading = 0.0;
+  Vec2 x(0, 0);
+  for (long k = 0; k < std::lround(duration / 0.01); ++k) {
+    heading += turn(rng);
+    const Vec2 next = x + speed * 0.01 * Vec2(std::cos(heading), std::sin(heading));
+    exact.step(0.01, x, next, 0.42, 0.42);
+    model.step(0.01, x, next, 0.42, 0.42);
+    x = next;
+  }
+  model.compress();
+  std::vector<Vec2> droplets;
+  double error = 0.0, scale = 0.0;
+  for (int i = 0; i < 16; ++i) {
+    const Vec2 d = x + (2e-3 + 0.2e-3 * i) * Vec2(std::cos(0.7 * i), std::sin(0.7 * i));
+    droplets.push_back(d);
+    const Vec2 g = exact.gradient_at(d);
+    error = std::max(error, (model.gradient_at(d) - g).norm() / g.norm());
+    scale = std::max(scale, g.norm());
+  }
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto g = model.gradient_at(droplets[i % droplets.size()]);
+    benchmark::DoNotOptimize(g);
+    ++i;
+  }
+  state.counters["terms"] = double(model.pulse_count());
+  state.counters["ratio"] = double(exact.pulse_count()) / double(model.pulse_count());
+  state.counters["rel_error_at_droplet"] = error;
+  state.counters["bound_over_max_gradient"] = model.error_bound() / scale;
+}
+BENCHMARK(BM_History)
+    ->ArgNames({"seconds", "speed_um_s", "tol_e4"})
+    ->Args({10, 0, 0})->Args({60, 0, 0})->Args({300, 0, 0})
+    ->Args({10, 0, 10})->Args({60, 0, 10})->Args({300, 0, 10})
+    ->Args({60, 500, 10})->Args({60, 2000, 10})->Args({60, 2000, 30})->Args({60, 2000, 100})
+    ->Args({300, 500, 10})->Args({300, 2000, 30});
+
+// --dump-inputs FILE: the BM_Prepared inputs (6000 pulses, 64 queries) and
+// this engine's results, for the NumPy peer (bench/peers/pulse_sum_numpy.py).
+int dump_inputs(const char* path) {
+  const auto h = make_history(6000);
+  const std::vector<double> qx = queries(64, 10, h.x.back()), qy = queries(64, 20, h.y.back());
+  mk::PreparedPulses prepared;
+  mk::prepare_pulses(h.view(), h.c, h.now, &prepared);
+  std::vector<double> w(64), gx(64), gy(64);
+  mk::pulse_sum_prepared(prepared, qx, qy, {w, gx, gy});
+  std::FILE* f = std::fopen(path, "wb");
+  if (!f) return 1;
+  const double header[8] = {6000, 64, h.now, h.c.diffusivity, h.c.heat_capacity, h.c.absorption,
+                            h.c.beam_radius_squared, 0};
+  std::fwrite(header, sizeof(double), 8, f);
+  for (const std::vector<double>* v : std::initializer_list<const std::vector<double>*>{&h.x, &h.y, &h.e, &h.t}) std::fwrite(v->data(), sizeof(double), v->size(), f);
+  for (const std::vector<double>* v : std::initializer_list<const std::vector<double>*>{&qx, &qy, &w, &gx, &gy}) std::fwrite(v->data(), sizeof(double), v->size(), f);
+  return std::fclose(f) == 0 ? 0 : 1;
+}
+
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  if (argc == 3 && std::string(argv[1]) == "--dump-inputs") return dump_inputs(argv[2]);
+  benchmark::AddCustomContext("isa_dispatched", mk::isa_name(mk::best_isa()));
+  benchmark::AddCustomContext("compiler", std::string(__VERSION__));
+  benchmark::AddCustomContext("threads_available", std::to_string(mk::max_threads()));
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
