@@ -3,6 +3,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "marangoni/kernels/parallel_for.h"
+
 namespace marangoni::kernels {
 
 FieldSample pulse_field(const PulseConstants& c, double energy, double age, double dx,
@@ -32,15 +34,15 @@ FieldSample pulse_sum_naive(const PulseView& pulses, const PulseConstants& c, do
 void pulse_sum_temperature_grid(const PulseView& pulses, const PulseConstants& c, double t,
                                 double x0, double dx, std::size_t nx, double y0, double dy,
                                 std::size_t ny, std::span<double> out) {
-  const auto rows = static_cast<long>(ny);
-#pragma omp parallel for schedule(static)
-  for (long j = 0; j < rows; ++j) {
-    const double y = y0 + static_cast<double>(j) * dy;
-    for (std::size_t i = 0; i < nx; ++i) {
-      const double x = x0 + static_cast<double>(i) * dx;
-      out[static_cast<std::size_t>(j) * nx + i] = pulse_sum_naive(pulses, c, t, x, y).temperature;
+  ParallelFor(ny, 1, max_threads(), [&](std::size_t, std::size_t begin, std::size_t end) {
+    for (std::size_t j = begin; j < end; ++j) {
+      const double y = y0 + static_cast<double>(j) * dy;
+      for (std::size_t i = 0; i < nx; ++i) {
+        const double x = x0 + static_cast<double>(i) * dx;
+        out[j * nx + i] = pulse_sum_naive(pulses, c, t, x, y).temperature;
+      }
     }
-  }
+  });
 }
 
 }  // namespace marangoni::kernels
