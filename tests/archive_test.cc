@@ -111,15 +111,20 @@ TEST(Archive, SigkillMidRunLeavesThePreviousCompleteArchive) {
   std::string error;
   mio::Archive a;
   ASSERT_TRUE(mio::read_archive(out.string(), &a, &error)) << error;
-  int killed = 0;
+  int killed = 0, kept_previous = 0;
   for (int trial = 0; trial < 8; ++trial) {
     const int status = run(full * (0.2 + 0.11 * trial));  // up to 97% of a run, the write included
+    const bool same = slurp(out) == previous;
+    ASSERT_TRUE(mio::read_archive(out.string(), &a, &error)) << error;
     if (WIFSIGNALED(status)) {
       ++killed;
-      EXPECT_EQ(slurp(out), previous) << "trial " << trial;
+      // Killed before the rename: the previous archive, byte for byte; killed
+      // after it (while printing the summary): the new one, complete.
+      if (same) ++kept_previous;
+      else EXPECT_EQ(a.series.size(), std::size_t(6001)) << "trial " << trial;
     }
-    ASSERT_TRUE(mio::read_archive(out.string(), &a, &error)) << error;
   }
+  EXPECT_GE(kept_previous, 3);
   EXPECT_GE(killed, 4);
   fs::remove_all(dir);
 }

@@ -1,0 +1,259 @@
+#include "marangoni/solvers/fe_mesh.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace marangoni::solvers {
+namespace {
+
+using Triplets = std::vector<Eigen::Triplet<double>>;
+
+// 1-D linear-element matrices on the n - 1 interior nodes of n elements of size h.
+Eigen::SparseMatrix<double> tridiagonal(std::size_t n, double diagonal, double off) {
+  const int m = int(n) - 1;
+  Triplets t;
+  for (int i = 0; i < m; ++i) {
+    t.emplace_back(i, i, diagonal);
+    if (i + 1 < m) {
+      t.emplace_back(i, i + 1, off);
+      t.emplace_back(i + 1, i, off);
+    }
+  }
+  Eigen::SparseMatrix<double> a(m, m);
+  a.setFromTriplets(t.begin(), t.end());
+  return a;
+}
+
+Eigen::SparseMatrix<double> kron(const Eigen::SparseMatrix<double>& a,
+                                 const Eigen::SparseMatrix<double>& b) {
+  Triplets t;
+  for (int ca = 0; ca < a.outerSize(); ++ca)
+    for (Eigen::SparseMatrix<double>::InnerIterator ia(a, ca); ia; ++ia)
+      for (int cb = 0; cb < b.outerSize(); ++cb)
+        for (Eigen::SparseMatrix<double>::InnerIterator ib(b, cb); ib; ++ib)
+          t.emplace_back(int(ia.row()) * int(b.rows()) + int(ib.row()),
+                         int(ia.col()) * int(b.cols()) + int(ib.col()), ia.value() * ib.value());
+  Eigen::SparseMatrix<double> k(a.rows() * b.rows(), a.cols() * b.cols());
+  k.setFromTriplets(t.begin(), t.end());
+  return k;
+}
+
+// Shape functions of the unit square in the order (0,0), (1,0), (0,1), (1,1).
+void shape(double u, double v, double n[4]) {
+  n[0] = (1 - u) * (1 - v);
+  n[1] = u * (1 - v);
+  n[2] = (1 - u) * v;
+  n[3] = u * v;
+}
+
+}  // namespace
+
+bool RectMesh::Create(const Box& domain, double element_size, RectMesh* mesh, std::string* error) {
+  const double lx = domain.upper.x() - domain.lower.x(), ly = domain.upper.y() - domain.lower.y();
+  if (!(element_size > 0.0) || !std::isfinite(element_size)) {
+    *error = "the element size must be > 0 (m)";
+    return false;
+  }
+  if (!(lx > 0.0 && ly > 0.0)) {
+    *error = "the domain must have positive extent";
+    return false;
+  }
+  const auto nx = std::size_t(std::lround(lx / element_size)), ny = std::size_t(std::lround(ly / element_size));
+  if (nx < 2 || ny < 2) {
+    *error = "the element size is larger than half the domain: no interior node is left";
+    return false;
+  }
+  mesh->domain_ = domain;
+  mesh->nx_ = nx;
+  mesh->ny_ = ny;
+  mesh->hx_ = lx / double(nx);
+  mesh->hy_ = ly / double(ny);
+  return true;
+}
+
+Eigen::SparseMatrix<double> RectMesh::mass() const {
+  const auto mx = tridiagonal(nx_, 4.0 * hx_ / 6.0, hx_ / 6.0);
+  const auto my = tridiagonal(ny_, 4.0 * hy_ / 6.0, hy_ / 6.0);
+  return kron(my, mx);
+}
+
+Eigen::SparseMatrix<double> RectMesh::stiffness() const {
+  const auto mx = tridiagonal(nx_, 4.0 * hx_ / 6.0, hx_ / 6.0);
+  const auto my = tridiagonal(ny_, 4.0 * hy_ / 6.0, hy_ / 6.0);
+  const auto kx = tridiagonal(nx_, 2.0 / hx_, -1.0 / hx_);
+  const auto ky = tridiagonal(ny_, 2.0 / hy_, -1.0 / hy_);
+  return Eigen::SparseMatrix<double>(kron(ky, mx) + kron(my, kx));
+}
+
+void RectMesh::assemble_by_elements(Eigen::SparseMatrix<double>* mass,
+                                    Eigen::SparseMatrix<double>* stiffness, bool all_nodes) const {
+  // Q4 element matrices of an hx x hy rectangle by 2x2 Gauss quadrature
+  // (exact for these bilinear products).
+  const double g = 0.5 / std::sqrt(3.0);
+  const double pts[2] = {0.5 - g, 0.5 + g};
+  double me[4][4] = {}, ke[4][4] = {};
+  for (double u : pts) {
+    for (double v : pts) {
+      double n[4];
+      shape(u, v, n);
+      const double dndx[4] = {-(1 - v) / hx_, (1 - v) / hx_, -v / hx_, v / hx_};
+      const double dndy[4] = {-(1 - u) / hy_, -u / hy_, (1 - u) / hy_, u / hy_};
+      const double w = 0.25 * hx_ * hy_;
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) {
+          me[a][b] += w * n[a] * n[b];
+          ke[a][b] += w * (dndx[a] * dndx[b] + dndy[a] * dndy[b]);
+        }
+    }
+  }
+  Triplets tm, tk;
+  for (std::size_t ej = 0; ej < ny_; ++ej)
+    for (std::size_t ei = 0; ei < nx_; ++ei) {
+      auto id = [&](std::size_t i, std::size_t j) {
+        return all_nodes ? int(j * (nx_ + 1) + i) : free_index(i, j);
+      };
+      const int ids[4] = {id(ei, ej), id(ei + 1, ej), id(ei, ej + 1), id(ei + 1, ej + 1)};
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b)
+          if (ids[a] >= 0 && ids[b] >= 0) {
+            tm.emplace_back(ids[a], ids[b], me[a][b]);
+            tk.emplace_back(ids[a], ids[b], ke[a][b]);
+          }
+    }
+  const int n = all_nodes ? int((nx_ + 1) * (ny_ + 1)) : int(free_count());
+  mass->resize(n, n);
+  stiffness->resize(n, n);
+  mass->setFromTriplets(tm.begin(), tm.end());
+  stiffness->setFromTriplets(tk.begin(), tk.end());
+}
+
+bool RectMesh::locate(const Vec2& x, std::size_t* ei, std::size_t* ej, double* u, double* v) const {
+  const double fx = (x.x() - domain_.lower.x()) / hx_, fy = (x.y() - domain_.lower.y()) / hy_;
+  if (!(fx >= 0.0 && fy >= 0.0 && fx <= double(nx_) && fy <= double(ny_))) return false;
+  *ei = std::min(std::size_t(fx), nx_ - 1);
+  *ej = std::min(std::size_t(fy), ny_ - 1);
+  *u = fx - double(*ei);
+  *v = fy - double(*ej);
+  return true;
+}
+
+SparseLoad RectMesh::point_load(const Vec2& x) const {
+  SparseLoad load;
+  std::size_t ei, ej;
+  double u, v, n[4];
+  if (!locate(x, &ei, &ej, &u, &v)) return load;
+  shape(u, v, n);  // (2.64): f_i = N_i(x_L) per watt
+  const int ids[4] = {free_index(ei, ej), free_index(ei + 1, ej), free_index(ei, ej + 1),
+                      free_index(ei + 1, ej + 1)};
+  for (int a = 0; a < 4; ++a)
+    if (ids[a] >= 0 && n[a] != 0.0) load.emplace_back(ids[a], n[a]);
+  return load;
+}
+
+SparseLoad RectMesh::gaussian_load_quadrature(const Vec2& x, double rl) const {
+  // (2.65) by 4x4 Gauss-Legendre points per element over the elements within
+  // 4 r_L (the intensity there is below exp(-32) of the peak).
+  static const double p[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281,
+                              0.9305681557970263};
+  static const double wq[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
+                               0.1739274225687269};
+  const double reach = 4.0 * rl;
+  const auto lo_i = std::size_t(std::max(0.0, std::floor((x.x() - reach - domain_.lower.x()) / hx_)));
+  const auto lo_j = std::size_t(std::max(0.0, std::floor((x.y() - reach - domain_.lower.y()) / hy_)));
+  const auto hi_i = std::min(nx_, std::size_t(std::max(0.0, std::ceil((x.x() + reach - domain_.lower.x()) / hx_))));
+  const auto hi_j = std::min(ny_, std::size_t(std::max(0.0, std::ceil((x.y() + reach - domain_.lower.y()) / hy_))));
+  std::vector<double> acc;
+  std::vector<int> ids_seen;
+  SparseLoad load;
+  const double peak = 2.0 / (std::numbers::pi * rl * rl);  // (2.13) per watt
+  for (std::size_t ej = lo_j; ej < hi_j; ++ej)
+    for (std::size_t ei = lo_i; ei < hi_i; ++ei) {
+      const int ids[4] = {free_index(ei, ej), free_index(ei + 1, ej), free_index(ei, ej + 1),
+                          free_index(ei + 1, ej + 1)};
+      double fe[4] = {0, 0, 0, 0};
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 4; ++b) {
+          const double u = p[a], v = p[b];
+          const Vec2 q = node(ei, ej) + Vec2(u * hx_, v * hy_);
+          const double psi = peak * std::exp(-2.0 * (q - x).squaredNorm() / (rl * rl));
+          double n[4];
+          shape(u, v, n);
+          for (int c = 0; c < 4; ++c) fe[c] += wq[a] * wq[b] * hx_ * hy_ * n[c] * psi;
+        }
+      for (int c = 0; c < 4; ++c)
+        if (ids[c] >= 0 && fe[c] != 0.0) load.emplace_back(ids[c], fe[c]);
+    }
+  // Combine duplicates (a node is shared by up to four elements).
+  std::sort(load.begin(), load.end());
+  SparseLoad merged;
+  for (const auto& [i, v] : load) {
+    if (!merged.empty() && merged.back().first == i) merged.back().second += v;
+    else merged.emplace_back(i, v);
+  }
+  return merged;
+}
+
+SparseLoad RectMesh::gaussian_load_partition(const Vec2& x, double rl) const {
+  // (2.66)-(2.67): weights psi(x_i) at the nodes, normalised so that the loads
+  // add up to the power (one watt) before the boundary nodes are dropped.
+  const double reach = 4.0 * rl;
+  SparseLoad load;
+  double total = 0.0;
+  for (std::size_t j = 0; j <= ny_; ++j)
+    for (std::size_t i = 0; i <= nx_; ++i) {
+      const Vec2 p = node(i, j);
+      if ((p - x).squaredNorm() > reach * reach) continue;
+      const double w = std::exp(-2.0 * (p - x).squaredNorm() / (rl * rl));
+      total += w;
+      const int f = free_index(i, j);
+      if (f >= 0) load.emplace_back(f, w);
+    }
+  if (total > 0.0)
+    for (auto& [i, v] : load) v /= total;
+  return load;
+}
+
+double RectMesh::value_at(std::span<const double> w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v, n[4];
+  if (!locate(x, &ei, &ej, &u, &v)) return 0.0;
+  shape(u, v, n);
+  return n[0] * nodal(w, ei, ej) + n[1] * nodal(w, ei + 1, ej) + n[2] * nodal(w, ei, ej + 1) +
+         n[3] * nodal(w, ei + 1, ej + 1);
+}
+
+Vec2 RectMesh::gradient_at(std::span<const double> w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
+  const double w00 = nodal(w, ei, ej), w10 = nodal(w, ei + 1, ej), w01 = nodal(w, ei, ej + 1),
+               w11 = nodal(w, ei + 1, ej + 1);
+  // (2.60): B(x) w with B = grad N.
+  return {((1 - v) * (w10 - w00) + v * (w11 - w01)) / hx_,
+          ((1 - u) * (w01 - w00) + u * (w11 - w10)) / hy_};
+}
+
+Vec2 RectMesh::recovered_gradient_at(std::span<const double> w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v, n[4];
+  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
+  auto nodal_gradient = [&](std::size_t i, std::size_t j) {
+    const std::size_t il = i > 0 ? i - 1 : i, ir = i < nx_ ? i + 1 : i;
+    const std::size_t jl = j > 0 ? j - 1 : j, jr = j < ny_ ? j + 1 : j;
+    return Vec2((nodal(w, ir, j) - nodal(w, il, j)) / (double(ir - il) * hx_),
+                (nodal(w, i, jr) - nodal(w, i, jl)) / (double(jr - jl) * hy_));
+  };
+  shape(u, v, n);
+  return n[0] * nodal_gradient(ei, ej) + n[1] * nodal_gradient(ei + 1, ej) +
+         n[2] * nodal_gradient(ei, ej + 1) + n[3] * nodal_gradient(ei + 1, ej + 1);
+}
+
+double RectMesh::integral(std::span<const double> w) const {
+  // Every interior basis function integrates to hx hy.
+  double s = 0.0;
+  for (double v : w) s += v;
+  return s * hx_ * hy_;
+}
+
+}  // namespace marangoni::solvers

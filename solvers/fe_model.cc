@@ -1,0 +1,162 @@
+#include "marangoni/solvers/fe_model.h"
+
+#include <Eigen/Core>
+#include <stdexcept>
+
+namespace marangoni::solvers {
+
+std::unique_ptr<FeThermalModel> FeThermalModel::Create(const LiquidProperties& liquid,
+                                                       const LaserBeam& beam, const Box& domain,
+                                                       const FeOptions& options,
+                                                       std::string* error) {
+  std::unique_ptr<FeThermalModel> m(new FeThermalModel());
+  if (!RectMesh::Create(domain, options.element_size, &m->mesh_, error)) return nullptr;
+  m->liquid_ = liquid;
+  m->beam_ = beam;
+  m->options_ = options;
+  // (2.62): M = l_z rho c_p Mbar, K = l_z k Kbar.
+  m->m_ = liquid.thickness * liquid.heat_capacity() * m->mesh_.mass();
+  m->k_ = liquid.thickness * liquid.conductivity * m->mesh_.stiffness();
+  m->w_.assign(m->mesh_.free_count(), 0.0);
+  m->summary_.unknowns = m->mesh_.free_count();
+  const double h = std::max(m->mesh_.hx(), m->mesh_.hy());
+  if (beam.radius > 0.0 && h > beam.radius) {
+    m->summary_.warning = "the element size exceeds the beam radius r_L: the Gaussian load is "
+                          "under-resolved and the field near the spot is inaccurate";
+  }
+  return m;
+}
+
+const FeThermalModel::Stepper& FeThermalModel::stepper(double dt) const {
+  auto it = steppers_.find(dt);
+  if (it != steppers_.end()) return it->second;
+  Stepper s;
+  std::string error;
+  const Eigen::SparseMatrix<double> a = m_ + 0.5 * dt * k_;
+  s.factor = SparseCholesky::Create(a, options_.cholesky, &error);
+  if (!s.factor) throw std::runtime_error("FE Crank-Nicolson matrix: " + error);
+  s.explicit_part = m_ - 0.5 * dt * k_;
+  summary_.factor = s.factor->summary();
+  return steppers_.emplace(dt, std::move(s)).first->second;
+}
+
+SparseLoad FeThermalModel::load_at(const Vec2& x) const {
+  SparseLoad load;
+  if (beam_.radius == 0.0) load = mesh_.point_load(x);
+  else if (options_.load == FeLoadRule::kQuadrature) load = mesh_.gaussian_load_quadrature(x, beam_.radius);
+  else load = mesh_.gaussian_load_partition(x, beam_.radius);
+  // Erratum 2: the absorbed power in the layer is beta l_z p.
+  const double scale = liquid_.absorption * liquid_.thickness;
+  for (auto& [i, v] : load) v *= scale;
+  return load;
+}
+
+void FeThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
+  const Stepper& s = stepper(dt);
+  // (2.71): rhs = (M - dt/2 K) w + dt/2 (f(from) p0 + f(to) p1).
+  Eigen::Map<Eigen::VectorXd> w(w_.data(), Eigen::Index(w_.size()));
+  Eigen::VectorXd rhs = s.explicit_part * w;
+  for (const auto& [i, v] : load_at(from)) rhs[i] += 0.5 * dt * p0 * v;
+  for (const auto& [i, v] : load_at(to)) rhs[i] += 0.5 * dt * p1 * v;
+  s.factor->solve(rhs.data(), w_.data(), 1);
+  time_ += dt;
+}
+
+void FeThermalModel::step_columns(double dt, std::span<double> states, std::span<const double> loads,
+                                  int k) const {
+  const Stepper& s = stepper(dt);
+  const auto n = Eigen::Index(w_.size());
+  Eigen::Map<Eigen::MatrixXd> x(states.data(), n, k);
+  Eigen::MatrixXd rhs = s.explicit_part * x;
+  rhs += Eigen::Map<const Eigen::MatrixXd>(loads.data(), n, k);
+  s.factor->solve(rhs.data(), states.data(), k);
+}
+
+void FeThermalModel::sample(const Grid& grid, std::span<double> out) const {
+  for (std::size_t j = 0; j < grid.ny; ++j)
+    for (std::size_t i = 0; i < grid.nx; ++i) out[j * grid.nx + i] = temperature_at(grid.point(i, j));
+}
+
+double FeThermalModel::heat_content() const {
+  return liquid_.thickness * liquid_.heat_capacity() * mesh_.integral(w_);
+}
+
+std::unique_ptr<ThermalModel> FeThermalModel::clone() const {
+  return std::unique_ptr<FeThermalModel>(new FeThermalModel(*this));
+}
+
+namespace {
+
+// Linearity (§3.2): a candidate's field = the free response of the current
+// state + the response from rest to its own load. The free trajectory is
+// stepped once per forecast; the K candidates' responses are stepped together,
+// one multi-RHS solve per horizon step.
+class FeForecast final : public Forecast {
+ public:
+  FeForecast(const FeThermalModel& model, Horizon horizon)
+      : model_(model), horizon_(std::move(horizon)) {
+    const std::size_t n = model.state().size();
+    free_.assign(std::size_t(horizon_.steps + 1) * n, 0.0);
+    std::copy(model.state().begin(), model.state().end(), free_.begin());
+    const std::vector<double> zero(n, 0.0);
+    for (int k = 1; k <= horizon_.steps; ++k) {
+      std::copy_n(free_.begin() + std::ptrdiff_t(std::size_t(k - 1) * n), n,
+                  free_.begin() + std::ptrdiff_t(std::size_t(k) * n));
+      model.step_columns(horizon_.step, std::span(free_).subspan(std::size_t(k) * n, n), zero, 1);
+    }
+  }
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
+
+  const FeThermalModel& model_;
+  Horizon horizon_;
+  std::vector<double> free_;  // (steps + 1) x n
+};
+
+class FeForecastBatch final : public ForecastBatch {
+ public:
+  FeForecastBatch(const FeForecast& f, std::span<const Vec2> laser)
+      : f_(f), k_(int(laser.size())), n_(f.model_.state().size()),
+        states_(n_ * laser.size(), 0.0), loads_(n_ * laser.size(), 0.0) {
+    for (std::size_t c = 0; c < laser.size(); ++c) per_watt_.push_back(f.model_.load_at(laser[c]));
+  }
+
+  void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
+               std::span<double> temperature) override {
+    // The candidate responses advance from step `done_` to k (in order).
+    const auto& h = f_.horizon_;
+    for (; done_ < k; ++done_) {
+      const double p0 = done_ < int(h.power.size()) ? h.power[std::size_t(done_)] : 0.0;
+      std::fill(loads_.begin(), loads_.end(), 0.0);
+      for (std::size_t c = 0; c < std::size_t(k_); ++c)
+        for (const auto& [i, v] : per_watt_[c])
+          loads_[c * n_ + std::size_t(i)] = h.step * p0 * v;  // dt/2 (f p0 + f p0): piecewise constant
+      f_.model_.step_columns(h.step, states_, loads_, k_);
+    }
+    const std::span<const double> free(f_.free_.data() + std::size_t(k) * n_, n_);
+    for (std::size_t c = 0; c < std::size_t(k_); ++c) {
+      const std::span<const double> own(states_.data() + c * n_, n_);
+      gradient[c] = f_.model_.gradient_of(free, droplet[c]) + f_.model_.gradient_of(own, droplet[c]);
+      temperature[c] = f_.model_.mesh().value_at(free, droplet[c]) + f_.model_.mesh().value_at(own, droplet[c]);
+    }
+  }
+
+ private:
+  const FeForecast& f_;
+  int k_;
+  std::size_t n_;
+  std::vector<double> states_, loads_;  // n x K workspace
+  std::vector<SparseLoad> per_watt_;
+  int done_ = 0;
+};
+
+std::unique_ptr<ForecastBatch> FeForecast::begin(std::span<const Vec2> laser) const {
+  return std::make_unique<FeForecastBatch>(*this, laser);
+}
+
+}  // namespace
+
+std::unique_ptr<Forecast> FeThermalModel::forecast(const Horizon& horizon) const {
+  return std::make_unique<FeForecast>(*this, horizon);
+}
+
+}  // namespace marangoni::solvers

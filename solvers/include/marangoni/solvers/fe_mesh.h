@@ -1,0 +1,87 @@
+// A structured rectangle of bilinear Q4 elements (seed §2.3.2) with a
+// homogeneous Dirichlet boundary (w = 0 on every boundary node). Only the
+// free (interior) nodes carry unknowns, numbered row by row:
+//   free(i, j) = (j - 1)(nx - 1) + (i - 1),  1 <= i <= nx - 1, 1 <= j <= ny - 1,
+// node (i, j) at (x0 + i hx, y0 + j hy). CHOLMOD reorders for a sparse factor.
+//
+// On this mesh the matrices of (2.61)-(2.62) are Kronecker sums of the 1-D
+// linear-element matrices m = h/6 tridiag(1, 4, 1), k = 1/h tridiag(-1, 2, -1):
+//   Mbar_ff = m_y (x) m_x,   Kbar_ff = k_y (x) m_x + m_y (x) k_x,
+// which is exactly what element-by-element Q4 assembly gives (tested).
+#pragma once
+
+#include <Eigen/SparseCore>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "marangoni/solvers/types.h"
+
+namespace marangoni::solvers {
+
+// A nodal load: (free-node index, value) pairs.
+using SparseLoad = std::vector<std::pair<int, double>>;
+
+class RectMesh {
+ public:
+  // Elements of size about `element_size` (m) along both axes, adjusted so
+  // that a whole number fits. Fails (message in *error) when the element is
+  // larger than half the domain or not positive.
+  static bool Create(const Box& domain, double element_size, RectMesh* mesh, std::string* error);
+
+  std::size_t nx() const { return nx_; }  // elements along x
+  std::size_t ny() const { return ny_; }
+  double hx() const { return hx_; }
+  double hy() const { return hy_; }
+  const Box& domain() const { return domain_; }
+  std::size_t free_count() const { return (nx_ - 1) * (ny_ - 1); }
+  Vec2 node(std::size_t i, std::size_t j) const {
+    return {domain_.lower.x() + double(i) * hx_, domain_.lower.y() + double(j) * hy_};
+  }
+
+  Eigen::SparseMatrix<double> mass() const;       // Mbar_ff, m^2
+  Eigen::SparseMatrix<double> stiffness() const;  // Kbar_ff, dimensionless
+  // Element-by-element Q4 assembly (the naive twin of the above): on the free
+  // nodes, or on all (nx+1)(ny+1) nodes (index j (nx+1) + i) before the
+  // boundary conditions.
+  void assemble_by_elements(Eigen::SparseMatrix<double>* mass, Eigen::SparseMatrix<double>* stiffness,
+                            bool all_nodes = false) const;
+
+  // Nodal loads per watt of absorbed power (the beta l_z factor is the
+  // caller's): the point source (2.64), a Gaussian beam of radius r_L by
+  // 4x4 Gauss quadrature per element (2.65), or by the energy-conserving
+  // partition (2.66)-(2.67). Loads on boundary nodes are dropped.
+  SparseLoad point_load(const Vec2& x) const;
+  SparseLoad gaussian_load_quadrature(const Vec2& x, double beam_radius) const;
+  SparseLoad gaussian_load_partition(const Vec2& x, double beam_radius) const;
+
+  // The field of free-node values w at x (bilinear; 0 outside the domain) and
+  // its gradient B(x) w (2.60).
+  double value_at(std::span<const double> w, const Vec2& x) const;
+  Vec2 gradient_at(std::span<const double> w, const Vec2& x) const;
+  // A recovered gradient: central differences at the nodes (one-sided on the
+  // boundary), interpolated bilinearly. Second order in h where (2.60) is first
+  // order, and continuous across element edges.
+  Vec2 recovered_gradient_at(std::span<const double> w, const Vec2& x) const;
+  // Integral of the field over the domain (m^2 K): sum_i w_i integral(N_i).
+  double integral(std::span<const double> w) const;
+
+ private:
+  // The element containing x and the local coordinates (u, v) in [0, 1]^2.
+  bool locate(const Vec2& x, std::size_t* ei, std::size_t* ej, double* u, double* v) const;
+  // Free index of node (i, j), or -1 on the boundary.
+  int free_index(std::size_t i, std::size_t j) const {
+    if (i == 0 || j == 0 || i >= nx_ || j >= ny_) return -1;
+    return int((j - 1) * (nx_ - 1) + (i - 1));
+  }
+  double nodal(std::span<const double> w, std::size_t i, std::size_t j) const {
+    const int f = free_index(i, j);
+    return f < 0 ? 0.0 : w[std::size_t(f)];
+  }
+  Box domain_;
+  std::size_t nx_ = 0, ny_ = 0;
+  double hx_ = 0.0, hy_ = 0.0;
+};
+
+}  // namespace marangoni::solvers
