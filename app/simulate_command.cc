@@ -88,7 +88,9 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
     return kExitBadInput;
   }
 
-  solvers::Plant plant = io::make_plant(scenario);
+  std::string warning;
+  solvers::Plant plant = io::make_plant(scenario, &warning);
+  if (!warning.empty() && !args.quiet) fmt::print(stderr, "marangoni simulate: warning: {}\n", warning);
   auto program = io::make_program(scenario);
   Recorder recorder(scenario);
   ProgressBar bar("simulate", !args.quiet && !args.no_progress);

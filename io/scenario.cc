@@ -396,12 +396,31 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   gantry.finish();
 
   Section thermal = root.table("thermal", false);
-  thermal.choice("model", {"pulse_sum"}, "pulse_sum");
-  s.thermal_model = ThermalModelType::kPulseSum;
-  s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
-                         kQuadratures);
-  s.compression_tolerance =
-      thermal.number("compression_tolerance", Range{0.0, 0.1}, "relative, 0 = exact", 0.0);
+  s.thermal_model = thermal.choice("model", {"pulse_sum", "fe"}, "pulse_sum") == "fe"
+                        ? ThermalModelType::kFe
+                        : ThermalModelType::kPulseSum;
+  if (s.thermal_model == ThermalModelType::kPulseSum) {
+    s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
+                           kQuadratures);
+    s.compression_tolerance =
+        thermal.number("compression_tolerance", Range{0.0, 0.1}, "relative, 0 = exact", 0.0);
+    for (const char* k : {"element_size", "load", "gradient"})
+      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\"");
+  } else {
+    s.fe.element_size = thermal.number("element_size", kPositive, "m");
+    solvers::RectMesh probe;
+    std::string mesh_error;
+    if (!solvers::RectMesh::Create(s.domain, s.fe.element_size, &probe, &mesh_error))
+      thermal.fail("element_size", mesh_error);
+    s.fe.load = thermal.choice("load", {"quadrature", "partition"}, "quadrature") == "partition"
+                    ? solvers::FeLoadRule::kPartition
+                    : solvers::FeLoadRule::kQuadrature;
+    s.fe.gradient = thermal.choice("gradient", {"recovered", "element"}, "recovered") == "element"
+                        ? solvers::FeGradient::kElement
+                        : solvers::FeGradient::kRecovered;
+    for (const char* k : {"quadrature", "compression_tolerance"})
+      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"pulse_sum\"");
+  }
   thermal.finish();
 
   read_program(root, file, s);
@@ -451,6 +470,8 @@ bool Scenario::operator==(const Scenario& o) const {
          stop_at_boundary == o.stop_at_boundary &&
          duration == o.duration && step == o.step && thermal_model == o.thermal_model &&
          quadrature == o.quadrature && compression_tolerance == o.compression_tolerance &&
+         fe.element_size == o.fe.element_size && fe.load == o.fe.load &&
+         fe.gradient == o.fe.gradient &&
          program == o.program &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
@@ -550,9 +571,16 @@ std::string to_toml(const Scenario& s) {
   line("duration = " + num(s.duration) + "  # s");
   line("step = " + num(s.step) + "      # s");
   line("\n[thermal]");
-  line("model = \"pulse_sum\"");
-  line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
-  line("compression_tolerance = " + num(s.compression_tolerance) + "  # relative, 0 = exact");
+  if (s.thermal_model == ThermalModelType::kPulseSum) {
+    line("model = \"pulse_sum\"");
+    line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
+    line("compression_tolerance = " + num(s.compression_tolerance) + "  # relative, 0 = exact");
+  } else {
+    line("model = \"fe\"");
+    line("element_size = " + num(s.fe.element_size) + "  # m");
+    line(std::string("load = ") + (s.fe.load == solvers::FeLoadRule::kPartition ? "\"partition\"" : "\"quadrature\""));
+    line(std::string("gradient = ") + (s.fe.gradient == solvers::FeGradient::kElement ? "\"element\"" : "\"recovered\""));
+  }
   line("\n[program]");
   const ProgramSpec& g = s.program;
   line("type = " + str(name_of(g.type, kPrograms)));
@@ -583,7 +611,13 @@ std::string to_toml(const Scenario& s) {
   return o;
 }
 
-std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s) {
+std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std::string* warning) {
+  if (s.thermal_model == ThermalModelType::kFe) {
+    std::string error;
+    auto fe = solvers::FeThermalModel::Create(s.liquid, s.beam, s.domain, s.fe, &error);
+    if (fe && warning) *warning = fe->summary().warning;
+    return fe;  // the mesh was validated with the scenario
+  }
   solvers::PulseSumOptions options;
   options.quadrature = s.quadrature;
   options.compression_tolerance = s.compression_tolerance;
@@ -605,7 +639,7 @@ std::unique_ptr<mpc::Controller> make_program(const Scenario& s) {
   return nullptr;
 }
 
-solvers::Plant make_plant(const Scenario& s) {
+solvers::Plant make_plant(const Scenario& s, std::string* warning) {
   solvers::PlantOptions options;
   options.step = s.step;
   options.gantry_dynamics = s.gantry_dynamics;
@@ -619,7 +653,7 @@ solvers::Plant make_plant(const Scenario& s) {
   initial.laser_target = first.target;
   initial.laser_power = first.power;
   initial.droplet = {s.droplet_position, s.droplet_velocity};
-  return solvers::Plant(options, s.gantry, s.droplet, make_thermal_model(s), initial);
+  return solvers::Plant(options, s.gantry, s.droplet, make_thermal_model(s, warning), initial);
 }
 
 }  // namespace marangoni::io

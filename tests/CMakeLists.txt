@@ -19,6 +19,10 @@ add_test(NAME e2e_simulate_csv
 add_test(NAME e2e_simulate_gantry
   COMMAND $<TARGET_FILE:marangoni> simulate ${CMAKE_SOURCE_DIR}/scenarios/tab4_1_gantry_corner.toml
           -o ${E2E_DIR}/gantry.h5 --no-progress)
+add_test(NAME e2e_simulate_fe
+  COMMAND $<TARGET_FILE:marangoni> simulate ${CMAKE_SOURCE_DIR}/scenarios/appA_moving_line_fe.toml
+          -o ${E2E_DIR}/fe.h5 --no-progress)
+set_tests_properties(e2e_simulate_fe PROPERTIES FIXTURES_REQUIRED e2e_dir)
 set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROPERTIES FIXTURES_SETUP e2e_archives)
 add_test(NAME e2e_make_dir COMMAND ${CMAKE_COMMAND} -E make_directory ${E2E_DIR})
 set_tests_properties(e2e_make_dir PROPERTIES FIXTURES_SETUP e2e_dir)

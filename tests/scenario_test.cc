@@ -119,7 +119,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"wrong_type", edit("duration = 1.0", "duration = \"long\""), "time.duration", 23, "must be a number"},
         BadCase{"bad_choice", edit("type = \"fixed\"", "type = \"circle\""), "program.type", 27, "must be one of"},
         BadCase{"power_above_max", edit("position = [0.0, 0.0]", "position = [0.0, 0.0]\npower = 1.0"), "program.power", 29, "at most laser.max_power"},
-        BadCase{"bad_toml", edit("[time]", "[time"), "", 22, "not valid TOML"}),
+        BadCase{"bad_toml", edit("[time]", "[time"), "", 22, "not valid TOML"},
+        BadCase{"fe_element_too_large", edit("[program]", "[thermal]\nmodel = \"fe\"\nelement_size = 0.5\n\n[program]"), "thermal.element_size", 28, "larger than half the domain"},
+        BadCase{"fe_key_on_pulse_sum", edit("[program]", "[thermal]\nelement_size = 1e-3\n\n[program]"), "thermal.element_size", 27, "applies only with thermal.model = \"fe\""}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
 TEST(Scenario, BadCsvProgramNamesTheCsvFileAndRow) {

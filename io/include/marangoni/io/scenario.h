@@ -13,6 +13,7 @@
 
 #include "marangoni/mpc/laser_program.h"
 #include "marangoni/solvers/droplet.h"
+#include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/gantry.h"
 #include "marangoni/solvers/pulse_sum_model.h"
 
@@ -21,7 +22,7 @@ namespace marangoni::io {
 using solvers::Vec2;
 
 enum class ProgramType { kFixed, kLine, kWaypoints, kCsv };
-enum class ThermalModelType { kPulseSum };
+enum class ThermalModelType { kPulseSum, kFe };
 
 struct ProgramSpec {
   ProgramType type = ProgramType::kFixed;
@@ -63,6 +64,7 @@ struct Scenario {
   ThermalModelType thermal_model = ThermalModelType::kPulseSum;
   solvers::PulseQuadrature quadrature = solvers::PulseQuadrature::kLeft;
   double compression_tolerance = 0.0;  // 0: exact pulse sum
+  solvers::FeOptions fe;               // thermal.model = "fe"
   ProgramSpec program;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;
@@ -88,9 +90,10 @@ bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* e
 // The scenario as TOML that parse_scenario reads back to an equal Scenario.
 std::string to_toml(const Scenario& scenario);
 
-// The objects a scenario describes.
-std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s);
+// The objects a scenario describes. make_thermal_model may set *warning
+// (e.g. a mesh coarser than the beam).
+std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std::string* warning = nullptr);
 std::unique_ptr<mpc::Controller> make_program(const Scenario& s);
-solvers::Plant make_plant(const Scenario& s);
+solvers::Plant make_plant(const Scenario& s, std::string* warning = nullptr);
 
 }  // namespace marangoni::io
