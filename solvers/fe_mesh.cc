@@ -215,38 +215,15 @@ SparseLoad RectMesh::gaussian_load_partition(const Vec2& x, double rl) const {
 }
 
 double RectMesh::value_at(std::span<const double> w, const Vec2& x) const {
-  std::size_t ei, ej;
-  double u, v, n[4];
-  if (!locate(x, &ei, &ej, &u, &v)) return 0.0;
-  shape(u, v, n);
-  return n[0] * nodal(w, ei, ej) + n[1] * nodal(w, ei + 1, ej) + n[2] * nodal(w, ei, ej + 1) +
-         n[3] * nodal(w, ei + 1, ej + 1);
+  return value_with([&](std::size_t i, std::size_t j) { return nodal(w, i, j); }, x);
 }
 
 Vec2 RectMesh::gradient_at(std::span<const double> w, const Vec2& x) const {
-  std::size_t ei, ej;
-  double u, v;
-  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
-  const double w00 = nodal(w, ei, ej), w10 = nodal(w, ei + 1, ej), w01 = nodal(w, ei, ej + 1),
-               w11 = nodal(w, ei + 1, ej + 1);
-  // (2.60): B(x) w with B = grad N.
-  return {((1 - v) * (w10 - w00) + v * (w11 - w01)) / hx_,
-          ((1 - u) * (w01 - w00) + u * (w11 - w10)) / hy_};
+  return gradient_with([&](std::size_t i, std::size_t j) { return nodal(w, i, j); }, x);
 }
 
 Vec2 RectMesh::recovered_gradient_at(std::span<const double> w, const Vec2& x) const {
-  std::size_t ei, ej;
-  double u, v, n[4];
-  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
-  auto nodal_gradient = [&](std::size_t i, std::size_t j) {
-    const std::size_t il = i > 0 ? i - 1 : i, ir = i < nx_ ? i + 1 : i;
-    const std::size_t jl = j > 0 ? j - 1 : j, jr = j < ny_ ? j + 1 : j;
-    return Vec2((nodal(w, ir, j) - nodal(w, il, j)) / (double(ir - il) * hx_),
-                (nodal(w, i, jr) - nodal(w, i, jl)) / (double(jr - jl) * hy_));
-  };
-  shape(u, v, n);
-  return n[0] * nodal_gradient(ei, ej) + n[1] * nodal_gradient(ei + 1, ej) +
-         n[2] * nodal_gradient(ei, ej + 1) + n[3] * nodal_gradient(ei + 1, ej + 1);
+  return recovered_gradient_with([&](std::size_t i, std::size_t j) { return nodal(w, i, j); }, x);
 }
 
 double RectMesh::integral(std::span<const double> w) const {

@@ -64,12 +64,21 @@ class RectMesh {
   // boundary), interpolated bilinearly. Second order in h where (2.60) is first
   // order, and continuous across element edges.
   Vec2 recovered_gradient_at(std::span<const double> w, const Vec2& x) const;
+  // The same three for a field given by a nodal accessor w(i, j) on all nodes
+  // (0 <= i <= nx, 0 <= j <= ny; callers return 0 on the boundary), and the
+  // element containing x: what the spectral model probes through.
+  template <class Nodal>
+  double value_with(const Nodal& w, const Vec2& x) const;
+  template <class Nodal>
+  Vec2 gradient_with(const Nodal& w, const Vec2& x) const;
+  template <class Nodal>
+  Vec2 recovered_gradient_with(const Nodal& w, const Vec2& x) const;
+  bool locate(const Vec2& x, std::size_t* ei, std::size_t* ej, double* u, double* v) const;
+
   // Integral of the field over the domain (m^2 K): sum_i w_i integral(N_i).
   double integral(std::span<const double> w) const;
 
  private:
-  // The element containing x and the local coordinates (u, v) in [0, 1]^2.
-  bool locate(const Vec2& x, std::size_t* ei, std::size_t* ej, double* u, double* v) const;
   // Free index of node (i, j), or -1 on the boundary.
   int free_index(std::size_t i, std::size_t j) const {
     if (i == 0 || j == 0 || i >= nx_ || j >= ny_) return -1;
@@ -83,5 +92,40 @@ class RectMesh {
   std::size_t nx_ = 0, ny_ = 0;
   double hx_ = 0.0, hy_ = 0.0;
 };
+
+template <class Nodal>
+double RectMesh::value_with(const Nodal& w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!locate(x, &ei, &ej, &u, &v)) return 0.0;
+  return (1 - u) * (1 - v) * w(ei, ej) + u * (1 - v) * w(ei + 1, ej) + (1 - u) * v * w(ei, ej + 1) +
+         u * v * w(ei + 1, ej + 1);
+}
+
+template <class Nodal>
+Vec2 RectMesh::gradient_with(const Nodal& w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
+  const double w00 = w(ei, ej), w10 = w(ei + 1, ej), w01 = w(ei, ej + 1), w11 = w(ei + 1, ej + 1);
+  // (2.60): B(x) w with B = grad N.
+  return {((1 - v) * (w10 - w00) + v * (w11 - w01)) / hx_,
+          ((1 - u) * (w01 - w00) + u * (w11 - w10)) / hy_};
+}
+
+template <class Nodal>
+Vec2 RectMesh::recovered_gradient_with(const Nodal& w, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
+  auto nodal_gradient = [&](std::size_t i, std::size_t j) {
+    const std::size_t il = i > 0 ? i - 1 : i, ir = i < nx_ ? i + 1 : i;
+    const std::size_t jl = j > 0 ? j - 1 : j, jr = j < ny_ ? j + 1 : j;
+    return Vec2((w(ir, j) - w(il, j)) / (double(ir - il) * hx_),
+                (w(i, jr) - w(i, jl)) / (double(jr - jl) * hy_));
+  };
+  return (1 - u) * (1 - v) * nodal_gradient(ei, ej) + u * (1 - v) * nodal_gradient(ei + 1, ej) +
+         (1 - u) * v * nodal_gradient(ei, ej + 1) + u * v * nodal_gradient(ei + 1, ej + 1);
+}
 
 }  // namespace marangoni::solvers

@@ -1,0 +1,85 @@
+// The exact spectral (modal) solver of the FE model on the uniform rectangle
+// (DESIGN.md "Exact spectral / modal"). The 1-D linear-element matrices on
+// the n - 1 interior nodes, m = h/6 tridiag(1,4,1) and k = 1/h tridiag(-1,2,-1),
+// are both diagonalised by the DST-I vectors v_p(i) = sin(pi p i / n):
+//   k v_p = (2 - 2 cos t_p)/h v_p,  m v_p = h (4 + 2 cos t_p)/6 v_p,  t_p = pi p / n,
+// so lambda_p = 6 (1 - cos t_p) / (h^2 (2 + cos t_p)), and the 2-D eigenpairs of
+// Kbar phi = lambda Mbar phi are the Kronecker products phi_pq = phi_p (x) phi_q
+// with lambda_pq = lambda_p + lambda_q (Mbar-orthonormal). In this basis the
+// Crank-Nicolson step (2.71) is one multiply per mode, bit for bit the same
+// discrete model as the CHOLMOD solver (to rounding); the exact exponential
+// step is available too. Loads of a point or Gaussian beam are separable
+// (f = f_x (x) f_y), so a load's modal transform costs O(n_x + n_y) per mode
+// row, and a probe O(modes). Full fields go through FFTW's DST-I (RODFT00).
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "marangoni/solvers/fe_model.h"
+
+namespace marangoni::solvers {
+
+enum class ModalStep {
+  kCrankNicolson,  // (2.71) per mode: the FE model's discrete dynamics
+  kExponential,    // exact for a load constant over the step (its mean)
+};
+
+struct SpectralOptions {
+  double element_size = 0.3e-3;  // m
+  FeLoadRule load = FeLoadRule::kQuadrature;
+  FeGradient gradient = FeGradient::kRecovered;
+  ModalStep time_step = ModalStep::kCrankNicolson;
+  // Keep the lowest modes_x x modes_y modes (0: all (nx-1) x (ny-1)).
+  std::size_t modes_x = 0, modes_y = 0;
+};
+
+class SpectralThermalModel final : public ThermalModel {
+ public:
+  static std::unique_ptr<SpectralThermalModel> Create(const LiquidProperties& liquid,
+                                                      const LaserBeam& beam, const Box& domain,
+                                                      const SpectralOptions& options,
+                                                      std::string* error);
+
+  void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
+  double time() const override { return time_; }
+  double temperature_at(const Vec2& x) const override;
+  Vec2 gradient_at(const Vec2& x) const override;
+  void sample(const Grid& grid, std::span<double> out) const override;
+  std::unique_ptr<Forecast> forecast(const Horizon& horizon) const override;
+  std::unique_ptr<ThermalModel> clone() const override;
+
+  // Nodal values on the free nodes (the FE layout), by FFTW's DST-I.
+  std::vector<double> nodal_field() const;
+  // The modal transform of the laser's load at x per watt (Phi^T f / (l_z rho c_p)).
+  std::vector<double> modal_load(const Vec2& x) const;
+  std::span<const double> modes() const { return a_; }
+  std::size_t modes_x() const { return px_; }
+  std::size_t modes_y() const { return py_; }
+  const RectMesh& mesh() const { return mesh_; }
+  // Probes of any modal field (same layout as modes()).
+  double value_of_modes(std::span<const double> a, const Vec2& x) const { return value(a, x); }
+  Vec2 gradient_of_modes(std::span<const double> a, const Vec2& x) const { return gradient(a, x); }
+
+ private:
+  SpectralThermalModel() = default;
+  // 1-D load per watt on the interior nodes of one axis (dense, length n - 1).
+  std::vector<double> axis_load(double x, double lower, double h, std::size_t n) const;
+  // Value of the modal field `a` at the free node (i, j) (1-based); O(modes).
+  double node_value(std::span<const double> a, std::size_t i, std::size_t j) const;
+  double value(std::span<const double> a, const Vec2& x) const;
+  Vec2 gradient(std::span<const double> a, const Vec2& x) const;
+  void step_factors(double dt, std::vector<double>* decay, std::vector<double>* gain) const;
+
+  LiquidProperties liquid_;
+  LaserBeam beam_;
+  SpectralOptions options_;
+  RectMesh mesh_;
+  std::size_t px_ = 0, py_ = 0;            // modes kept along x and y
+  std::vector<double> lambda_x_, lambda_y_;  // 1-D generalised eigenvalues, 1/m^2
+  std::vector<double> phi_x_, phi_y_;      // [p * (n-1) + (i-1)]: Mbar-normalised DST vectors
+  std::vector<double> a_;                  // modal state [q * px + p], K m
+  double time_ = 0.0;
+};
+
+}  // namespace marangoni::solvers

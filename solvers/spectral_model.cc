@@ -1,0 +1,287 @@
+#include "marangoni/solvers/spectral_model.h"
+
+#include <fftw3.h>
+
+#include <cmath>
+#include <numbers>
+
+namespace marangoni::solvers {
+namespace {
+
+// 4-point Gauss-Legendre on [0, 1] (the FE model's rule, one axis).
+constexpr double kGaussPoint[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281,
+                                   0.9305681557970263};
+constexpr double kGaussWeight[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
+                                    0.1739274225687269};
+
+// M-normalised DST-I vectors and eigenvalues of one axis with n elements of size h.
+void axis_modes(std::size_t n, double h, std::size_t keep, std::vector<double>* phi,
+                std::vector<double>* lambda) {
+  phi->assign(keep * (n - 1), 0.0);
+  lambda->assign(keep, 0.0);
+  for (std::size_t p = 0; p < keep; ++p) {
+    const double t = std::numbers::pi * double(p + 1) / double(n);
+    const double mu = h * (4.0 + 2.0 * std::cos(t)) / 6.0;  // m v = mu v
+    (*lambda)[p] = 6.0 * (1.0 - std::cos(t)) / (h * h * (2.0 + std::cos(t)));
+    const double norm = 1.0 / std::sqrt(mu * double(n) / 2.0);  // v^T v = n / 2
+    for (std::size_t i = 0; i + 1 < n; ++i)
+      (*phi)[p * (n - 1) + i] = norm * std::sin(t * double(i + 1));
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<SpectralThermalModel> SpectralThermalModel::Create(const LiquidProperties& liquid,
+                                                                   const LaserBeam& beam,
+                                                                   const Box& domain,
+                                                                   const SpectralOptions& options,
+                                                                   std::string* error) {
+  std::unique_ptr<SpectralThermalModel> m(new SpectralThermalModel());
+  if (!RectMesh::Create(domain, options.element_size, &m->mesh_, error)) return nullptr;
+  m->liquid_ = liquid;
+  m->beam_ = beam;
+  m->options_ = options;
+  const std::size_t nx = m->mesh_.nx(), ny = m->mesh_.ny();
+  m->px_ = options.modes_x ? std::min(options.modes_x, nx - 1) : nx - 1;
+  m->py_ = options.modes_y ? std::min(options.modes_y, ny - 1) : ny - 1;
+  axis_modes(nx, m->mesh_.hx(), m->px_, &m->phi_x_, &m->lambda_x_);
+  axis_modes(ny, m->mesh_.hy(), m->py_, &m->phi_y_, &m->lambda_y_);
+  m->a_.assign(m->px_ * m->py_, 0.0);
+  return m;
+}
+
+std::vector<double> SpectralThermalModel::axis_load(double x, double lower, double h,
+                                                    std::size_t n) const {
+  // The FE loads are tensor products of these 1-D loads (per watt).
+  std::vector<double> f(n - 1, 0.0);
+  auto add = [&](std::size_t node, double v) {
+    if (node >= 1 && node + 1 <= n) f[node - 1] += v;
+  };
+  const double s = (x - lower) / h;
+  const double rl = beam_.radius;
+  if (rl == 0.0) {  // (2.64): the hat functions at x
+    if (s < 0.0 || s > double(n)) return f;
+    const auto e = std::min(std::size_t(s), n - 1);
+    const double u = s - double(e);
+    add(e, 1.0 - u);
+    add(e + 1, u);
+    return f;
+  }
+  const double reach = 4.0 * rl;
+  const auto lo = std::size_t(std::max(0.0, std::floor((x - reach - lower) / h)));
+  const auto hi = std::min(n, std::size_t(std::max(0.0, std::ceil((x + reach - lower) / h))));
+  if (options_.load == FeLoadRule::kQuadrature) {
+    // (2.65) per axis: psi_x = sqrt(2/pi)/r_L exp(-2 (x - x_L)^2 / r_L^2).
+    const double peak = std::sqrt(2.0 / std::numbers::pi) / rl;
+    for (std::size_t e = lo; e < hi; ++e)
+      for (int q = 0; q < 4; ++q) {
+        const double u = kGaussPoint[q], xq = lower + (double(e) + u) * h;
+        const double psi = peak * std::exp(-2.0 * (xq - x) * (xq - x) / (rl * rl));
+        add(e, kGaussWeight[q] * h * (1.0 - u) * psi);
+        add(e + 1, kGaussWeight[q] * h * u * psi);
+      }
+  } else {
+    // (2.66)-(2.67) on the square of half-width 4 r_L (the FE model uses the
+    // disc; the difference is below exp(-32)).
+    double total = 0.0;
+    for (std::size_t i = 0; i <= n; ++i) {
+      const double xi = lower + double(i) * h;
+      if (std::abs(xi - x) > reach) continue;
+      const double w = std::exp(-2.0 * (xi - x) * (xi - x) / (rl * rl));
+      total += w;
+      add(i, w);
+    }
+    if (total > 0.0)
+      for (double& v : f) v /= total;
+  }
+  return f;
+}
+
+std::vector<double> SpectralThermalModel::modal_load(const Vec2& x) const {
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  const auto fx = axis_load(x.x(), mesh_.domain().lower.x(), mesh_.hx(), nx);
+  const auto fy = axis_load(x.y(), mesh_.domain().lower.y(), mesh_.hy(), ny);
+  std::vector<double> gx(px_, 0.0), gy(py_, 0.0);
+  for (std::size_t p = 0; p < px_; ++p)
+    for (std::size_t i = 0; i + 1 < nx; ++i)
+      if (fx[i] != 0.0) gx[p] += phi_x_[p * (nx - 1) + i] * fx[i];
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t j = 0; j + 1 < ny; ++j)
+      if (fy[j] != 0.0) gy[q] += phi_y_[q * (ny - 1) + j] * fy[j];
+  // Phi^T f / (l_z rho c_p) with f = beta l_z n: the thickness cancels (erratum 2).
+  const double scale = liquid_.absorption / liquid_.heat_capacity();
+  std::vector<double> g(px_ * py_);
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t p = 0; p < px_; ++p) g[q * px_ + p] = scale * gx[p] * gy[q];
+  return g;
+}
+
+void SpectralThermalModel::step_factors(double dt, std::vector<double>* decay,
+                                        std::vector<double>* gain) const {
+  const double alpha = liquid_.diffusivity();
+  decay->resize(px_ * py_);
+  gain->resize(px_ * py_);
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t p = 0; p < px_; ++p) {
+      const double rate = alpha * (lambda_x_[p] + lambda_y_[q]);  // 1/s
+      const std::size_t m = q * px_ + p;
+      if (options_.time_step == ModalStep::kCrankNicolson) {
+        // (2.71) per mode: (1 + dt/2 r) a1 = (1 - dt/2 r) a0 + dt/2 (g0 p0 + g1 p1)
+        (*decay)[m] = (1.0 - 0.5 * dt * rate) / (1.0 + 0.5 * dt * rate);
+        (*gain)[m] = 0.5 * dt / (1.0 + 0.5 * dt * rate);
+      } else {
+        // Exact for the mean load over the step: a1 = e^{-r dt} a0 + (1 - e^{-r dt}) / r * mean.
+        (*decay)[m] = std::exp(-rate * dt);
+        (*gain)[m] = 0.5 * -std::expm1(-rate * dt) / rate;
+      }
+    }
+}
+
+void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
+  std::vector<double> decay, gain;
+  step_factors(dt, &decay, &gain);
+  const auto g0 = modal_load(from), g1 = modal_load(to);
+  for (std::size_t m = 0; m < a_.size(); ++m)
+    a_[m] = decay[m] * a_[m] + gain[m] * (g0[m] * p0 + g1[m] * p1);
+  time_ += dt;
+}
+
+double SpectralThermalModel::node_value(std::span<const double> a, std::size_t i, std::size_t j) const {
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  if (i == 0 || j == 0 || i >= nx || j >= ny) return 0.0;
+  double sum = 0.0;
+  for (std::size_t q = 0; q < py_; ++q) {
+    double row = 0.0;
+    for (std::size_t p = 0; p < px_; ++p) row += phi_x_[p * (nx - 1) + (i - 1)] * a[q * px_ + p];
+    sum += phi_y_[q * (ny - 1) + (j - 1)] * row;
+  }
+  return sum;
+}
+
+namespace {
+// The nodal values of a 4 x 4 window of nodes around an element, computed
+// once per probe: the accessor RectMesh interpolates through.
+struct Window {
+  std::size_t i0, j0;
+  double v[4][4];
+  double operator()(std::size_t i, std::size_t j) const { return v[i - i0][j - j0]; }
+};
+}  // namespace
+
+double SpectralThermalModel::value(std::span<const double> a, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!mesh_.locate(x, &ei, &ej, &u, &v)) return 0.0;
+  return mesh_.value_with([&](std::size_t i, std::size_t j) { return node_value(a, i, j); }, x);
+}
+
+Vec2 SpectralThermalModel::gradient(std::span<const double> a, const Vec2& x) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!mesh_.locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
+  Window w{ei > 0 ? ei - 1 : 0, ej > 0 ? ej - 1 : 0, {}};
+  for (std::size_t di = 0; di < 4; ++di)
+    for (std::size_t dj = 0; dj < 4; ++dj) w.v[di][dj] = node_value(a, w.i0 + di, w.j0 + dj);
+  return options_.gradient == FeGradient::kRecovered ? mesh_.recovered_gradient_with(w, x)
+                                                     : mesh_.gradient_with(w, x);
+}
+
+double SpectralThermalModel::temperature_at(const Vec2& x) const { return value(a_, x); }
+Vec2 SpectralThermalModel::gradient_at(const Vec2& x) const { return gradient(a_, x); }
+
+std::vector<double> SpectralThermalModel::nodal_field() const {
+  // w_ij = sum_pq phi_p(i) phi_q(j) a_pq = (1/4) RODFT00_2d(a_pq / (c_p c_q)),
+  // with FFTW's RODFT00 Y_k = 2 sum_j X_j sin(pi (j+1)(k+1) / n).
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  std::vector<double> in((nx - 1) * (ny - 1), 0.0), out(in.size());
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t p = 0; p < px_; ++p) {
+      // phi_p(i) = sin(...) * norm_p: recover norm_p from the stored vector's first entry.
+      const double sx = std::sin(std::numbers::pi * double(p + 1) / double(nx));
+      const double sy = std::sin(std::numbers::pi * double(q + 1) / double(ny));
+      const double norm_x = phi_x_[p * (nx - 1)] / sx, norm_y = phi_y_[q * (ny - 1)] / sy;
+      in[q * (nx - 1) + p] = 0.25 * norm_x * norm_y * a_[q * px_ + p];
+    }
+  fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), in.data(), out.data(), FFTW_RODFT00,
+                                    FFTW_RODFT00, FFTW_ESTIMATE);
+  fftw_execute(plan);
+  fftw_destroy_plan(plan);
+  return out;
+}
+
+void SpectralThermalModel::sample(const Grid& grid, std::span<double> out) const {
+  const auto w = nodal_field();
+  for (std::size_t j = 0; j < grid.ny; ++j)
+    for (std::size_t i = 0; i < grid.nx; ++i) out[j * grid.nx + i] = mesh_.value_at(w, grid.point(i, j));
+}
+
+std::unique_ptr<ThermalModel> SpectralThermalModel::clone() const {
+  return std::unique_ptr<SpectralThermalModel>(new SpectralThermalModel(*this));
+}
+
+namespace {
+
+// Free part a_k = decay^k a_0 per mode; each candidate's own part is
+// beta_k (.) G_c, where beta_k (a per-mode sequence shared by every
+// candidate) follows the horizon's power schedule and G_c is the candidate's
+// separable modal load: O(modes) per candidate and step, no solve at all.
+class SpectralForecast final : public Forecast {
+ public:
+  SpectralForecast(const SpectralThermalModel& m, std::vector<double> free,
+                   std::vector<double> beta, std::size_t modes, int steps)
+      : model_(m), free_(std::move(free)), beta_(std::move(beta)), modes_(modes), steps_(steps) {}
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
+
+  const SpectralThermalModel& model_;
+  std::vector<double> free_, beta_;  // (steps + 1) x modes each
+  std::size_t modes_;
+  int steps_;
+};
+
+class SpectralForecastBatch final : public ForecastBatch {
+ public:
+  SpectralForecastBatch(const SpectralForecast& f, std::span<const Vec2> laser) : f_(f) {
+    for (const Vec2& x : laser) loads_.push_back(f.model_.modal_load(x));
+    field_.resize(f.modes_);
+  }
+  void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
+               std::span<double> temperature) override {
+    const double* free = f_.free_.data() + std::size_t(k) * f_.modes_;
+    const double* beta = f_.beta_.data() + std::size_t(k) * f_.modes_;
+    for (std::size_t c = 0; c < loads_.size(); ++c) {
+      for (std::size_t m = 0; m < f_.modes_; ++m) field_[m] = free[m] + beta[m] * loads_[c][m];
+      gradient[c] = f_.model_.gradient_of_modes(field_, droplet[c]);
+      temperature[c] = f_.model_.value_of_modes(field_, droplet[c]);
+    }
+  }
+
+ private:
+  const SpectralForecast& f_;
+  std::vector<std::vector<double>> loads_;
+  std::vector<double> field_;
+};
+
+std::unique_ptr<ForecastBatch> SpectralForecast::begin(std::span<const Vec2> laser) const {
+  return std::make_unique<SpectralForecastBatch>(*this, laser);
+}
+
+}  // namespace
+
+std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon) const {
+  std::vector<double> decay, gain;
+  step_factors(horizon.step, &decay, &gain);
+  const std::size_t modes = a_.size(), steps = std::size_t(std::max(0, horizon.steps));
+  std::vector<double> free((steps + 1) * modes), beta((steps + 1) * modes, 0.0);
+  std::copy(a_.begin(), a_.end(), free.begin());
+  for (std::size_t k = 1; k <= steps; ++k) {
+    const double p = k - 1 < horizon.power.size() ? horizon.power[k - 1] : 0.0;
+    for (std::size_t m = 0; m < modes; ++m) {
+      free[k * modes + m] = decay[m] * free[(k - 1) * modes + m];
+      beta[k * modes + m] = decay[m] * beta[(k - 1) * modes + m] + gain[m] * 2.0 * p;
+    }
+  }
+  return std::make_unique<SpectralForecast>(*this, std::move(free), std::move(beta), modes,
+                                            horizon.steps);
+}
+
+}  // namespace marangoni::solvers
