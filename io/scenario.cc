@@ -396,16 +396,19 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   gantry.finish();
 
   Section thermal = root.table("thermal", false);
-  s.thermal_model = thermal.choice("model", {"pulse_sum", "fe"}, "pulse_sum") == "fe"
-                        ? ThermalModelType::kFe
-                        : ThermalModelType::kPulseSum;
+  {
+    const std::string model = thermal.choice("model", {"pulse_sum", "fe", "spectral"}, "pulse_sum");
+    s.thermal_model = model == "fe"         ? ThermalModelType::kFe
+                      : model == "spectral" ? ThermalModelType::kSpectral
+                                            : ThermalModelType::kPulseSum;
+  }
   if (s.thermal_model == ThermalModelType::kPulseSum) {
     s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
                            kQuadratures);
     s.compression_tolerance =
         thermal.number("compression_tolerance", Range{0.0, 0.1}, "relative, 0 = exact", 0.0);
-    for (const char* k : {"element_size", "load", "gradient"})
-      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\"");
+    for (const char* k : {"element_size", "load", "gradient", "modes", "time_step"})
+      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\" or \"spectral\"");
   } else {
     s.fe.element_size = thermal.number("element_size", kPositive, "m");
     solvers::RectMesh probe;
@@ -420,6 +423,20 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
                         : solvers::FeGradient::kRecovered;
     for (const char* k : {"quadrature", "compression_tolerance"})
       if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"pulse_sum\"");
+    if (s.thermal_model == ThermalModelType::kSpectral) {
+      s.modal_step = thermal.choice("time_step", {"crank_nicolson", "exponential"}, "crank_nicolson") == "exponential"
+                         ? solvers::ModalStep::kExponential
+                         : solvers::ModalStep::kCrankNicolson;
+      const Vec2 none = Vec2::Zero();
+      const Vec2 modes = thermal.vec2("modes", Range{0.0, 1e6}, "modes kept along x and y, 0 = all", &none);
+      if (modes.x() != std::floor(modes.x()) || modes.y() != std::floor(modes.y()))
+        thermal.fail("modes", "must be two whole numbers [mx, my] (0 = all)");
+      s.modes_x = std::size_t(modes.x());
+      s.modes_y = std::size_t(modes.y());
+    } else {
+      for (const char* k : {"modes", "time_step"})
+        if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"spectral\"");
+    }
   }
   thermal.finish();
 
@@ -471,7 +488,8 @@ bool Scenario::operator==(const Scenario& o) const {
          duration == o.duration && step == o.step && thermal_model == o.thermal_model &&
          quadrature == o.quadrature && compression_tolerance == o.compression_tolerance &&
          fe.element_size == o.fe.element_size && fe.load == o.fe.load &&
-         fe.gradient == o.fe.gradient &&
+         fe.gradient == o.fe.gradient && modal_step == o.modal_step && modes_x == o.modes_x &&
+         modes_y == o.modes_y &&
          program == o.program &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
@@ -576,10 +594,14 @@ std::string to_toml(const Scenario& s) {
     line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
     line("compression_tolerance = " + num(s.compression_tolerance) + "  # relative, 0 = exact");
   } else {
-    line("model = \"fe\"");
+    line(s.thermal_model == ThermalModelType::kFe ? "model = \"fe\"" : "model = \"spectral\"");
     line("element_size = " + num(s.fe.element_size) + "  # m");
     line(std::string("load = ") + (s.fe.load == solvers::FeLoadRule::kPartition ? "\"partition\"" : "\"quadrature\""));
     line(std::string("gradient = ") + (s.fe.gradient == solvers::FeGradient::kElement ? "\"element\"" : "\"recovered\""));
+    if (s.thermal_model == ThermalModelType::kSpectral) {
+      line(std::string("time_step = ") + (s.modal_step == solvers::ModalStep::kExponential ? "\"exponential\"" : "\"crank_nicolson\""));
+      line(fmt::format("modes = [{}, {}]  # 0 = all", s.modes_x, s.modes_y));
+    }
   }
   line("\n[program]");
   const ProgramSpec& g = s.program;
@@ -617,6 +639,17 @@ std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std
     auto fe = solvers::FeThermalModel::Create(s.liquid, s.beam, s.domain, s.fe, &error);
     if (fe && warning) *warning = fe->summary().warning;
     return fe;  // the mesh was validated with the scenario
+  }
+  if (s.thermal_model == ThermalModelType::kSpectral) {
+    solvers::SpectralOptions o;
+    o.element_size = s.fe.element_size;
+    o.load = s.fe.load;
+    o.gradient = s.fe.gradient;
+    o.time_step = s.modal_step;
+    o.modes_x = s.modes_x;
+    o.modes_y = s.modes_y;
+    std::string error;
+    return solvers::SpectralThermalModel::Create(s.liquid, s.beam, s.domain, o, &error);
   }
   solvers::PulseSumOptions options;
   options.quadrature = s.quadrature;

@@ -138,11 +138,17 @@ void SpectralThermalModel::step_factors(double dt, std::vector<double>* decay,
 }
 
 void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
-  std::vector<double> decay, gain;
-  step_factors(dt, &decay, &gain);
-  const auto g0 = modal_load(from), g1 = modal_load(to);
+  // Cached: the factors per dt, and the last step's end load (this step's start).
+  if (dt != cached_dt_) {
+    step_factors(dt, &decay_, &gain_);
+    cached_dt_ = dt;
+  }
+  if (!(from == cached_from_) || load_from_.empty()) load_from_ = modal_load(from);
+  std::vector<double> load_to = to == from ? load_from_ : modal_load(to);
   for (std::size_t m = 0; m < a_.size(); ++m)
-    a_[m] = decay[m] * a_[m] + gain[m] * (g0[m] * p0 + g1[m] * p1);
+    a_[m] = decay_[m] * a_[m] + gain_[m] * (load_from_[m] * p0 + load_to[m] * p1);
+  load_from_ = std::move(load_to);
+  cached_from_ = to;
   time_ += dt;
 }
 
@@ -180,8 +186,27 @@ Vec2 SpectralThermalModel::gradient(std::span<const double> a, const Vec2& x) co
   double u, v;
   if (!mesh_.locate(x, &ei, &ej, &u, &v)) return Vec2::Zero();
   Window w{ei > 0 ? ei - 1 : 0, ej > 0 ? ej - 1 : 0, {}};
+  // Separably: r_q(i) = sum_p phi_p(i) a_pq for the four columns (4 x modes),
+  // then w_ij = sum_q phi_q(j) r_q(i) for the sixteen nodes (16 x modes_y).
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  std::vector<double> r(4 * py_, 0.0);
+  for (std::size_t di = 0; di < 4; ++di) {
+    const std::size_t i = w.i0 + di;
+    if (i == 0 || i >= nx) continue;
+    for (std::size_t q = 0; q < py_; ++q) {
+      double sum = 0.0;
+      for (std::size_t p = 0; p < px_; ++p) sum += phi_x_[p * (nx - 1) + (i - 1)] * a[q * px_ + p];
+      r[di * py_ + q] = sum;
+    }
+  }
   for (std::size_t di = 0; di < 4; ++di)
-    for (std::size_t dj = 0; dj < 4; ++dj) w.v[di][dj] = node_value(a, w.i0 + di, w.j0 + dj);
+    for (std::size_t dj = 0; dj < 4; ++dj) {
+      const std::size_t i = w.i0 + di, j = w.j0 + dj;
+      double sum = 0.0;
+      if (i > 0 && i < nx && j > 0 && j < ny)
+        for (std::size_t q = 0; q < py_; ++q) sum += phi_y_[q * (ny - 1) + (j - 1)] * r[di * py_ + q];
+      w.v[di][dj] = sum;
+    }
   return options_.gradient == FeGradient::kRecovered ? mesh_.recovered_gradient_with(w, x)
                                                      : mesh_.gradient_with(w, x);
 }

@@ -16,13 +16,14 @@
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/gantry.h"
 #include "marangoni/solvers/pulse_sum_model.h"
+#include "marangoni/solvers/spectral_model.h"
 
 namespace marangoni::io {
 
 using solvers::Vec2;
 
 enum class ProgramType { kFixed, kLine, kWaypoints, kCsv };
-enum class ThermalModelType { kPulseSum, kFe };
+enum class ThermalModelType { kPulseSum, kFe, kSpectral };
 
 struct ProgramSpec {
   ProgramType type = ProgramType::kFixed;
@@ -64,7 +65,9 @@ struct Scenario {
   ThermalModelType thermal_model = ThermalModelType::kPulseSum;
   solvers::PulseQuadrature quadrature = solvers::PulseQuadrature::kLeft;
   double compression_tolerance = 0.0;  // 0: exact pulse sum
-  solvers::FeOptions fe;               // thermal.model = "fe"
+  solvers::FeOptions fe;               // thermal.model = "fe" or "spectral"
+  solvers::ModalStep modal_step = solvers::ModalStep::kCrankNicolson;  // "spectral"
+  std::size_t modes_x = 0, modes_y = 0;                                 // "spectral", 0 = all
   ProgramSpec program;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;

@@ -13,6 +13,7 @@
 // row, and a probe O(modes). Full fields go through FFTW's DST-I (RODFT00).
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -80,6 +81,10 @@ class SpectralThermalModel final : public ThermalModel {
   std::vector<double> phi_x_, phi_y_;      // [p * (n-1) + (i-1)]: Mbar-normalised DST vectors
   std::vector<double> a_;                  // modal state [q * px + p], K m
   double time_ = 0.0;
+  // Per-step caches (a workspace, not state).
+  double cached_dt_ = -1.0;
+  std::vector<double> decay_, gain_, load_from_;
+  Vec2 cached_from_ = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 }  // namespace marangoni::solvers
