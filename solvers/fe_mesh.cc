@@ -86,6 +86,31 @@ Eigen::SparseMatrix<double> RectMesh::stiffness() const {
   return Eigen::SparseMatrix<double>(kron(ky, mx) + kron(my, kx));
 }
 
+void RectMesh::apply(double a, double b, std::span<const double> w, std::span<double> out) const {
+  // Mbar = m_y (x) m_x and Kbar = k_y (x) m_x + m_y (x) k_x with m = h/6 [1 4 1],
+  // k = 1/h [-1 2 -1]: four coefficients, centre, x-neighbours, y-neighbours, corners.
+  const double mx0 = 4 * hx_ / 6, mx1 = hx_ / 6, my0 = 4 * hy_ / 6, my1 = hy_ / 6;
+  const double kx0 = 2 / hx_, kx1 = -1 / hx_, ky0 = 2 / hy_, ky1 = -1 / hy_;
+  const double c0 = a * my0 * mx0 + b * (ky0 * mx0 + my0 * kx0);
+  const double cx = a * my0 * mx1 + b * (ky0 * mx1 + my0 * kx1);
+  const double cy = a * my1 * mx0 + b * (ky1 * mx0 + my1 * kx0);
+  const double cd = a * my1 * mx1 + b * (ky1 * mx1 + my1 * kx1);
+  const std::size_t nx = nx_ - 1, ny = ny_ - 1;  // free nodes per row, rows
+  for (std::size_t j = 0; j < ny; ++j) {
+    const double* r = w.data() + j * nx;
+    const double* below = j > 0 ? r - nx : nullptr;
+    const double* above = j + 1 < ny ? r + nx : nullptr;
+    double* o = out.data() + j * nx;
+    for (std::size_t i = 0; i < nx; ++i) {
+      const double left = i > 0 ? r[i - 1] : 0.0, right = i + 1 < nx ? r[i + 1] : 0.0;
+      double v = c0 * r[i] + cx * (left + right);
+      if (below) v += cy * below[i] + cd * ((i > 0 ? below[i - 1] : 0.0) + (i + 1 < nx ? below[i + 1] : 0.0));
+      if (above) v += cy * above[i] + cd * ((i > 0 ? above[i - 1] : 0.0) + (i + 1 < nx ? above[i + 1] : 0.0));
+      o[i] = v;
+    }
+  }
+}
+
 void RectMesh::assemble_by_elements(Eigen::SparseMatrix<double>* mass,
                                     Eigen::SparseMatrix<double>* stiffness, bool all_nodes) const {
   // Q4 element matrices of an hx x hy rectangle by 2x2 Gauss quadrature
@@ -153,45 +178,40 @@ SparseLoad RectMesh::point_load(const Vec2& x) const {
 
 SparseLoad RectMesh::gaussian_load_quadrature(const Vec2& x, double rl) const {
   // (2.65) by 4x4 Gauss-Legendre points per element over the elements within
-  // 4 r_L (the intensity there is below exp(-32) of the peak).
+  // 4 r_L (the intensity there is below exp(-32) of the peak). The Gaussian,
+  // the Q4 shape functions and the tensor rule all factor into x and y, so the
+  // load is f_ij = fx_i fy_j with 1-D quadratures: O(support) exps, not O(support^2).
   static const double p[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281,
                               0.9305681557970263};
   static const double wq[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
                                0.1739274225687269};
-  const double reach = 4.0 * rl;
-  const auto lo_i = std::size_t(std::max(0.0, std::floor((x.x() - reach - domain_.lower.x()) / hx_)));
-  const auto lo_j = std::size_t(std::max(0.0, std::floor((x.y() - reach - domain_.lower.y()) / hy_)));
-  const auto hi_i = std::min(nx_, std::size_t(std::max(0.0, std::ceil((x.x() + reach - domain_.lower.x()) / hx_))));
-  const auto hi_j = std::min(ny_, std::size_t(std::max(0.0, std::ceil((x.y() + reach - domain_.lower.y()) / hy_))));
-  std::vector<double> acc;
-  std::vector<int> ids_seen;
+  const double reach = 4.0 * rl, peak = std::sqrt(2.0 / std::numbers::pi) / rl;
+  // One axis: nodal loads on nodes lo..hi (all nodes, boundary included).
+  auto axis = [&](double c, double lower, double h, std::size_t n, std::size_t* lo) {
+    const auto e0 = std::size_t(std::max(0.0, std::floor((c - reach - lower) / h)));
+    const auto e1 = std::min(n, std::size_t(std::max(0.0, std::ceil((c + reach - lower) / h))));
+    std::vector<double> f(e1 > e0 ? e1 - e0 + 1 : 0, 0.0);
+    for (std::size_t e = e0; e < e1; ++e)
+      for (int q = 0; q < 4; ++q) {
+        const double xq = lower + (double(e) + p[q]) * h;
+        const double psi = peak * std::exp(-2.0 * (xq - c) * (xq - c) / (rl * rl));
+        f[e - e0] += wq[q] * h * (1.0 - p[q]) * psi;
+        f[e - e0 + 1] += wq[q] * h * p[q] * psi;
+      }
+    *lo = e0;
+    return f;
+  };
+  std::size_t i0, j0;
+  const auto fx = axis(x.x(), domain_.lower.x(), hx_, nx_, &i0);
+  const auto fy = axis(x.y(), domain_.lower.y(), hy_, ny_, &j0);
   SparseLoad load;
-  const double peak = 2.0 / (std::numbers::pi * rl * rl);  // (2.13) per watt
-  for (std::size_t ej = lo_j; ej < hi_j; ++ej)
-    for (std::size_t ei = lo_i; ei < hi_i; ++ei) {
-      const int ids[4] = {free_index(ei, ej), free_index(ei + 1, ej), free_index(ei, ej + 1),
-                          free_index(ei + 1, ej + 1)};
-      double fe[4] = {0, 0, 0, 0};
-      for (int a = 0; a < 4; ++a)
-        for (int b = 0; b < 4; ++b) {
-          const double u = p[a], v = p[b];
-          const Vec2 q = node(ei, ej) + Vec2(u * hx_, v * hy_);
-          const double psi = peak * std::exp(-2.0 * (q - x).squaredNorm() / (rl * rl));
-          double n[4];
-          shape(u, v, n);
-          for (int c = 0; c < 4; ++c) fe[c] += wq[a] * wq[b] * hx_ * hy_ * n[c] * psi;
-        }
-      for (int c = 0; c < 4; ++c)
-        if (ids[c] >= 0 && fe[c] != 0.0) load.emplace_back(ids[c], fe[c]);
+  for (std::size_t b = 0; b < fy.size(); ++b)
+    for (std::size_t a = 0; a < fx.size(); ++a) {
+      const int f = free_index(i0 + a, j0 + b);
+      const double v = fx[a] * fy[b];
+      if (f >= 0 && v != 0.0) load.emplace_back(f, v);
     }
-  // Combine duplicates (a node is shared by up to four elements).
-  std::sort(load.begin(), load.end());
-  SparseLoad merged;
-  for (const auto& [i, v] : load) {
-    if (!merged.empty() && merged.back().first == i) merged.back().second += v;
-    else merged.emplace_back(i, v);
-  }
-  return merged;
+  return load;
 }
 
 SparseLoad RectMesh::gaussian_load_partition(const Vec2& x, double rl) const {

@@ -53,12 +53,20 @@ SparseLoad FeThermalModel::load_at(const Vec2& x) const {
 
 void FeThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
   const Stepper& s = stepper(dt);
-  // (2.71): rhs = (M - dt/2 K) w + dt/2 (f(from) p0 + f(to) p1).
-  Eigen::Map<Eigen::VectorXd> w(w_.data(), Eigen::Index(w_.size()));
-  Eigen::VectorXd rhs = s.explicit_part * w;
-  for (const auto& [i, v] : load_at(from)) rhs[i] += 0.5 * dt * p0 * v;
-  for (const auto& [i, v] : load_at(to)) rhs[i] += 0.5 * dt * p1 * v;
-  s.factor->solve(rhs.data(), w_.data(), 1);
+  // (2.71): rhs = (M - dt/2 K) w + dt/2 (f(from) p0 + f(to) p1). The end load
+  // of one step is the start load of the next: computed once.
+  if (!(from == load_from_position_) || !load_from_valid_) load_from_ = load_at(from);
+  SparseLoad load_to = to == from ? load_from_ : load_at(to);
+  rhs_.resize(Eigen::Index(w_.size()));
+  // (M - dt/2 K) w by the mesh's stencil (M = l_z rho c_p Mbar, K = l_z k Kbar).
+  mesh_.apply(liquid_.thickness * liquid_.heat_capacity(), -0.5 * dt * liquid_.thickness * liquid_.conductivity,
+              w_, {rhs_.data(), w_.size()});
+  for (const auto& [i, v] : load_from_) rhs_[i] += 0.5 * dt * p0 * v;
+  for (const auto& [i, v] : load_to) rhs_[i] += 0.5 * dt * p1 * v;
+  s.factor->solve(rhs_.data(), w_.data(), 1);
+  load_from_ = std::move(load_to);
+  load_from_position_ = to;
+  load_from_valid_ = true;
   time_ += dt;
 }
 
@@ -66,9 +74,13 @@ void FeThermalModel::step_columns(double dt, std::span<double> states, std::span
                                   int k) const {
   const Stepper& s = stepper(dt);
   const auto n = Eigen::Index(w_.size());
-  Eigen::Map<Eigen::MatrixXd> x(states.data(), n, k);
-  Eigen::MatrixXd rhs = s.explicit_part * x;
-  rhs += Eigen::Map<const Eigen::MatrixXd>(loads.data(), n, k);
+  std::vector<double> rhs(states.size());
+  for (int c = 0; c < k; ++c) {
+    const std::size_t off = std::size_t(c) * std::size_t(n);
+    mesh_.apply(liquid_.thickness * liquid_.heat_capacity(), -0.5 * dt * liquid_.thickness * liquid_.conductivity,
+                states.subspan(off, std::size_t(n)), std::span(rhs).subspan(off, std::size_t(n)));
+    for (std::size_t i = 0; i < std::size_t(n); ++i) rhs[off + i] += loads[off + i];
+  }
   s.factor->solve(rhs.data(), states.data(), k);
 }
 

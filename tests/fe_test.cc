@@ -220,3 +220,21 @@ TEST(FeModel, BadMeshesAreRefusedOrWarned) {
 }
 
 }  // namespace
+
+namespace {
+// The stencil multiply equals the assembled sparse matrices'.
+TEST(FeMesh, StencilEqualsTheAssembledMatrices) {
+  ms::RectMesh m;
+  std::string error;
+  ASSERT_TRUE(ms::RectMesh::Create({{0, 0}, {5e-3, 3e-3}}, 0.25e-3, &m, &error));
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  Eigen::VectorXd w(Eigen::Index(m.free_count()));
+  for (auto& v : w) v = u(rng);
+  const double a = 5.8e6, b = -0.0042;
+  const Eigen::VectorXd ref = (a * m.mass() + b * m.stiffness()) * w;
+  std::vector<double> out(m.free_count());
+  m.apply(a, b, {w.data(), m.free_count()}, out);
+  for (std::size_t i = 0; i < out.size(); ++i) EXPECT_NEAR(out[i], ref[Eigen::Index(i)], 1e-12 * ref.cwiseAbs().maxCoeff());
+}
+}  // namespace

@@ -42,6 +42,10 @@ class RectMesh {
 
   Eigen::SparseMatrix<double> mass() const;       // Mbar_ff, m^2
   Eigen::SparseMatrix<double> stiffness() const;  // Kbar_ff, dimensionless
+  // out = (a Mbar_ff + b Kbar_ff) w on the free nodes, as the 9-point stencil
+  // the Kronecker structure gives (no index arrays: the CN step's multiply).
+  void apply(double a, double b, std::span<const double> w, std::span<double> out) const;
+
   // Element-by-element Q4 assembly (the naive twin of the above): on the free
   // nodes, or on all (nx+1)(ny+1) nodes (index j (nx+1) + i) before the
   // boundary conditions.

@@ -7,6 +7,7 @@
 // leaves the FE field 1/l_z too hot: the mismatch Appendix A reports).
 #pragma once
 
+#include <Eigen/Core>
 #include <map>
 #include <memory>
 
@@ -89,6 +90,11 @@ class FeThermalModel final : public ThermalModel {
   std::vector<double> w_;
   double time_ = 0.0;
   mutable FeSummary summary_;
+  // Workspace of step(): the right-hand side and the last end-of-step load.
+  Eigen::VectorXd rhs_;
+  SparseLoad load_from_;
+  Vec2 load_from_position_ = Vec2::Zero();
+  bool load_from_valid_ = false;
 };
 
 }  // namespace marangoni::solvers
