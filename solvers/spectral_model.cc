@@ -234,6 +234,24 @@ std::vector<double> SpectralThermalModel::nodal_field() const {
   return out;
 }
 
+void SpectralThermalModel::set_nodal_state(std::span<const double> w) {
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  std::vector<double> mw(w.size()), out(w.size());
+  mesh_.apply(1.0, 0.0, w, mw);  // Mbar w
+  // a_pq = sum_ij phi_p(i) phi_q(j) (Mbar w)_ij = norm_p norm_q (1/4) RODFT00_2d(Mbar w)_pq.
+  fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), mw.data(), out.data(), FFTW_RODFT00,
+                                    FFTW_RODFT00, FFTW_ESTIMATE);
+  fftw_execute(plan);
+  fftw_destroy_plan(plan);
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t p = 0; p < px_; ++p) {
+      const double sx = std::sin(std::numbers::pi * double(p + 1) / double(nx));
+      const double sy = std::sin(std::numbers::pi * double(q + 1) / double(ny));
+      const double norm_x = phi_x_[p * (nx - 1)] / sx, norm_y = phi_y_[q * (ny - 1)] / sy;
+      a_[q * px_ + p] = 0.25 * norm_x * norm_y * out[q * (nx - 1) + p];
+    }
+}
+
 void SpectralThermalModel::sample(const Grid& grid, std::span<double> out) const {
   const auto w = nodal_field();
   for (std::size_t j = 0; j < grid.ny; ++j)

@@ -136,3 +136,15 @@ TEST(Spectral, ForecastBatchEqualsSteppingCopies) {
 }
 
 }  // namespace
+
+namespace {
+TEST(Spectral, SetNodalStateInvertsNodalField) {
+  auto sp = spectral(0.5e-3);
+  sp->step(0.2, Vec2(5e-3, 4e-3), Vec2(9e-3, 8e-3), 0.42, 0.42);
+  const auto w = sp->nodal_field();
+  auto copy = spectral(0.5e-3);
+  copy->set_nodal_state(w);
+  const auto back = copy->nodal_field();
+  for (std::size_t i = 0; i < w.size(); i += 13) EXPECT_NEAR(back[i], w[i], 1e-12 * max_abs(w));
+}
+}  // namespace

@@ -52,6 +52,9 @@ class SpectralThermalModel final : public ThermalModel {
 
   // Nodal values on the free nodes (the FE layout), by FFTW's DST-I.
   std::vector<double> nodal_field() const;
+  // Sets the state to the FE field with these nodal values: a = Phi^T Mbar w
+  // (modes beyond the kept ones are dropped).
+  void set_nodal_state(std::span<const double> w);
   // The modal transform of the laser's load at x per watt (Phi^T f / (l_z rho c_p)).
   std::vector<double> modal_load(const Vec2& x) const;
   std::span<const double> modes() const { return a_; }
