@@ -61,6 +61,21 @@ double max_relative_error(const TabA1& a, const solvers::PulseSumModel& m) {
   return worst;
 }
 
+// A CSV of temperature profiles along the line of motion: xi, M1 (Lemma 3), then the columns.
+void write_profiles(const fs::path& path, const TabA1& a, const std::vector<double>& xi,
+                    const std::vector<std::string>& names, const std::vector<std::vector<double>>& cols) {
+  std::ofstream csv(path);
+  csv << "xi_m,M1_lemma3";
+  for (const auto& n : names) csv << "," << n;
+  csv << "\n";
+  for (std::size_t i = 0; i < xi.size(); ++i) {
+    csv << fmt::format("{:.9e},{:.9e}", xi[i],
+                       kernels::moving_point_source(point_constants(a), a.power, a.speed, xi[i], 0.0).temperature);
+    for (const auto& c : cols) csv << fmt::format(",{:.9e}", c[i]);
+    csv << "\n";
+  }
+}
+
 // M3: the FE model (Tab. A.1 mesh, 0.2 mm over 50 x 20 mm) swept like M2.
 std::unique_ptr<solvers::FeThermalModel> sweep_fe(const TabA1& a, double beam_radius, double dt) {
   solvers::FeOptions o;
@@ -104,16 +119,9 @@ std::string fe_tests(const fs::path& out, const TabA1& a, ProgressBar& bar) {
     cols.push_back(std::move(c));
     bar.update(0.5 + 0.3 * double(v + 1) / double(variants.size()));
   }
-  std::ofstream csv(out / "t234_profiles.csv");
-  csv << "xi_m,M1_lemma3";
-  for (const auto& v : variants) csv << "," << v.name;
-  csv << "\n";
-  for (std::size_t i = 0; i < xi.size(); ++i) {
-    csv << fmt::format("{:.9e},{:.9e}", xi[i],
-                       kernels::moving_point_source(point_constants(a), a.power, a.speed, xi[i], 0.0).temperature);
-    for (const auto& c : cols) csv << fmt::format(",{:.9e}", c[i]);
-    csv << "\n";
-  }
+  std::vector<std::string> names;
+  for (const auto& v : variants) names.push_back(v.name);
+  write_profiles(out / "t234_profiles.csv", a, xi, names, cols);
   // The match in the wake, 0.5-10 mm behind the spot: max |M3 - M2| / max M2.
   auto mismatch = [&](std::size_t fe, std::size_t ps, double from) {
     double worst = 0.0, peak = 0.0;
@@ -244,16 +252,9 @@ int run_verify(const VerifyArgs& args) {
     bar.update(0.1 * double(v + 1) / double(variants.size()));
   }
   {
-    std::ofstream csv(out / "t1_profiles.csv");
-    csv << "xi_m,M1_lemma3";
-    for (const auto& v : variants) csv << "," << v.name;
-    csv << "\n";
-    for (std::size_t i = 0; i < xi.size(); ++i) {
-      csv << fmt::format("{:.9e},{:.9e}", xi[i],
-                         kernels::moving_point_source(point_constants(a), a.power, a.speed, xi[i], 0.0).temperature);
-      for (const auto& c : columns) csv << fmt::format(",{:.9e}", c[i]);
-      csv << "\n";
-    }
+    std::vector<std::string> names;
+    for (const auto& v : variants) names.push_back(v.name);
+    write_profiles(out / "t1_profiles.csv", a, xi, names, columns);
   }
 
   // Convergence of M2 (point) to M1 as dt -> 0, both quadratures.
