@@ -96,18 +96,24 @@ void RectMesh::apply(double a, double b, std::span<const double> w, std::span<do
   const double cy = a * my1 * mx0 + b * (ky1 * mx0 + my1 * kx0);
   const double cd = a * my1 * mx1 + b * (ky1 * mx1 + my1 * kx1);
   const std::size_t nx = nx_ - 1, ny = ny_ - 1;  // free nodes per row, rows
+  // Missing neighbour rows (the Dirichlet boundary) read a row of zeros, so
+  // the interior loop has no branches and vectorises.
+  const std::vector<double> zero(nx, 0.0);
   for (std::size_t j = 0; j < ny; ++j) {
     const double* r = w.data() + j * nx;
-    const double* below = j > 0 ? r - nx : nullptr;
-    const double* above = j + 1 < ny ? r + nx : nullptr;
+    const double* dn = j > 0 ? r - nx : zero.data();
+    const double* up = j + 1 < ny ? r + nx : zero.data();
     double* o = out.data() + j * nx;
-    for (std::size_t i = 0; i < nx; ++i) {
-      const double left = i > 0 ? r[i - 1] : 0.0, right = i + 1 < nx ? r[i + 1] : 0.0;
-      double v = c0 * r[i] + cx * (left + right);
-      if (below) v += cy * below[i] + cd * ((i > 0 ? below[i - 1] : 0.0) + (i + 1 < nx ? below[i + 1] : 0.0));
-      if (above) v += cy * above[i] + cd * ((i > 0 ? above[i - 1] : 0.0) + (i + 1 < nx ? above[i + 1] : 0.0));
-      o[i] = v;
-    }
+    auto at = [&](const double* row, std::size_t i) { return i < nx ? row[i] : 0.0; };
+    auto edge = [&](std::size_t i) {  // i = 0 or nx - 1: one side is the boundary
+      const double l = i > 0 ? r[i - 1] : 0.0, bl = i > 0 ? dn[i - 1] : 0.0, tl = i > 0 ? up[i - 1] : 0.0;
+      o[i] = c0 * r[i] + cx * (l + at(r, i + 1)) + cy * (dn[i] + up[i]) + cd * (bl + at(dn, i + 1) + tl + at(up, i + 1));
+    };
+    edge(0);
+    for (std::size_t i = 1; i + 1 < nx; ++i)
+      o[i] = c0 * r[i] + cx * (r[i - 1] + r[i + 1]) + cy * (dn[i] + up[i]) +
+             cd * (dn[i - 1] + dn[i + 1] + up[i - 1] + up[i + 1]);
+    if (nx > 1) edge(nx - 1);
   }
 }
 
