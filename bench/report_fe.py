@@ -69,15 +69,24 @@ def main():
         ours = t(f"BM_FeStep/{i}")
         L.append(f"| {names[i]} | {vals['step_us']:.1f} | {f(ours)} | {vals['step_us'] / ours:.1f}× |")
     s0, b0 = t("BM_FeStep/0"), t("BM_FeBareSolve/0")
+    s1, b1 = t("BM_FeStep/1"), t("BM_FeBareSolve/1")
     sp0 = t("BM_SpectralStep/0/0")
     m1 = med.get("BM_FeMultiRhs/0/1", {}).get("us_per_column")
     m16 = med.get("BM_FeMultiRhs/0/16", {}).get("us_per_column")
     peer0 = list(peers.values())[0]["step_us"] if peers else None
     L += ["", "## Targets", "", "| target | measured | met |", "|---|---|---|",
           f"| CHOLMOD step ≤ 1.2× the bare solve (Tab. 4.5) | {s0 / b0:.2f}× | {'yes' if s0 / b0 <= 1.2 else '**no**'} |",
+          f"| CHOLMOD step ≤ 1.2× the bare solve (Tab. A.1) | {s1 / b1:.2f}× | {'yes' if s1 / b1 <= 1.2 else '**no**'} |",
           f"| per-column cost at k = 16 ≤ 0.5× that at k = 1 (Tab. 4.5) | {m16 / m1:.2f}× | {'yes' if m16 / m1 <= 0.5 else '**no**'} |",
           f"| spectral step ≥ 10× faster than the CHOLMOD step (Tab. 4.5) | {s0 / sp0:.1f}× | {'yes' if s0 / sp0 >= 10 else '**no**'} |",
           f"| ≥ 3× faster per step than the peer (Tab. 4.5) | {peer0 / s0:.1f}× | {'yes' if peer0 / s0 >= 3 else '**no**'} |",
+          "", "The step's overhead over the bare solve is the stencil multiply (M − dt/2 K) w and, for a "
+          "laser that moves, the new Gaussian load (4 r_L around the spot: 729 nodes on the Tab. 4.5 mesh) "
+          "each step: a fixed ~10 µs that the small mesh's 41 µs solve cannot hide. Multi-RHS: CHOLMOD's "
+          "simplicial solve passes over L once per four columns, so most of the gain is reached at k = 4; "
+          "a blocked triangular solve of our own (eight columns per pass over L) was tried and measured no "
+          "better (27.8 against 27.3 µs per column at k = 16): the random row accesses of L, not the "
+          "flops, bound it.",
           "", "FE against the pulse sum far from the boundary (tests/fe_test.cc, App. A line, r_L = 1 mm): "
           "temperature within 1.95% at Tab. A.1's 0.2 mm mesh and 0.90% at 0.1 mm; the recovered gradient "
           "within 9.9% at 0.2 mm and 1.6% at 0.1 mm (second order), the element gradient (2.60) ~12–14% at both "

@@ -101,13 +101,29 @@ std::vector<double> SpectralThermalModel::modal_load(const Vec2& x) const {
   const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
   const auto fx = axis_load(x.x(), mesh_.domain().lower.x(), mesh_.hx(), nx);
   const auto fy = axis_load(x.y(), mesh_.domain().lower.y(), mesh_.hy(), ny);
+  // Only the load's support enters the 1-D transforms.
+  auto support = [](const std::vector<double>& f, std::size_t* lo, std::size_t* hi) {
+    *lo = 0;
+    while (*lo < f.size() && f[*lo] == 0.0) ++*lo;
+    *hi = f.size();
+    while (*hi > *lo && f[*hi - 1] == 0.0) --*hi;
+  };
+  std::size_t ix0, ix1, iy0, iy1;
+  support(fx, &ix0, &ix1);
+  support(fy, &iy0, &iy1);
   std::vector<double> gx(px_, 0.0), gy(py_, 0.0);
-  for (std::size_t p = 0; p < px_; ++p)
-    for (std::size_t i = 0; i + 1 < nx; ++i)
-      if (fx[i] != 0.0) gx[p] += phi_x_[p * (nx - 1) + i] * fx[i];
-  for (std::size_t q = 0; q < py_; ++q)
-    for (std::size_t j = 0; j + 1 < ny; ++j)
-      if (fy[j] != 0.0) gy[q] += phi_y_[q * (ny - 1) + j] * fy[j];
+  for (std::size_t p = 0; p < px_; ++p) {
+    const double* phi = phi_x_.data() + p * (nx - 1);
+    double sum = 0.0;
+    for (std::size_t i = ix0; i < ix1; ++i) sum += phi[i] * fx[i];
+    gx[p] = sum;
+  }
+  for (std::size_t q = 0; q < py_; ++q) {
+    const double* phi = phi_y_.data() + q * (ny - 1);
+    double sum = 0.0;
+    for (std::size_t j = iy0; j < iy1; ++j) sum += phi[j] * fy[j];
+    gy[q] = sum;
+  }
   // Phi^T f / (l_z rho c_p) with f = beta l_z n: the thickness cancels (erratum 2).
   const double scale = liquid_.absorption / liquid_.heat_capacity();
   std::vector<double> g(px_ * py_);
