@@ -35,7 +35,6 @@ const FeThermalModel::Stepper& FeThermalModel::stepper(double dt) const {
   const Eigen::SparseMatrix<double> a = m_ + 0.5 * dt * k_;
   s.factor = SparseCholesky::Create(a, options_.cholesky, &error);
   if (!s.factor) throw std::runtime_error("FE Crank-Nicolson matrix: " + error);
-  s.explicit_part = m_ - 0.5 * dt * k_;
   summary_.factor = s.factor->summary();
   return steppers_.emplace(dt, std::move(s)).first->second;
 }

@@ -74,9 +74,8 @@ class FeThermalModel final : public ThermalModel {
   const FeSummary& summary() const { return summary_; }
 
  private:
-  struct Stepper {  // cached per dt: A = M + dt/2 K factorised, B = M - dt/2 K
+  struct Stepper {  // cached per dt: A = M + dt/2 K factorised (B = M - dt/2 K is the mesh stencil)
     std::shared_ptr<SparseCholesky> factor;
-    Eigen::SparseMatrix<double> explicit_part;
   };
   FeThermalModel() = default;
   const Stepper& stepper(double dt) const;
