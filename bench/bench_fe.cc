@@ -61,6 +61,16 @@ void BM_FeStep(benchmark::State& state) {
 }
 BENCHMARK(BM_FeStep)->DenseRange(0, 3)->Unit(benchmark::kMicrosecond);
 
+// The same step with the spot held still (the MPC holds it for T_MPC): the
+// load is computed once, the step is the stencil multiply and the solve.
+void BM_FeStepFixedSpot(benchmark::State& state) {
+  auto m = fe_model(int(state.range(0)));
+  const Vec2 c = 0.5 * (kMeshes[state.range(0)].box.lower + kMeshes[state.range(0)].box.upper);
+  for (auto _ : state) m->step(0.01, c, c, 0.42, 0.42);
+  state.SetLabel(kMeshes[state.range(0)].name);
+}
+BENCHMARK(BM_FeStepFixedSpot)->DenseRange(0, 1)->Unit(benchmark::kMicrosecond);
+
 // The floor: the solve alone, on the same factor.
 void BM_FeBareSolve(benchmark::State& state) {
   auto m = fe_model(int(state.range(0)));
