@@ -182,34 +182,35 @@ SparseLoad RectMesh::point_load(const Vec2& x) const {
   return load;
 }
 
-SparseLoad RectMesh::gaussian_load_quadrature(const Vec2& x, double rl) const {
-  // (2.65) by 4x4 Gauss-Legendre points per element over the elements within
-  // 4 r_L (the intensity there is below exp(-32) of the peak). The Gaussian,
-  // the Q4 shape functions and the tensor rule all factor into x and y, so the
-  // load is f_ij = fx_i fy_j with 1-D quadratures: O(support) exps, not O(support^2).
+std::vector<double> RectMesh::axis_quadrature_load(double c, double lower, double h,
+                                                   std::size_t n, double rl, std::size_t* first) {
+  // (2.65) per axis, psi_x = sqrt(2/pi)/r_L exp(-2 (x - c)^2 / r_L^2), by 4-point
+  // Gauss-Legendre per element over the elements within 4 r_L (the intensity
+  // there is below exp(-32) of the peak).
   static const double p[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281,
                               0.9305681557970263};
   static const double wq[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
                                0.1739274225687269};
   const double reach = 4.0 * rl, peak = std::sqrt(2.0 / std::numbers::pi) / rl;
-  // One axis: nodal loads on nodes lo..hi (all nodes, boundary included).
-  auto axis = [&](double c, double lower, double h, std::size_t n, std::size_t* lo) {
-    const auto e0 = std::size_t(std::max(0.0, std::floor((c - reach - lower) / h)));
-    const auto e1 = std::min(n, std::size_t(std::max(0.0, std::ceil((c + reach - lower) / h))));
-    std::vector<double> f(e1 > e0 ? e1 - e0 + 1 : 0, 0.0);
-    for (std::size_t e = e0; e < e1; ++e)
-      for (int q = 0; q < 4; ++q) {
-        const double xq = lower + (double(e) + p[q]) * h;
-        const double psi = peak * std::exp(-2.0 * (xq - c) * (xq - c) / (rl * rl));
-        f[e - e0] += wq[q] * h * (1.0 - p[q]) * psi;
-        f[e - e0 + 1] += wq[q] * h * p[q] * psi;
-      }
-    *lo = e0;
-    return f;
-  };
+  const auto e0 = std::size_t(std::max(0.0, std::floor((c - reach - lower) / h)));
+  const auto e1 = std::min(n, std::size_t(std::max(0.0, std::ceil((c + reach - lower) / h))));
+  std::vector<double> f(e1 > e0 ? e1 - e0 + 1 : 0, 0.0);
+  for (std::size_t e = e0; e < e1; ++e)
+    for (int q = 0; q < 4; ++q) {
+      const double xq = lower + (double(e) + p[q]) * h;
+      const double psi = peak * std::exp(-2.0 * (xq - c) * (xq - c) / (rl * rl));
+      f[e - e0] += wq[q] * h * (1.0 - p[q]) * psi;
+      f[e - e0 + 1] += wq[q] * h * p[q] * psi;
+    }
+  *first = e0;
+  return f;
+}
+
+SparseLoad RectMesh::gaussian_load_quadrature(const Vec2& x, double rl) const {
+  // O(support) exps, not O(support^2): the load is the outer product of two axes.
   std::size_t i0, j0;
-  const auto fx = axis(x.x(), domain_.lower.x(), hx_, nx_, &i0);
-  const auto fy = axis(x.y(), domain_.lower.y(), hy_, ny_, &j0);
+  const auto fx = axis_quadrature_load(x.x(), domain_.lower.x(), hx_, nx_, rl, &i0);
+  const auto fy = axis_quadrature_load(x.y(), domain_.lower.y(), hy_, ny_, rl, &j0);
   SparseLoad load;
   for (std::size_t b = 0; b < fy.size(); ++b)
     for (std::size_t a = 0; a < fx.size(); ++a) {

@@ -8,12 +8,6 @@
 namespace marangoni::solvers {
 namespace {
 
-// 4-point Gauss-Legendre on [0, 1] (the FE model's rule, one axis).
-constexpr double kGaussPoint[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281,
-                                   0.9305681557970263};
-constexpr double kGaussWeight[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
-                                    0.1739274225687269};
-
 // M-normalised DST-I vectors and eigenvalues of one axis with n elements of size h.
 void axis_modes(std::size_t n, double h, std::size_t keep, std::vector<double>* phi,
                 std::vector<double>* lambda) {
@@ -68,18 +62,10 @@ std::vector<double> SpectralThermalModel::axis_load(double x, double lower, doub
     return f;
   }
   const double reach = 4.0 * rl;
-  const auto lo = std::size_t(std::max(0.0, std::floor((x - reach - lower) / h)));
-  const auto hi = std::min(n, std::size_t(std::max(0.0, std::ceil((x + reach - lower) / h))));
-  if (options_.load == FeLoadRule::kQuadrature) {
-    // (2.65) per axis: psi_x = sqrt(2/pi)/r_L exp(-2 (x - x_L)^2 / r_L^2).
-    const double peak = std::sqrt(2.0 / std::numbers::pi) / rl;
-    for (std::size_t e = lo; e < hi; ++e)
-      for (int q = 0; q < 4; ++q) {
-        const double u = kGaussPoint[q], xq = lower + (double(e) + u) * h;
-        const double psi = peak * std::exp(-2.0 * (xq - x) * (xq - x) / (rl * rl));
-        add(e, kGaussWeight[q] * h * (1.0 - u) * psi);
-        add(e + 1, kGaussWeight[q] * h * u * psi);
-      }
+  if (options_.load == FeLoadRule::kQuadrature) {  // the FE model's own axis load
+    std::size_t first;
+    const auto axis = RectMesh::axis_quadrature_load(x, lower, h, n, rl, &first);
+    for (std::size_t a = 0; a < axis.size(); ++a) add(first + a, axis[a]);
   } else {
     // (2.66)-(2.67) on the square of half-width 4 r_L (the FE model uses the
     // disc; the difference is below exp(-32)).
@@ -191,9 +177,6 @@ struct Window {
 }  // namespace
 
 double SpectralThermalModel::value(std::span<const double> a, const Vec2& x) const {
-  std::size_t ei, ej;
-  double u, v;
-  if (!mesh_.locate(x, &ei, &ej, &u, &v)) return 0.0;
   return mesh_.value_with([&](std::size_t i, std::size_t j) { return node_value(a, i, j); }, x);
 }
 

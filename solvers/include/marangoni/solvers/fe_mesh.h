@@ -59,6 +59,12 @@ class RectMesh {
   SparseLoad point_load(const Vec2& x) const;
   SparseLoad gaussian_load_quadrature(const Vec2& x, double beam_radius) const;
   SparseLoad gaussian_load_partition(const Vec2& x, double beam_radius) const;
+  // One axis of the separable quadrature load: the Gaussian, the shape
+  // functions and the 4x4 rule all factor, f_ij = fx_i fy_j. Loads per watt on
+  // the axis' nodes first, first + 1, ... (of 0..n, boundary nodes included).
+  static std::vector<double> axis_quadrature_load(double centre, double lower, double h,
+                                                  std::size_t n, double beam_radius,
+                                                  std::size_t* first);
 
   // The field of free-node values w at x (bilinear; 0 outside the domain) and
   // its gradient B(x) w (2.60).
