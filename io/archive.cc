@@ -106,6 +106,26 @@ Handle create_group(hid_t parent, const std::string& name) {
                 "group " + name);
 }
 
+// Writes d at "group/sub/name", creating the groups on the way; the first
+// component must be one of kDatasetGroups.
+void write_dataset_at(hid_t file, const std::string& path, const Dataset& d) {
+  const auto slash = path.find('/');
+  const std::string top = path.substr(0, slash);
+  bool allowed = false;
+  for (const char* g : kDatasetGroups) allowed = allowed || top == g;
+  if (!allowed || slash == std::string::npos || path.back() == '/')
+    throw H5Failure("dataset path " + path + " is not under one of the groups mpc/, hw/");
+  std::size_t at = 0;
+  for (std::size_t next; (next = path.find('/', at)) != std::string::npos; at = next + 1) {
+    const std::string group = path.substr(0, next);
+    if (H5Lexists(file, group.c_str(), H5P_DEFAULT) <= 0)
+      Handle(H5Gcreate2(file, group.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+             "group " + group);
+  }
+  const std::vector<hsize_t> dims(d.shape.begin(), d.shape.end());
+  write_doubles(file, path, dims, d.values, d.units);
+}
+
 std::string read_string(hid_t object, bool attribute, const std::string& name) {
   hid_t id = attribute ? H5Aopen(object, name.c_str(), H5P_DEFAULT)
                        : H5Dopen2(object, name.c_str(), H5P_DEFAULT);
@@ -128,6 +148,34 @@ std::vector<double> read_doubles(hid_t group, const std::string& name) {
   std::vector<double> out(static_cast<std::size_t>(n));
   if (n > 0) check(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + name);
   return out;
+}
+
+struct DatasetVisit {
+  std::string prefix;
+  std::map<std::string, Dataset>* out;
+  std::string error;
+};
+
+herr_t collect_dataset(hid_t group, const char* name, const H5L_info_t*, void* data) {
+  auto* visit = static_cast<DatasetVisit*>(data);
+  const hid_t id = H5Dopen2(group, name, H5P_DEFAULT);
+  if (id < 0) return 0;  // a group
+  try {
+    Handle ds(id, H5Dclose, name);
+    Handle space(H5Dget_space(ds), H5Sclose, name);
+    const int rank = H5Sget_simple_extent_ndims(space);
+    std::vector<hsize_t> dims(std::size_t(std::max(rank, 0)));
+    if (rank > 0) H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+    Dataset d;
+    d.shape.assign(dims.begin(), dims.end());
+    d.values = read_doubles(group, name);
+    d.units = read_string(ds, true, "units");
+    (*visit->out)[visit->prefix + "/" + name] = std::move(d);
+  } catch (const H5Failure& e) {
+    visit->error = e.what();
+    return -1;
+  }
+  return 0;
 }
 
 herr_t collect_attribute(hid_t object, const char* name, const H5A_info_t*, void* data) {
@@ -183,6 +231,7 @@ void write_file(const std::string& path, const Archive& a) {
     Handle g = create_group(file, "summary");
     for (const auto& [k, v] : a.summary) write_number_attribute(g, k, v);
   }
+  for (const auto& [name, d] : a.datasets) write_dataset_at(file, name, d);
   check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush");
 }
 
@@ -280,6 +329,13 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
       hsize_t index = 0;
       check(H5Aiterate2(g, H5_INDEX_NAME, H5_ITER_INC, &index, collect_attribute, &a.summary),
             "summary attributes");
+    }
+    for (const char* top : kDatasetGroups) {
+      if (H5Lexists(file, top, H5P_DEFAULT) <= 0) continue;
+      Handle g(H5Gopen2(file, top, H5P_DEFAULT), H5Gclose, std::string("group /") + top);
+      DatasetVisit visit{top, &a.datasets, {}};
+      if (H5Lvisit(g, H5_INDEX_NAME, H5_ITER_INC, collect_dataset, &visit) < 0)
+        throw H5Failure("datasets under /" + std::string(top) + ": " + visit.error);
     }
     *archive = std::move(a);
   } catch (const H5Failure& e) {

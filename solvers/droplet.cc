@@ -28,32 +28,46 @@ Vec2 droplet_acceleration(const DropletParameters& p, const Vec2& v, const Vec2&
   return (p.thermal_gain * g - drag_coefficient(p, v) * v) / p.mass;
 }
 
-DropletState droplet_step(const DropletParameters& p, DropletIntegrator integrator,
-                          const DropletState& s, double dt, const Vec2& g0,
-                          const GradientField& gradient_end) {
+Vec2 droplet_probe_point(DropletIntegrator integrator, const DropletState& s, double dt) {
+  switch (integrator) {
+    case DropletIntegrator::kEuler:      // needs none; the end point is x_k exactly
+    case DropletIntegrator::kHeun:       // the predictor x + dt v
+    case DropletIntegrator::kTrapezoid:  // the predicted end point
+      return s.position + dt * s.velocity;
+    case DropletIntegrator::kTrapezoidSeed:  // (4.45): B(z_{k-1})
+      return s.position;
+  }
+  return s.position;
+}
+
+DropletState droplet_finish(const DropletParameters& p, DropletIntegrator integrator,
+                            const DropletState& s, double dt, const Vec2& g0, const Vec2& g1) {
   const Vec2 a0 = droplet_acceleration(p, s.velocity, g0);
   switch (integrator) {
     case DropletIntegrator::kEuler:  // (3.31)
       return {s.position + dt * s.velocity, s.velocity + dt * a0};
     case DropletIntegrator::kHeun: {
-      const Vec2 x_pred = s.position + dt * s.velocity;
       const Vec2 v_pred = s.velocity + dt * a0;
-      const Vec2 a1 = droplet_acceleration(p, v_pred, gradient_end(x_pred));
+      const Vec2 a1 = droplet_acceleration(p, v_pred, g1);
       return {s.position + 0.5 * dt * (s.velocity + v_pred), s.velocity + 0.5 * dt * (a0 + a1)};
     }
     case DropletIntegrator::kTrapezoid: {
       const Vec2 v_mid = s.velocity + 0.5 * dt * a0;
-      const Vec2 x_end = s.position + dt * s.velocity;
-      const Vec2 d = 0.5 * (g0 + gradient_end(x_end));
-      return trapezoid(p, s, dt, drag_coefficient(p, v_mid), d);
+      return trapezoid(p, s, dt, drag_coefficient(p, v_mid), 0.5 * (g0 + g1));
     }
-    case DropletIntegrator::kTrapezoidSeed: {
-      // (4.45): B(z_{k-1}) (w_k + w_{k-1}) / 2 and A_z(z_{k-1}).
-      const Vec2 d = 0.5 * (g0 + gradient_end(s.position));
-      return trapezoid(p, s, dt, drag_coefficient(p, s.velocity), d);
-    }
+    case DropletIntegrator::kTrapezoidSeed:  // (4.45): B(z_{k-1}) (w_k + w_{k-1}) / 2 and A_z(z_{k-1}).
+      return trapezoid(p, s, dt, drag_coefficient(p, s.velocity), 0.5 * (g0 + g1));
   }
   return s;
+}
+
+DropletState droplet_step(const DropletParameters& p, DropletIntegrator integrator,
+                          const DropletState& s, double dt, const Vec2& g0,
+                          const GradientField& gradient_end) {
+  const Vec2 g1 = integrator == DropletIntegrator::kEuler
+                      ? Vec2(Vec2::Zero())
+                      : gradient_end(droplet_probe_point(integrator, s, dt));
+  return droplet_finish(p, integrator, s, dt, g0, g1);
 }
 
 Vec2 steady_velocity(const DropletParameters& p, const Vec2& g) {

@@ -143,7 +143,12 @@ class FeForecastBatch final : public ForecastBatch {
           loads_[c * n_ + std::size_t(i)] = h.step * p0 * v;  // dt/2 (f p0 + f p0): piecewise constant
       f_.model_.step_columns(h.step, states_, loads_, k_);
     }
-    const std::span<const double> free(f_.free_.data() + std::size_t(k) * n_, n_);
+    probe(droplet, gradient, temperature);
+  }
+
+  void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
+             std::span<double> temperature) override {
+    const std::span<const double> free(f_.free_.data() + std::size_t(done_) * n_, n_);
     for (std::size_t c = 0; c < std::size_t(k_); ++c) {
       const std::span<const double> own(states_.data() + c * n_, n_);
       gradient[c] = f_.model_.gradient_of(free, droplet[c]) + f_.model_.gradient_of(own, droplet[c]);

@@ -260,6 +260,13 @@ class PulseSumForecastBatch final : public ForecastBatch {
 
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
                std::span<double> temperature) override {
+    k_ = k;  // the history is prepared per step: nothing to advance
+    probe(droplet, gradient, temperature);
+  }
+
+  void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
+             std::span<double> temperature) override {
+    const int k = k_;
     const std::size_t n = laser_.size();
     for (std::size_t i = 0; i < n; ++i) {
       qx_[i] = droplet[i].x();
@@ -287,6 +294,7 @@ class PulseSumForecastBatch final : public ForecastBatch {
   const PulseSumForecast& f_;
   std::vector<Vec2> laser_;
   std::vector<double> qx_, qy_, w_, gx_, gy_;  // workspace
+  int k_ = 0;
 };
 
 std::unique_ptr<ForecastBatch> PulseSumForecast::begin(std::span<const Vec2> laser) const {

@@ -83,7 +83,8 @@ std::vector<double> SpectralThermalModel::axis_load(double x, double lower, doub
   return f;
 }
 
-std::vector<double> SpectralThermalModel::modal_load(const Vec2& x) const {
+void SpectralThermalModel::modal_load_factors(const Vec2& x, std::vector<double>* gx,
+                                              std::vector<double>* gy) const {
   const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
   const auto fx = axis_load(x.x(), mesh_.domain().lower.x(), mesh_.hx(), nx);
   const auto fy = axis_load(x.y(), mesh_.domain().lower.y(), mesh_.hy(), ny);
@@ -97,24 +98,30 @@ std::vector<double> SpectralThermalModel::modal_load(const Vec2& x) const {
   std::size_t ix0, ix1, iy0, iy1;
   support(fx, &ix0, &ix1);
   support(fy, &iy0, &iy1);
-  std::vector<double> gx(px_, 0.0), gy(py_, 0.0);
+  // Phi^T f / (l_z rho c_p) with f = beta l_z n: the thickness cancels (erratum 2).
+  const double scale = liquid_.absorption / liquid_.heat_capacity();
+  gx->assign(px_, 0.0);
+  gy->assign(py_, 0.0);
   for (std::size_t p = 0; p < px_; ++p) {
     const double* phi = phi_x_.data() + p * (nx - 1);
     double sum = 0.0;
     for (std::size_t i = ix0; i < ix1; ++i) sum += phi[i] * fx[i];
-    gx[p] = sum;
+    (*gx)[p] = scale * sum;
   }
   for (std::size_t q = 0; q < py_; ++q) {
     const double* phi = phi_y_.data() + q * (ny - 1);
     double sum = 0.0;
     for (std::size_t j = iy0; j < iy1; ++j) sum += phi[j] * fy[j];
-    gy[q] = sum;
+    (*gy)[q] = sum;
   }
-  // Phi^T f / (l_z rho c_p) with f = beta l_z n: the thickness cancels (erratum 2).
-  const double scale = liquid_.absorption / liquid_.heat_capacity();
+}
+
+std::vector<double> SpectralThermalModel::modal_load(const Vec2& x) const {
+  std::vector<double> gx, gy;
+  modal_load_factors(x, &gx, &gy);
   std::vector<double> g(px_ * py_);
   for (std::size_t q = 0; q < py_; ++q)
-    for (std::size_t p = 0; p < px_; ++p) g[q * px_ + p] = scale * gx[p] * gy[q];
+    for (std::size_t p = 0; p < px_; ++p) g[q * px_ + p] = gx[p] * gy[q];
   return g;
 }
 
@@ -213,24 +220,39 @@ Vec2 SpectralThermalModel::gradient(std::span<const double> a, const Vec2& x) co
 double SpectralThermalModel::temperature_at(const Vec2& x) const { return value(a_, x); }
 Vec2 SpectralThermalModel::gradient_at(const Vec2& x) const { return gradient(a_, x); }
 
-std::vector<double> SpectralThermalModel::nodal_field() const {
+std::vector<double> SpectralThermalModel::nodal_field() const { return nodal_field_of(a_); }
+
+std::vector<double> SpectralThermalModel::nodal_field_of(std::span<const double> a) const {
+  return nodal_fields_of(a, 1);
+}
+
+std::vector<double> SpectralThermalModel::nodal_fields_of(std::span<const double> a,
+                                                          std::size_t count) const {
   // w_ij = sum_pq phi_p(i) phi_q(j) a_pq = (1/4) RODFT00_2d(a_pq / (c_p c_q)),
-  // with FFTW's RODFT00 Y_k = 2 sum_j X_j sin(pi (j+1)(k+1) / n).
-  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
-  std::vector<double> in((nx - 1) * (ny - 1), 0.0), out(in.size());
+  // with FFTW's RODFT00 Y_k = 2 sum_j X_j sin(pi (j+1)(k+1) / n). One plan for all.
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny(), nodes = (nx - 1) * (ny - 1);
+  const std::size_t modes = px_ * py_;
+  std::vector<double> coefficient(modes);
   for (std::size_t q = 0; q < py_; ++q)
     for (std::size_t p = 0; p < px_; ++p) {
       // phi_p(i) = sin(...) * norm_p: recover norm_p from the stored vector's first entry.
       const double sx = std::sin(std::numbers::pi * double(p + 1) / double(nx));
       const double sy = std::sin(std::numbers::pi * double(q + 1) / double(ny));
-      const double norm_x = phi_x_[p * (nx - 1)] / sx, norm_y = phi_y_[q * (ny - 1)] / sy;
-      in[q * (nx - 1) + p] = 0.25 * norm_x * norm_y * a_[q * px_ + p];
+      coefficient[q * px_ + p] = 0.25 * (phi_x_[p * (nx - 1)] / sx) * (phi_y_[q * (ny - 1)] / sy);
     }
+  std::vector<double> in(nodes, 0.0), out(nodes), result(count * nodes);
   fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), in.data(), out.data(), FFTW_RODFT00,
                                     FFTW_RODFT00, FFTW_ESTIMATE);
-  fftw_execute(plan);
+  for (std::size_t c = 0; c < count; ++c) {
+    const double* ac = a.data() + c * modes;
+    for (std::size_t q = 0; q < py_; ++q)
+      for (std::size_t p = 0; p < px_; ++p)
+        in[q * (nx - 1) + p] = coefficient[q * px_ + p] * ac[q * px_ + p];
+    fftw_execute(plan);
+    std::copy(out.begin(), out.end(), result.begin() + std::ptrdiff_t(c * nodes));
+  }
   fftw_destroy_plan(plan);
-  return out;
+  return result;
 }
 
 void SpectralThermalModel::set_nodal_state(std::span<const double> w) {
@@ -263,44 +285,51 @@ std::unique_ptr<ThermalModel> SpectralThermalModel::clone() const {
 
 namespace {
 
-// Free part a_k = decay^k a_0 per mode; each candidate's own part is
-// beta_k (.) G_c, where beta_k (a per-mode sequence shared by every
-// candidate) follows the horizon's power schedule and G_c is the candidate's
-// separable modal load: O(modes) per candidate and step, no solve at all.
+// Free part a_k = decay^k a_0 per mode, turned into nodal values once per
+// step (one DST-I); each candidate's own part is beta_k (.) (g_x (x) g_y):
+// beta_k (per mode, shared by every candidate) follows the horizon's power
+// schedule, g_x (x) g_y is the candidate's separable modal load. A probe sums
+// the own part on the 4 x 4 nodes around the droplet only: about 4 modes
+// multiply-adds per candidate and step, no solve at all.
 class SpectralForecast final : public Forecast {
  public:
-  SpectralForecast(const SpectralThermalModel& m, std::vector<double> free,
+  SpectralForecast(const SpectralThermalModel& m, std::vector<double> free_nodal,
                    std::vector<double> beta, std::size_t modes, int steps)
-      : model_(m), free_(std::move(free)), beta_(std::move(beta)), modes_(modes), steps_(steps) {}
+      : model_(m), free_nodal_(std::move(free_nodal)), beta_(std::move(beta)), modes_(modes),
+        steps_(steps) {}
   std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
 
   const SpectralThermalModel& model_;
-  std::vector<double> free_, beta_;  // (steps + 1) x modes each
+  std::vector<double> free_nodal_;  // (steps + 1) x free nodes
+  std::vector<double> beta_;        // (steps + 1) x modes
   std::size_t modes_;
   int steps_;
 };
 
 class SpectralForecastBatch final : public ForecastBatch {
  public:
-  SpectralForecastBatch(const SpectralForecast& f, std::span<const Vec2> laser) : f_(f) {
-    for (const Vec2& x : laser) loads_.push_back(f.model_.modal_load(x));
-    field_.resize(f.modes_);
+  SpectralForecastBatch(const SpectralForecast& f, std::span<const Vec2> laser)
+      : f_(f), gx_(laser.size()), gy_(laser.size()) {
+    for (std::size_t c = 0; c < laser.size(); ++c) f.model_.modal_load_factors(laser[c], &gx_[c], &gy_[c]);
   }
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
                std::span<double> temperature) override {
-    const double* free = f_.free_.data() + std::size_t(k) * f_.modes_;
-    const double* beta = f_.beta_.data() + std::size_t(k) * f_.modes_;
-    for (std::size_t c = 0; c < loads_.size(); ++c) {
-      for (std::size_t m = 0; m < f_.modes_; ++m) field_[m] = free[m] + beta[m] * loads_[c][m];
-      gradient[c] = f_.model_.gradient_of_modes(field_, droplet[c]);
-      temperature[c] = f_.model_.value_of_modes(field_, droplet[c]);
-    }
+    k_ = k;
+    probe(droplet, gradient, temperature);
+  }
+  void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
+             std::span<double> temperature) override {
+    const std::size_t nodes = f_.free_nodal_.size() / std::size_t(f_.steps_ + 1);
+    const std::span<const double> free(f_.free_nodal_.data() + std::size_t(k_) * nodes, nodes);
+    const std::span<const double> beta(f_.beta_.data() + std::size_t(k_) * f_.modes_, f_.modes_);
+    for (std::size_t c = 0; c < gx_.size(); ++c)
+      f_.model_.probe_superposed(free, beta, gx_[c], gy_[c], droplet[c], &temperature[c], &gradient[c]);
   }
 
  private:
   const SpectralForecast& f_;
-  std::vector<std::vector<double>> loads_;
-  std::vector<double> field_;
+  std::vector<std::vector<double>> gx_, gy_;
+  int k_ = 0;
 };
 
 std::unique_ptr<ForecastBatch> SpectralForecast::begin(std::span<const Vec2> laser) const {
@@ -308,6 +337,64 @@ std::unique_ptr<ForecastBatch> SpectralForecast::begin(std::span<const Vec2> las
 }
 
 }  // namespace
+
+void SpectralThermalModel::probe_superposed(std::span<const double> free_nodal,
+                                            std::span<const double> beta,
+                                            std::span<const double> gx,
+                                            std::span<const double> gy, const Vec2& x,
+                                            double* temperature, Vec2* gradient) const {
+  std::size_t ei, ej;
+  double u, v;
+  if (!mesh_.locate(x, &ei, &ej, &u, &v)) {
+    *temperature = 0.0;
+    *gradient = Vec2::Zero();
+    return;
+  }
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  Window w{ei > 0 ? ei - 1 : 0, ej > 0 ? ej - 1 : 0, {}};
+  // Own part on the window's four columns: r_q(i) = g_y,q sum_p phi_p(i) g_x,p beta_pq.
+  thread_local std::vector<double> scaled, rows;
+  scaled.assign(4 * px_, 0.0);
+  rows.assign(4 * py_, 0.0);
+  bool column[4];
+  for (std::size_t di = 0; di < 4; ++di) {
+    const std::size_t i = w.i0 + di;
+    column[di] = i > 0 && i < nx;
+    if (!column[di]) continue;
+    for (std::size_t p = 0; p < px_; ++p) scaled[di * px_ + p] = phi_x_[p * (nx - 1) + (i - 1)] * gx[p];
+  }
+  const double* s0 = scaled.data();
+  const double* s1 = s0 + px_;
+  const double* s2 = s1 + px_;
+  const double* s3 = s2 + px_;
+  for (std::size_t q = 0; q < py_; ++q) {
+    const double* b = beta.data() + q * px_;
+    double r0 = 0.0, r1 = 0.0, r2 = 0.0, r3 = 0.0;
+    for (std::size_t p = 0; p < px_; ++p) {
+      r0 += s0[p] * b[p];
+      r1 += s1[p] * b[p];
+      r2 += s2[p] * b[p];
+      r3 += s3[p] * b[p];
+    }
+    rows[0 * py_ + q] = gy[q] * r0;
+    rows[1 * py_ + q] = gy[q] * r1;
+    rows[2 * py_ + q] = gy[q] * r2;
+    rows[3 * py_ + q] = gy[q] * r3;
+  }
+  for (std::size_t di = 0; di < 4; ++di)
+    for (std::size_t dj = 0; dj < 4; ++dj) {
+      const std::size_t i = w.i0 + di, j = w.j0 + dj;
+      double sum = 0.0;
+      if (column[di] && j > 0 && j < ny) {
+        for (std::size_t q = 0; q < py_; ++q) sum += phi_y_[q * (ny - 1) + (j - 1)] * rows[di * py_ + q];
+        sum += free_nodal[(j - 1) * (nx - 1) + (i - 1)];
+      }
+      w.v[di][dj] = sum;
+    }
+  *temperature = mesh_.value_with(w, x);
+  *gradient = options_.gradient == FeGradient::kRecovered ? mesh_.recovered_gradient_with(w, x)
+                                                          : mesh_.gradient_with(w, x);
+}
 
 std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon) const {
   std::vector<double> decay, gain;
@@ -322,8 +409,8 @@ std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon)
       beta[k * modes + m] = decay[m] * beta[(k - 1) * modes + m] + gain[m] * 2.0 * p;
     }
   }
-  return std::make_unique<SpectralForecast>(*this, std::move(free), std::move(beta), modes,
-                                            horizon.steps);
+  return std::make_unique<SpectralForecast>(*this, nodal_fields_of(free, steps + 1),
+                                            std::move(beta), modes, horizon.steps);
 }
 
 }  // namespace marangoni::solvers

@@ -48,11 +48,25 @@ struct Snapshots {
   bool operator==(const Snapshots&) const = default;
 };
 
+// A double array of any shape with its unit, stored at a path such as
+// "mpc/solves/cost" (groups are created as needed).
+struct Dataset {
+  std::vector<std::size_t> shape;
+  std::vector<double> values;  // row-major, prod(shape) values
+  std::string units;
+  bool operator==(const Dataset&) const = default;
+};
+
+// The top-level groups that hold `datasets` (each optional).
+inline constexpr const char* kDatasetGroups[] = {"mpc", "hw"};
+
 struct Archive {
   Provenance provenance;
   TimeSeries series;
   Snapshots snapshots;
   std::map<std::string, double> summary;  // stored as attributes of /summary
+  // Further datasets under the groups of kDatasetGroups (e.g. every MPC solve).
+  std::map<std::string, Dataset> datasets;
   bool operator==(const Archive&) const = default;
 };
 

@@ -47,6 +47,15 @@ DropletState droplet_step(const DropletParameters& p, DropletIntegrator integrat
                           const DropletState& state, double dt, const Vec2& gradient_start,
                           const GradientField& gradient_end);
 
+// droplet_step in two halves, for callers that evaluate gradients in batches
+// (the MPC's predictor): every integrator needs grad w(t + dt, .) at one
+// point, droplet_probe_point; droplet_finish completes the step from the
+// gradient there. droplet_step == droplet_finish(.., gradient_end(probe point)).
+Vec2 droplet_probe_point(DropletIntegrator integrator, const DropletState& state, double dt);
+DropletState droplet_finish(const DropletParameters& p, DropletIntegrator integrator,
+                            const DropletState& state, double dt, const Vec2& gradient_start,
+                            const Vec2& gradient_at_probe);
+
 // The velocity the droplet settles at under a constant gradient g:
 // linear drag b_D g / c_D (2.75 with b_D = c_1 R^2 sigma_T, c_D = 3 pi mu R);
 // quadratic drag sqrt(|b_D g| / c_D) along b_D g (2.87, see README errata).

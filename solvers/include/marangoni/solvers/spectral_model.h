@@ -55,8 +55,18 @@ class SpectralThermalModel final : public ThermalModel {
   // Sets the state to the FE field with these nodal values: a = Phi^T Mbar w
   // (modes beyond the kept ones are dropped).
   void set_nodal_state(std::span<const double> w);
-  // The modal transform of the laser's load at x per watt (Phi^T f / (l_z rho c_p)).
+  // The modal transform of the laser's load at x per watt (Phi^T f / (l_z rho c_p)),
+  // and its two separable factors (modal_load = g_x (x) g_y, [q * px + p]).
   std::vector<double> modal_load(const Vec2& x) const;
+  void modal_load_factors(const Vec2& x, std::vector<double>* gx, std::vector<double>* gy) const;
+  // Nodal values (free nodes) of `count` modal fields stored one after another.
+  std::vector<double> nodal_fields_of(std::span<const double> a, std::size_t count) const;
+  std::vector<double> nodal_field_of(std::span<const double> a) const;
+  // The forecast's probe: the field free_nodal + sum_pq beta_pq g_x,p g_y,q phi_pq
+  // at x, summing the modal part on the 4 x 4 nodes around x only.
+  void probe_superposed(std::span<const double> free_nodal, std::span<const double> beta,
+                        std::span<const double> gx, std::span<const double> gy, const Vec2& x,
+                        double* temperature, Vec2* gradient) const;
   std::span<const double> modes() const { return a_; }
   std::size_t modes_x() const { return px_; }
   std::size_t modes_y() const { return py_; }

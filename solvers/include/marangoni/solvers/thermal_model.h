@@ -28,6 +28,10 @@ class ForecastBatch {
   // candidates' droplet positions (one per candidate, in the order of begin()).
   virtual void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
                        std::span<double> temperature) = 0;
+  // The same field (the step of the last at_step call) at other positions:
+  // a predictor-corrector integrator probes each step twice.
+  virtual void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
+                     std::span<double> temperature) = 0;
 };
 
 // What one MPC solve shares: the free response of the current state.
