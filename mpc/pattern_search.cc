@@ -148,9 +148,9 @@ std::vector<VectorXd> larger_pattern(Eigen::Index n) {
 std::vector<VectorXd> latin_hypercube(int count, const VectorXd& lower, const VectorXd& upper,
                                       std::mt19937_64& rng) {
   const Eigen::Index n = lower.size();
-  std::vector<VectorXd> points(std::size_t(count), VectorXd(n));
+  std::vector<VectorXd> points(static_cast<std::size_t>(count), VectorXd(n));
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  std::vector<int> strata(std::size_t(count));
+  std::vector<int> strata(static_cast<std::size_t>(count));
   for (Eigen::Index i = 0; i < n; ++i) {
     std::iota(strata.begin(), strata.end(), 0);
     std::shuffle(strata.begin(), strata.end(), rng);

@@ -1,0 +1,214 @@
+#include "marangoni/mpc/tracking_mpc.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "marangoni/kernels/parallel_for.h"
+#include "marangoni/solvers/gantry.h"
+
+namespace marangoni::mpc {
+
+using solvers::Box;
+using solvers::DropletState;
+
+int TrackingMpcOptions::steps() const {
+  return std::max(1, int(std::lround(horizon / step)));
+}
+
+int TrackingMpcOptions::on_steps() const {
+  return std::clamp(int(std::lround(laser_on / step)), 0, steps());
+}
+
+TrackingPredictor::TrackingPredictor(const ReferencePath& path,
+                                     const solvers::DropletParameters& droplet, const Box& domain,
+                                     const TrackingMpcOptions& options)
+    : path_(path), droplet_(droplet), domain_(domain), options_(options) {
+  horizon_.step = options.step;
+  horizon_.steps = options.steps();
+  horizon_.power.assign(std::size_t(options.on_steps()), options.power);
+}
+
+double TrackingPredictor::target() const {
+  return options_.cost.target >= 0.0 ? options_.cost.target : path_.length();
+}
+
+void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start& start) {
+  forecast_ = model.forecast(horizon_);
+  start_ = start;
+}
+
+double TrackingPredictor::terminal_cost(double s) const {
+  const TrackingCostOptions& c = options_.cost;
+  const double l = c.target_scale;
+  switch (c.objective) {
+    case TrackingObjective::kProgress: return -s;  // (4.39)
+    case TrackingObjective::kTargetQuadratic: {    // (4.8)
+      const double e = s - target();
+      return e * e / l;
+    }
+    case TrackingObjective::kTargetLogCosh: {  // (4.9), log cosh u = |u| + log((1 + e^{-2|u|}) / 2)
+      const double u = std::abs(s - target()) / l;
+      return l * (u + std::log1p(std::exp(-2.0 * u)) - std::log(2.0));
+    }
+  }
+  return -s;
+}
+
+void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<double> cost) const {
+  // Candidates are independent: any split between threads gives the same values.
+  kernels::ParallelFor(laser.size(), 1, options_.threads,
+                       [&](std::size_t, std::size_t begin, std::size_t end) {
+                         evaluate(laser.subspan(begin, end - begin), cost.subspan(begin, end - begin),
+                                  nullptr);
+                       });
+}
+
+TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser) const {
+  Trajectory t;
+  double cost = 0.0;
+  evaluate({&laser, 1}, {&cost, 1}, &t);
+  t.cost = cost;
+  return t;
+}
+
+void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<double> cost,
+                                 Trajectory* record) const {
+  const std::size_t n = laser.size();
+  const double h = horizon_.step;
+  const TrackingCostOptions& c = options_.cost;
+  const solvers::DropletIntegrator integrator = options_.integrator;
+  const bool one_probe = integrator == solvers::DropletIntegrator::kEuler ||
+                         options_.reuse_corrector_gradient;
+  auto batch = forecast_->begin(laser);
+
+  std::vector<DropletState> z(n, start_.droplet), next(n);
+  std::vector<Vec2> g(n, start_.gradient), probe_at(n), g_probe(n), position(n);
+  std::vector<double> w(n, start_.temperature), w_probe(n);
+  std::vector<Curvilinear> xi(n, start_.xi);
+  std::vector<double> lateral(n, 0.0), hot(n, 0.0), outside(n, 0.0);
+  if (record) {
+    record->droplet = {start_.droplet};
+    record->xi = {start_.xi};
+    record->temperature = {start_.temperature};
+  }
+
+  for (int k = 1; k <= horizon_.steps; ++k) {
+    for (std::size_t i = 0; i < n; ++i) probe_at[i] = solvers::droplet_probe_point(integrator, z[i], h);
+    batch->at_step(k, probe_at, g_probe, w_probe);
+    for (std::size_t i = 0; i < n; ++i) {
+      next[i] = solvers::droplet_finish(droplet_, integrator, z[i], h, g[i], g_probe[i]);
+      position[i] = next[i].position;
+    }
+    if (one_probe) {
+      // Euler's probe point is the new position itself.
+      g = g_probe;
+      w = w_probe;
+    } else {
+      batch->probe(position, g, w);
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const Curvilinear xi_next = options_.curvilinear == CurvilinearUpdate::kHeun
+                                      ? curvilinear_heun(path_, xi[i], z[i].velocity, next[i].velocity, h)
+                                      : path_.project(next[i].position);
+      lateral[i] += 0.5 * h * (xi[i].n * xi[i].n + xi_next.n * xi_next.n);  // (4.39)
+      if (w[i] > c.temperature_limit) hot[i] += h * (w[i] - c.temperature_limit) * (w[i] - c.temperature_limit);
+      const Vec2 clamped = next[i].position.cwiseMax(domain_.lower).cwiseMin(domain_.upper);
+      outside[i] += h * (next[i].position - clamped).squaredNorm();
+      xi[i] = xi_next;
+      z[i] = next[i];
+    }
+    if (record) {
+      record->droplet.push_back(z[0]);
+      record->xi.push_back(xi[0]);
+      record->temperature.push_back(w[0]);
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    double j = terminal_cost(xi[i].s) + c.lateral_weight * lateral[i] + c.domain_weight * outside[i];
+    if (c.temperature_weight > 0.0) j += c.temperature_weight * hot[i];
+    cost[i] = std::isfinite(j) ? j : std::numeric_limits<double>::infinity();
+  }
+}
+
+// ---- Closed loop -------------------------------------------------------------
+
+TrackingMpcController::TrackingMpcController(const solvers::Plant& plant, const ReferencePath& path,
+                                             const Box& domain, const TrackingMpcOptions& options)
+    : plant_(plant), path_(path), domain_(domain), options_(options),
+      predictor_(path_, plant.droplet_parameters(), domain, options) {}
+
+Box TrackingMpcController::laser_bounds(const solvers::PlantState& state) const {
+  Box box = domain_;
+  switch (options_.bounds) {
+    case LaserBoundsRule::kDomain: break;
+    case LaserBoundsRule::kPathBox: {
+      Box p{path_.waypoints().front(), path_.waypoints().front()};
+      for (const Vec2& x : path_.sample(1e-4)) {
+        p.lower = p.lower.cwiseMin(x);
+        p.upper = p.upper.cwiseMax(x);
+      }
+      box = {p.lower - Vec2::Constant(options_.bounds_margin),
+             p.upper + Vec2::Constant(options_.bounds_margin)};
+      break;
+    }
+    case LaserBoundsRule::kReach:
+      box = solvers::reachable_box(plant_.gantry_parameters(), state.gantry, options_.period);
+      break;
+  }
+  // Always inside the domain; an empty intersection collapses onto its nearest face.
+  Box out{box.lower.cwiseMax(domain_.lower), box.upper.cwiseMin(domain_.upper)};
+  out.lower = out.lower.cwiseMin(domain_.upper);
+  out.upper = out.upper.cwiseMax(out.lower);
+  return out;
+}
+
+SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
+  const auto started = std::chrono::steady_clock::now();
+  SolveRecord r;
+  r.time = state.time;
+  r.xi = path_.project(state.droplet.position);
+  r.bounds = laser_bounds(state);
+  predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi});
+
+  const BatchObjective objective = [this](std::span<const Eigen::VectorXd> x, std::span<double> f) {
+    std::vector<Vec2> laser(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) laser[i] = {x[i][0], x[i][1]};
+    predictor_.costs(laser, f);
+  };
+  const Eigen::VectorXd x0 = state.droplet.position;
+  std::vector<Eigen::VectorXd> starts;
+  if (options_.warm_start) {
+    if (have_solution_) starts.push_back(solution_);
+    starts.push_back(Eigen::VectorXd(state.gantry.position));
+  }
+  const PatternSearchSummary s =
+      pattern_search(objective, x0, r.bounds.lower, r.bounds.upper, options_.search, starts);
+  r.laser = {s.x[0], s.x[1]};
+  r.cost = s.f;
+  r.iterations = s.iterations;
+  r.evaluations = s.function_evaluations;
+  r.objective_calls = s.objective_calls;
+  r.termination = s.termination;
+  r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  r.fitted = r.wall_time <= options_.period;
+  r.predicted_s = predictor_.trajectory(r.laser).xi.back().s;
+  return r;
+}
+
+solvers::LaserCommand TrackingMpcController::command(double t, const solvers::PlantState& state) {
+  constexpr double kSlack = 1e-9;  // s: time grids that meet to rounding
+  if (state.time + kSlack >= next_solve_) {
+    SolveRecord r = solve(state);
+    solution_ = r.laser;
+    have_solution_ = true;
+    solved_at_ = state.time;
+    next_solve_ = state.time + options_.period;
+    solves_.push_back(std::move(r));
+  }
+  // (4.50)-(4.51): at x_L*, on for laser_on after the solve.
+  const bool on = t - solved_at_ <= options_.laser_on + kSlack;
+  return {solution_, on ? options_.power : 0.0};
+}
+
+}  // namespace marangoni::mpc
