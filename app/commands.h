@@ -16,7 +16,9 @@ struct SimulateArgs {
   std::string output;  // empty: <scenario stem>.h5 in the working directory
   bool quiet = false;
   bool no_progress = false;
+  bool closed_loop = false;  // marangoni mpc: the scenario's [mpc] controller
 };
+// `simulate` (open loop, [program]) and `mpc` (closed loop, [mpc]).
 int run_simulate(const SimulateArgs& args, const std::string& command_line);
 
 struct PlotArgs {
@@ -31,6 +33,14 @@ struct VerifyArgs {
   bool no_plots = false;
 };
 int run_verify(const VerifyArgs& args);
+
+struct BudgetArgs {
+  std::string scenario;
+  double warmup = 1.0;  // s of closed loop before measuring
+  int repeats = 20;
+};
+// Eq. 4.55: measures dt_int and prints the budget for the scenario and the seed's example.
+int run_budget(const BudgetArgs& args);
 
 // Runs share/marangoni/<script> (or the build or source tree's copy) with
 // Debian's /usr/bin/python3 (or $MARANGONI_PYTHON); returns its exit code.

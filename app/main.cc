@@ -2,11 +2,18 @@
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
+#include <malloc.h>
+
 #include "commands.h"
 #include "marangoni/config.h"
 
 int main(int argc, char** argv) {
   using namespace marangoni::app;
+  // Every MPC solve builds a forecast of a few MB and drops it: keep such
+  // blocks on the heap instead of fresh mmaps, whose page faults (measured
+  // ~10 us each on the shared VM) cost more than the forecast itself.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   std::string command_line;
   for (int i = 0; i < argc; ++i) command_line += (i ? " " : "") + std::string(argv[i]);
 
@@ -20,6 +27,24 @@ int main(int argc, char** argv) {
   sim->add_option("-o,--output", simulate.output, "Archive to write (default: <scenario>.h5)");
   sim->add_flag("-q,--quiet", simulate.quiet, "Print nothing but errors");
   sim->add_flag("--no-progress", simulate.no_progress, "No progress bar");
+
+  SimulateArgs closed;
+  closed.closed_loop = true;
+  auto* mpc = app.add_subcommand("mpc", "Run the scenario's reference-tracking MPC in closed loop and archive it");
+  mpc->add_option("scenario", closed.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
+  mpc->add_option("-o,--output", closed.output, "Archive to write (default: <scenario>.h5)");
+  mpc->add_flag("-q,--quiet", closed.quiet, "Print nothing but errors");
+  mpc->add_flag("--no-progress", closed.no_progress, "No progress bar");
+
+  BudgetArgs budget;
+  auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");
+  bud->add_option("scenario", budget.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
+  bud->add_option("--warmup", budget.warmup, "Seconds of closed loop before measuring (a realistic history)")
+      ->check(CLI::Range(0.0, 1e4))
+      ->capture_default_str();
+  bud->add_option("--repeats", budget.repeats, "Timed repetitions per measurement (the median is reported)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
 
   PlotArgs plot;
   auto* plt = app.add_subcommand("plot", "Write PNG figures of an archive (matplotlib)");
@@ -47,6 +72,8 @@ int main(int argc, char** argv) {
     return kExitBadInput;
   }
   if (sim->parsed()) return run_simulate(simulate, command_line);
+  if (mpc->parsed()) return run_simulate(closed, command_line);
+  if (bud->parsed()) return run_budget(budget);
   if (plt->parsed()) return run_plot(plot);
   if (ver->parsed()) return run_verify(verify);
   return kExitBadInput;

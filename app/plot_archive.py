@@ -3,7 +3,13 @@
 
 Needs Debian's python3-h5py and python3-matplotlib. Writes into --output-dir:
 paths.png, distance.png, speed.png, thermal.png, snapshot.png (when the
-archive has field snapshots) and overview.png (all panels on one page).
+archive has field snapshots) and overview.png (all panels on one page). An
+MPC archive (/mpc) adds, like the seed's Figs 4.8-4.15: mpc_paths.png
+(reference, laser and droplet paths), mpc_curvilinear.png (s and n over time),
+mpc_hysteresis.png (laser-droplet distance against droplet speed),
+mpc_target.png (the laser target, the laser and the bounds on x_L per axis),
+mpc_solves.png (solve wall time against T_MPC, evaluations) and
+mpc_overview.png.
 """
 import argparse
 import os
@@ -25,7 +31,75 @@ def load(path):
         snaps = {k: f["snapshots"][k][()] for k in f["snapshots"]}
         name = f["scenario"].attrs["path"]
         name = name.decode() if isinstance(name, bytes) else name
-    return ts, snaps, name
+        mpc = None
+        if "mpc" in f:
+            mpc = {k: f["mpc"][k][()] for k in f["mpc"] if isinstance(f["mpc"][k], h5py.Dataset)}
+            mpc["solves"] = {k: f["mpc/solves"][k][()] for k in f["mpc/solves"]}
+            mpc["period"] = float(np.median(np.diff(mpc["solves"]["t"]))) if mpc["solves"]["t"].size > 1 else 0.0
+    return ts, snaps, name, mpc
+
+
+def panel_mpc_paths(ax, ts, mpc):
+    ref = 1e3 * mpc["path"]
+    ax.plot(ref[:, 0], ref[:, 1], "--", color="0.4", lw=1.2, label="reference path")
+    panel_paths(ax, ts)
+    x = 1e3 * mpc["solves"]["laser"]
+    ax.plot(x[:, 0], x[:, 1], ".", color="tab:purple", ms=2, alpha=0.5, label="MPC targets x_L*")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("reference tracking: paths")
+
+
+def panel_mpc_curvilinear(ax, ts, mpc):
+    ax.plot(ts["t"], 1e3 * mpc["s"], color="tab:blue", label="s (along the path)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("s [mm]", color="tab:blue")
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(ts["t"], 1e3 * mpc["n"], color="tab:orange", label="n (lateral)")
+    ax2.axhline(0.0, color="tab:orange", lw=0.5)
+    ax2.set_ylabel("n [mm]", color="tab:orange")
+    ax.set_title(f"curvilinear coordinates (max |n| = {1e3 * np.abs(mpc['n']).max():.3f} mm)")
+
+
+def panel_mpc_hysteresis(ax, ts):
+    d = 1e3 * np.linalg.norm(ts["laser_position"] - ts["droplet_position"], axis=1)
+    v = 1e3 * np.linalg.norm(ts["droplet_velocity"], axis=1)
+    sc = ax.scatter(d, v, c=ts["t"], s=4, cmap="viridis")
+    plt.colorbar(sc, ax=ax, label="t [s]")
+    ax.set_xlabel("laser-droplet distance [mm]")
+    ax.set_ylabel("droplet speed [mm/s]")
+    ax.set_title("distance-speed hysteresis (cf. Fig. 4.14)")
+    ax.grid(alpha=0.3)
+
+
+def panel_mpc_target(axes, ts, mpc):
+    s = mpc["solves"]
+    for i, (ax, axis) in enumerate(zip(axes, "xy")):
+        ax.fill_between(s["t"], 1e3 * s["lower"][:, i], 1e3 * s["upper"][:, i], step="post",
+                        color="tab:purple", alpha=0.12, label="bounds on x_L")
+        ax.step(s["t"], 1e3 * s["laser"][:, i], where="post", color="tab:purple", lw=1, label="target x_L*")
+        ax.plot(ts["t"], 1e3 * ts["laser_position"][:, i], color="k", lw=0.8, label="laser")
+        ax.plot(ts["t"], 1e3 * ts["droplet_position"][:, i], color="tab:red", lw=0.8, label="droplet")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{axis} [mm]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[0].set_title("laser target tracking within its bounds (cf. Fig. 4.15)")
+
+
+def panel_mpc_solves(ax, mpc):
+    s = mpc["solves"]
+    ax.plot(s["t"], 1e3 * s["wall_time"], ".", ms=3, color="tab:green", label="solve wall time")
+    if mpc["period"] > 0:
+        ax.axhline(1e3 * mpc["period"], color="k", lw=1, label=f"T_MPC = {1e3 * mpc['period']:.0f} ms")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("wall time [ms]")
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(s["t"], s["evaluations"], color="tab:gray", lw=0.8, label="evaluations")
+    ax2.set_ylabel("evaluations per solve")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"MPC solves: {np.mean(s['fitted']) * 100:.1f}% within T_MPC")
 
 
 def panel_paths(ax, ts):
@@ -93,7 +167,7 @@ def main():
     p.add_argument("archive")
     p.add_argument("--output-dir", required=True)
     a = p.parse_args()
-    ts, snaps, name = load(a.archive)
+    ts, snaps, name, mpc = load(a.archive)
     os.makedirs(a.output_dir, exist_ok=True)
     has_snap = snaps["t"].size > 0
     written = []
@@ -132,6 +206,31 @@ def main():
     ax.grid(alpha=0.3)
     fig.suptitle(f"marangoni: {os.path.basename(a.archive)} ({name})")
     save(fig, "overview")
+
+    if mpc is not None:
+        fig, ax = plt.subplots(figsize=(6.5, 5))
+        panel_mpc_paths(ax, ts, mpc)
+        save(fig, "mpc_paths")
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        panel_mpc_curvilinear(ax, ts, mpc)
+        save(fig, "mpc_curvilinear")
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        panel_mpc_hysteresis(ax, ts)
+        save(fig, "mpc_hysteresis")
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        panel_mpc_target(axes, ts, mpc)
+        save(fig, "mpc_target")
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        panel_mpc_solves(ax, mpc)
+        save(fig, "mpc_solves")
+        fig, axes = plt.subplots(2, 3, figsize=(17, 9.5))
+        panel_mpc_paths(axes[0, 0], ts, mpc)
+        panel_mpc_curvilinear(axes[0, 1], ts, mpc)
+        panel_distance(axes[0, 2], ts)
+        panel_mpc_hysteresis(axes[1, 0], ts)
+        panel_mpc_target([axes[1, 1], axes[1, 2]], ts, mpc)
+        fig.suptitle(f"marangoni MPC: {os.path.basename(a.archive)} ({name})")
+        save(fig, "mpc_overview")
     for w in written:
         print(w)
 

@@ -1,5 +1,6 @@
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <filesystem>
@@ -8,10 +9,13 @@
 #include "marangoni/io/archive.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/mpc/simulation.h"
+#include "marangoni/mpc/tracking_mpc.h"
 #include "progress.h"
 
 namespace marangoni::app {
 namespace {
+
+using solvers::Vec2;
 
 std::atomic<bool> g_interrupted{false};
 extern "C" void on_signal(int) { g_interrupted = true; }
@@ -69,31 +73,138 @@ class Recorder {
   const solvers::Plant* last_ = nullptr;
 };
 
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// The MPC's part of the archive: the path, (s, n) of every recorded step and
+// one row per solve (README "Archive schema").
+struct MpcStats {
+  double final_s = 0.0, max_abs_n = 0.0, path_length = 0.0;
+  double median_wall = 0.0, max_wall = 0.0, median_evaluations = 0.0, max_evaluations = 0.0;
+  double fitted_fraction = 0.0, median_step_cost = 0.0;  // dt_int, s
+  std::size_t solves = 0;
+};
+
+MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) {
+  const mpc::ReferencePath& path = c.path();
+  auto& d = archive->datasets;
+  auto pairs = [](const std::vector<Vec2>& v) {
+    std::vector<double> out;
+    for (const Vec2& x : v) out.insert(out.end(), {x.x(), x.y()});
+    return out;
+  };
+  const std::vector<Vec2> samples = path.sample(0.05e-3);
+  d["mpc/path"] = {{samples.size(), 2}, pairs(samples), "m"};
+  d["mpc/waypoints"] = {{path.waypoints().size(), 2}, pairs(path.waypoints()), "m"};
+  MpcStats st;
+  st.path_length = path.length();
+  const auto& pos = archive->series.droplet_position;
+  std::vector<double> s, n;
+  for (std::size_t i = 0; i + 1 < pos.size(); i += 2) {
+    const mpc::Curvilinear xi = path.project({pos[i], pos[i + 1]});
+    s.push_back(xi.s);
+    n.push_back(xi.n);
+    st.max_abs_n = std::max(st.max_abs_n, std::abs(xi.n));
+  }
+  if (!s.empty()) st.final_s = s.back();
+  d["mpc/s"] = {{s.size()}, s, "m"};
+  d["mpc/n"] = {{n.size()}, n, "m"};
+
+  const auto& solves = c.solves();
+  const std::size_t k = solves.size();
+  std::vector<double> t, laser, power, lower, upper, cost, ps, it, ev, calls, wall, fit, term, ss, nn, dt_int;
+  const double steps = c.options().steps();
+  for (const auto& r : solves) {
+    t.push_back(r.time);
+    laser.insert(laser.end(), {r.laser.x(), r.laser.y()});
+    power.push_back(r.power);
+    lower.insert(lower.end(), {r.bounds.lower.x(), r.bounds.lower.y()});
+    upper.insert(upper.end(), {r.bounds.upper.x(), r.bounds.upper.y()});
+    cost.push_back(r.cost);
+    ps.push_back(r.predicted_s);
+    it.push_back(r.iterations);
+    ev.push_back(r.evaluations);
+    calls.push_back(r.objective_calls);
+    wall.push_back(r.wall_time);
+    fit.push_back(r.fitted ? 1.0 : 0.0);
+    term.push_back(double(int(r.termination)));
+    ss.push_back(r.xi.s);
+    nn.push_back(r.xi.n);
+    dt_int.push_back(r.wall_time / std::max(1.0, double(r.evaluations) * steps));
+  }
+  d["mpc/solves/t"] = {{k}, t, "s"};
+  d["mpc/solves/laser"] = {{k, 2}, laser, "m"};
+  d["mpc/solves/power"] = {{k}, power, "W"};
+  d["mpc/solves/lower"] = {{k, 2}, lower, "m"};
+  d["mpc/solves/upper"] = {{k, 2}, upper, "m"};
+  d["mpc/solves/cost"] = {{k}, cost, "m"};
+  d["mpc/solves/predicted_s"] = {{k}, ps, "m"};
+  d["mpc/solves/s"] = {{k}, ss, "m"};
+  d["mpc/solves/n"] = {{k}, nn, "m"};
+  d["mpc/solves/iterations"] = {{k}, it, "1"};
+  d["mpc/solves/evaluations"] = {{k}, ev, "1"};
+  d["mpc/solves/objective_calls"] = {{k}, calls, "1"};
+  d["mpc/solves/wall_time"] = {{k}, wall, "s"};
+  d["mpc/solves/fitted"] = {{k}, fit, "1"};
+  d["mpc/solves/termination"] = {{k}, term, "1"};
+  d["mpc/solves/dt_int"] = {{k}, dt_int, "s"};
+  st.solves = k;
+  st.median_wall = median(wall);
+  st.max_wall = wall.empty() ? 0.0 : *std::max_element(wall.begin(), wall.end());
+  st.median_evaluations = median(ev);
+  st.max_evaluations = ev.empty() ? 0.0 : *std::max_element(ev.begin(), ev.end());
+  double fitted = 0.0;
+  for (double f : fit) fitted += f;
+  st.fitted_fraction = k ? fitted / double(k) : 0.0;
+  st.median_step_cost = median(dt_int);
+  return st;
+}
+
 }  // namespace
 
 int run_simulate(const SimulateArgs& args, const std::string& command_line) {
+  const char* who = args.closed_loop ? "marangoni mpc" : "marangoni simulate";
   io::Scenario scenario;
   io::ScenarioError error;
   std::string text;
   if (!io::load_scenario(args.scenario, &scenario, &error, &text)) {
-    fmt::print(stderr, "marangoni simulate: {}\n", error.what());
+    fmt::print(stderr, "{}: {}\n", who, error.what());
+    return kExitBadInput;
+  }
+  if (scenario.has_mpc != args.closed_loop) {
+    fmt::print(stderr, "{}: {}: {}\n", who, args.scenario,
+               args.closed_loop ? "has no [mpc] section (an open-loop [program]: use marangoni simulate)"
+                                : "has an [mpc] section (a closed loop: use marangoni mpc)");
     return kExitBadInput;
   }
   const std::string output =
       args.output.empty() ? std::filesystem::path(args.scenario).stem().string() + ".h5" : args.output;
   const auto parent = std::filesystem::path(output).parent_path();
   if (!parent.empty() && !std::filesystem::is_directory(parent)) {
-    fmt::print(stderr, "marangoni simulate: --output {}: the folder {} does not exist\n", output,
+    fmt::print(stderr, "{}: --output {}: the folder {} does not exist\n", who, output,
                parent.string());
     return kExitBadInput;
   }
 
   std::string warning;
   solvers::Plant plant = io::make_plant(scenario, &warning);
-  if (!warning.empty() && !args.quiet) fmt::print(stderr, "marangoni simulate: warning: {}\n", warning);
-  auto program = io::make_program(scenario);
+  if (!warning.empty() && !args.quiet) fmt::print(stderr, "{}: warning: {}\n", who, warning);
+  std::unique_ptr<mpc::Controller> program;
+  mpc::TrackingMpcController* tracker = nullptr;
+  if (scenario.has_mpc) {
+    auto c = std::make_unique<mpc::TrackingMpcController>(plant, io::make_path(scenario), scenario.domain,
+                                                          io::make_mpc_options(scenario));
+    tracker = c.get();
+    program = std::move(c);
+  } else {
+    program = io::make_program(scenario);
+  }
   Recorder recorder(scenario);
-  ProgressBar bar("simulate", !args.quiet && !args.no_progress);
+  ProgressBar bar(args.closed_loop ? "mpc" : "simulate", !args.quiet && !args.no_progress);
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -101,6 +212,12 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   options.duration = scenario.duration;
   if (scenario.stop_at_boundary) options.droplet_bounds = scenario.domain;
   options.observe = [&recorder](const solvers::Plant& p) { recorder.observe(p); };
+  if (tracker && scenario.mpc.stop_at_path_end) {
+    options.finished = [tracker](const solvers::Plant& p) {
+      return tracker->path().project(p.state().droplet.position).s >= tracker->path().length();
+    };
+    options.finished_message = "the droplet reached the end of the path";
+  }
   options.progress = [&bar, &plant](double f) {
     bar.update(f, fmt::format("t = {:.2f} s", plant.state().time));
     return !g_interrupted.load();
@@ -110,7 +227,7 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (summary.termination == mpc::SimulationSummary::Termination::kStopped) {
-    fmt::print(stderr, "marangoni simulate: interrupted at t = {:.3f} s; no archive written\n",
+    fmt::print(stderr, "{}: interrupted at t = {:.3f} s; no archive written\n", who,
                summary.final_time);
     return kExitFailure;
   }
@@ -130,9 +247,25 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                      {"wall_time", summary.wall_time},
                      {"left_domain", summary.termination ==
                                          mpc::SimulationSummary::Termination::kLeftDomain ? 1.0 : 0.0}};
+  MpcStats mpc_stats;
+  if (tracker) {
+    mpc_stats = archive_mpc(*tracker, &archive);
+    archive.summary.insert({{"mpc_solves", double(mpc_stats.solves)},
+                            {"mpc_final_s", mpc_stats.final_s},
+                            {"mpc_max_abs_n", mpc_stats.max_abs_n},
+                            {"mpc_path_length", mpc_stats.path_length},
+                            {"mpc_median_solve_time", mpc_stats.median_wall},
+                            {"mpc_max_solve_time", mpc_stats.max_wall},
+                            {"mpc_median_evaluations", mpc_stats.median_evaluations},
+                            {"mpc_max_evaluations", mpc_stats.max_evaluations},
+                            {"mpc_fitted_fraction", mpc_stats.fitted_fraction},
+                            {"mpc_median_dt_int", mpc_stats.median_step_cost},
+                            {"reached_path_end", summary.termination ==
+                                mpc::SimulationSummary::Termination::kFinished ? 1.0 : 0.0}});
+  }
   std::string write_error;
   if (!io::write_archive(output, archive, &write_error)) {
-    fmt::print(stderr, "marangoni simulate: {}\n", write_error);
+    fmt::print(stderr, "{}: {}\n", who, write_error);
     return kExitFailure;
   }
   if (!args.quiet) {
@@ -150,6 +283,19 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                peak_field > 0.0 ? fmt::format(", {:.4f} K in the field snapshots", peak_field) : "");
     fmt::print("wall time       {:.3f} s ({:.1f}x real time)\n", summary.wall_time,
                summary.final_time / std::max(summary.wall_time, 1e-9));
+    if (tracker) {
+      const double period = scenario.mpc.period;
+      fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm\n",
+                 1e3 * mpc_stats.final_s, 1e3 * mpc_stats.path_length, 1e3 * mpc_stats.max_abs_n);
+      fmt::print("mpc solves      {} every {:.4g} ms: median {:.3f} ms, max {:.3f} ms; {:.1f}% within T_MPC\n",
+                 mpc_stats.solves, 1e3 * period, 1e3 * mpc_stats.median_wall, 1e3 * mpc_stats.max_wall,
+                 100.0 * mpc_stats.fitted_fraction);
+      fmt::print("evaluations     median {:.0f}, max {:.0f} per solve; dt_int {:.3f} us per candidate step\n",
+                 mpc_stats.median_evaluations, mpc_stats.max_evaluations, 1e6 * mpc_stats.median_step_cost);
+    }
+    if (summary.termination == mpc::SimulationSummary::Termination::kFinished)
+      fmt::print("note            {} at t = {:.3f} s; the run ends there\n", summary.message,
+                 summary.final_time);
     if (summary.termination == mpc::SimulationSummary::Termination::kLeftDomain)
       fmt::print("note            the droplet left the domain at t = {:.3f} s; the run ends there\n",
                  summary.final_time);

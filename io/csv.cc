@@ -36,16 +36,20 @@ std::string CsvError::what() const {
   return out + ": " + message;
 }
 
-bool read_laser_csv(const std::string& path, std::vector<mpc::LaserSample>* samples,
-                    CsvError* error) {
-  static const char* kColumns[] = {"t", "x", "y", "power"};
-  static const char* kUnits[] = {"s", "m", "m", "W"};
+bool read_numeric_csv(const std::string& path, const std::vector<std::string>& columns,
+                      const std::vector<std::string>& units, std::vector<std::vector<double>>* rows,
+                      CsvError* error, std::vector<int>* lines) {
   std::ifstream in(path);
   if (!in) {
     *error = {path, 0, "", "cannot open the CSV file"};
     return false;
   }
-  std::vector<mpc::LaserSample> rows;
+  std::string header, with_units;
+  for (std::size_t c = 0; c < columns.size(); ++c) {
+    header += (c ? "," : "") + columns[c];
+    with_units += (c ? ", " : "") + units[c];
+  }
+  std::vector<std::vector<double>> out;
   std::string raw;
   int line_no = 0;
   bool header_seen = false;
@@ -55,45 +59,60 @@ bool read_laser_csv(const std::string& path, std::vector<mpc::LaserSample>* samp
     if (line.empty() || line[0] == '#') continue;
     const auto cells = split(line);
     if (!header_seen) {
-      if (cells.size() != 4 || cells[0] != "t" || cells[1] != "x" || cells[2] != "y" ||
-          cells[3] != "power") {
-        *error = {path, line_no, "", "the header must be exactly: t,x,y,power (s, m, m, W)"};
+      if (cells != columns) {
+        *error = {path, line_no, "", fmt::format("the header must be exactly: {} ({})", header, with_units)};
         return false;
       }
       header_seen = true;
       continue;
     }
-    if (cells.size() != 4) {
-      *error = {path, line_no, "", fmt::format("expected 4 values (t,x,y,power), found {}", cells.size())};
+    if (cells.size() != columns.size()) {
+      *error = {path, line_no, "",
+                fmt::format("expected {} values ({}), found {}", columns.size(), header, cells.size())};
       return false;
     }
-    double v[4];
-    for (int c = 0; c < 4; ++c) {
-      const std::string& cell = cells[std::size_t(c)];
+    std::vector<double> v(columns.size());
+    for (std::size_t c = 0; c < columns.size(); ++c) {
+      const std::string& cell = cells[c];
       const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), v[c]);
       if (ec != std::errc() || end != cell.data() + cell.size() || !std::isfinite(v[c])) {
-        *error = {path, line_no, kColumns[c],
-                  fmt::format("'{}' is not a finite number ({})", cell, kUnits[c])};
+        *error = {path, line_no, columns[c], fmt::format("'{}' is not a finite number ({})", cell, units[c])};
         return false;
       }
     }
-    if (v[3] < 0.0) {
-      *error = {path, line_no, "power", fmt::format("{} W is negative: must be >= 0", v[3])};
-      return false;
-    }
-    if (!rows.empty() && !(v[0] > rows.back().time)) {
-      *error = {path, line_no, "t",
-                fmt::format("{} s does not come after the previous row's {} s: times must "
-                            "strictly increase", v[0], rows.back().time)};
-      return false;
-    }
-    rows.push_back({v[0], {v[1], v[2]}, v[3]});
+    out.push_back(std::move(v));
+    if (lines) lines->push_back(line_no);
   }
-  if (!header_seen || rows.size() < 2) {
-    *error = {path, line_no, "", "needs the header t,x,y,power and at least two rows"};
+  if (!header_seen || out.size() < 2) {
+    *error = {path, line_no, "", fmt::format("needs the header {} and at least two rows", header)};
     return false;
   }
-  *samples = std::move(rows);
+  *rows = std::move(out);
+  return true;
+}
+
+bool read_laser_csv(const std::string& path, std::vector<mpc::LaserSample>* samples,
+                    CsvError* error) {
+  std::vector<std::vector<double>> rows;
+  std::vector<int> lines;
+  if (!read_numeric_csv(path, {"t", "x", "y", "power"}, {"s", "m", "m", "W"}, &rows, error, &lines))
+    return false;
+  std::vector<mpc::LaserSample> out;
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const auto& v = rows[i];
+    if (v[3] < 0.0) {
+      *error = {path, lines[i], "power", fmt::format("{} W is negative: must be >= 0", v[3])};
+      return false;
+    }
+    if (!out.empty() && !(v[0] > out.back().time)) {
+      *error = {path, lines[i], "t",
+                fmt::format("{} s does not come after the previous row's {} s: times must "
+                            "strictly increase", v[0], out.back().time)};
+      return false;
+    }
+    out.push_back({v[0], {v[1], v[2]}, v[3]});
+  }
+  *samples = std::move(out);
   return true;
 }
 

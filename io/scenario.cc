@@ -1,5 +1,7 @@
 #include "marangoni/io/scenario.h"
 
+#include "marangoni/kernels/parallel_for.h"
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -234,6 +236,27 @@ const std::map<std::string, ProgramType> kPrograms = {{"fixed", ProgramType::kFi
                                                       {"waypoints", ProgramType::kWaypoints},
                                                       {"csv", ProgramType::kCsv}};
 
+const std::map<std::string, mpc::TrackingObjective> kObjectives = {
+    {"progress", mpc::TrackingObjective::kProgress},
+    {"target_quadratic", mpc::TrackingObjective::kTargetQuadratic},
+    {"target_logcosh", mpc::TrackingObjective::kTargetLogCosh}};
+const std::map<std::string, mpc::LaserBoundsRule> kBounds = {
+    {"path_box", mpc::LaserBoundsRule::kPathBox},
+    {"reach", mpc::LaserBoundsRule::kReach},
+    {"domain", mpc::LaserBoundsRule::kDomain}};
+const std::map<std::string, mpc::CurvilinearUpdate> kCurvilinear = {
+    {"heun", mpc::CurvilinearUpdate::kHeun}, {"projection", mpc::CurvilinearUpdate::kProjection}};
+const std::map<std::string, MpcStrategy> kStrategies = {{"direct", MpcStrategy::kDirect},
+                                                        {"analytical", MpcStrategy::kAnalytical}};
+const std::map<std::string, mpc::PollMethod> kPolls = {
+    {"2N", mpc::PollMethod::kGpsPositiveBasis2N}, {"N+1", mpc::PollMethod::kGpsPositiveBasisNp1}};
+const std::map<std::string, mpc::PollOrder> kPollOrders = {
+    {"consecutive", mpc::PollOrder::kConsecutive}, {"success", mpc::PollOrder::kSuccess}};
+const std::map<std::string, mpc::SearchMethod> kSearches = {
+    {"none", mpc::SearchMethod::kNone},
+    {"larger_pattern", mpc::SearchMethod::kLargerPattern},
+    {"latin_hypercube", mpc::SearchMethod::kLatinHypercube}};
+
 template <typename E>
 std::vector<std::string> names_of(const std::map<std::string, E>& m, const std::string& first) {
   std::vector<std::string> out{first};
@@ -314,6 +337,87 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
   p.finish();
 }
 
+
+void read_path(Section& root, const std::string& file, Scenario& s) {
+  Section p = root.table("path", true);
+  PathSpec& g = s.path;
+  if (p.has("points") == p.has("file"))
+    p.fail(p.has("points") ? "file" : "points", "give the reference path either as points = [[x, y], ...] or as file = \"path.csv\" (columns x,y in m)");
+  if (p.has("points")) {
+    g.points = p.vec2_list("points", "m", 2);
+  } else {
+    g.file = p.string("file");
+    const std::string csv_path = (std::filesystem::path(file).parent_path() / g.file).string();
+    std::vector<std::vector<double>> rows;
+    CsvError csv_error;
+    if (!read_numeric_csv(csv_path, {"x", "y"}, {"m", "m"}, &rows, &csv_error)) p.fail("file", csv_error.what());
+    for (const auto& r : rows) g.points.emplace_back(r[0], r[1]);
+  }
+  p.node("points", false);
+  p.node("file", false);
+  for (std::size_t i = 0; i < g.points.size(); ++i)
+    if (!s.domain.contains(g.points[i]))
+      p.fail(g.file.empty() ? "points" : "file",
+             fmt::format("point {} {} m lies outside the domain", i + 1, fmt_vec(g.points[i])));
+  g.fillet_radius = p.number("fillet_radius", kNonNegative, "m, 0 = sharp corners", 0.0);
+  mpc::ReferencePath path;
+  std::string error;
+  if (!mpc::ReferencePath::Create(g.points, g.fillet_radius, &path, &error))
+    p.fail(p.has("fillet_radius") ? "fillet_radius" : (g.file.empty() ? "points" : "file"), error);
+  p.finish();
+}
+
+void read_mpc(Section& root, Scenario& s) {
+  Section m = root.table("mpc", true);
+  MpcSpec& g = s.mpc;
+  g.strategy = enum_of(m.choice("strategy", names_of(kStrategies, "direct"), "direct"), kStrategies);
+  g.horizon = m.number("horizon", Range{0.0, 1e3, true, true}, "s (T_horiz)");
+  g.step = m.number("step", Range{0.0, g.horizon, true, true}, "s (dt_MPC), at most mpc.horizon");
+  g.period = m.number("period", Range{0.0, s.duration, true, true}, "s (T_MPC), at most time.duration", g.step);
+  if (g.period + 1e-12 < s.step)
+    m.fail("period", fmt::format("= {} s is shorter than the plant step time.step = {} s", g.period, s.step));
+  if (g.strategy == MpcStrategy::kAnalytical) {
+    g.pulses = int(m.integer("pulses", 0, 1000000, 1));
+  } else if (m.has("pulses")) {
+    m.fail("pulses", "applies only with mpc.strategy = \"analytical\" (N_L* pulses; \"direct\" fires for mpc.period)");
+  }
+  g.power = m.number("power", Range{0.0, s.max_power}, "W, at most laser.max_power", s.max_power);
+  g.optimize_power = m.boolean("optimize_power", false);
+  g.objective = enum_of(m.choice("objective", names_of(kObjectives, "progress"), "progress"), kObjectives);
+  g.lateral_weight = m.number("lateral_weight", kNonNegative, "1/(m s) (omega_n)", 3.33e4);
+  g.target = m.number("target", kNonNegative, "m along the path (default: its end)", -1.0);
+  g.target_scale = m.number("target_scale", kPositive, "m", 1e-3);
+  g.temperature_limit = m.number("temperature_limit", kPositive, "K above the boundary", kInf);
+  g.temperature_weight = m.number("temperature_weight", kNonNegative, "m/(K^2 s)", std::isfinite(g.temperature_limit) ? 1.0 : 0.0);
+  g.domain_weight = m.number("domain_weight", kNonNegative, "1/(m s)", 0.0);
+  g.bounds = enum_of(m.choice("bounds", names_of(kBounds, "path_box"), "path_box"), kBounds);
+  g.bounds_margin = m.number("bounds_margin", kNonNegative, "m", 2e-3);
+  g.warm_start = m.boolean("warm_start", true);
+  g.integrator = enum_of(m.choice("integrator", names_of(kIntegrators, name_of(s.integrator, kIntegrators)),
+                                  name_of(s.integrator, kIntegrators)), kIntegrators);
+  g.reuse_corrector_gradient = m.boolean("reuse_corrector_gradient", false);
+  g.curvilinear = enum_of(m.choice("curvilinear", names_of(kCurvilinear, "heun"), "heun"), kCurvilinear);
+  g.threads = int(m.integer("threads", 0, 1024, 0));
+  g.stop_at_path_end = m.boolean("stop_at_path_end", true);
+
+  Section q = m.table("search", false);
+  g.poll = enum_of(q.choice("poll", names_of(kPolls, "2N"), "2N"), kPolls);
+  g.poll_order = enum_of(q.choice("poll_order", names_of(kPollOrders, "consecutive"), "consecutive"), kPollOrders);
+  g.complete_poll = q.boolean("complete_poll", true);
+  g.search = enum_of(q.choice("search", names_of(kSearches, "none"), "none"), kSearches);
+  g.complete_search = q.boolean("complete_search", true);
+  g.search_points = int(q.integer("search_points", 0, 100000, 0));
+  g.initial_mesh_size = q.number("initial_mesh_size", kPositive, "m", 0.5e-3);
+  g.tol_mesh = q.number("tol_mesh", kNonNegative, "m", 1e-7);
+  g.tol_x = q.number("tol_x", kNonNegative, "m", 0.05e-3);
+  g.tol_fun = q.number("tol_fun", kNonNegative, "m (the cost's unit)", 0.0);
+  g.max_iterations = int(q.integer("max_iterations", 1, 1000000, 200));
+  g.max_function_evaluations = int(q.integer("max_function_evaluations", 1, 100000000, 200));
+  g.cache = q.boolean("cache", false);
+  q.finish();
+  m.finish();
+}
+
 void read(const toml::table& doc, const std::string& file, Scenario& s) {
   Section root(&doc, "", 1);
 
@@ -390,8 +494,18 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
         gantry.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.gantry_position)));
     }
   } else {
-    for (const char* k : {"mass", "friction", "gain", "max_current", "max_speed", "position_gain", "position"})
+    for (const char* k : {"mass", "friction", "gain", "max_current", "max_speed", "position_gain"})
       if (gantry.has(k)) gantry.fail(k, "applies only with gantry.dynamics = true");
+    // Without dynamics the start of the laser matters only to a closed loop
+    // (an open-loop program places it itself).
+    s.gantry_position_given = gantry.has("position");
+    if (s.gantry_position_given && !root.has("mpc"))
+      gantry.fail("position", "applies only with gantry.dynamics = true or an [mpc] section");
+    if (s.gantry_position_given) {
+      s.gantry_position = gantry.vec2("position", kAny, "m");
+      if (!s.domain.contains(s.gantry_position))
+        gantry.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.gantry_position)));
+    }
   }
   gantry.finish();
 
@@ -440,7 +554,18 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   }
   thermal.finish();
 
-  read_program(root, file, s);
+  s.has_mpc = root.has("mpc");
+  if (s.has_mpc) {
+    if (root.has("program")) root.fail("program", "a scenario has either [program] (open loop) or [mpc] (closed loop), not both");
+    read_path(root, file, s);
+    read_mpc(root, s);
+    root.node("program", false);
+  } else {
+    if (root.has("path")) root.fail("path", "applies only with an [mpc] section");
+    read_program(root, file, s);
+    root.node("mpc", false);
+    root.node("path", false);
+  }
 
   Section output = root.table("output", false);
   s.snapshot_interval = output.number("snapshot_interval", kNonNegative, "s, 0 = none", 0.0);
@@ -490,7 +615,7 @@ bool Scenario::operator==(const Scenario& o) const {
          fe.element_size == o.fe.element_size && fe.load == o.fe.load &&
          fe.gradient == o.fe.gradient && modal_step == o.modal_step && modes_x == o.modes_x &&
          modes_y == o.modes_y &&
-         program == o.program &&
+         has_mpc == o.has_mpc && (has_mpc ? mpc == o.mpc && path == o.path : program == o.program) &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
 }
@@ -532,6 +657,58 @@ bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* e
   buffer << in.rdbuf();
   if (text) *text = buffer.str();
   return parse_scenario(buffer.str(), path, scenario, error);
+}
+
+template <class Line, class Num, class Vec, class Str>
+static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str str) {
+  const PathSpec& p = s.path;
+  line("\n[path]");
+  if (p.file.empty()) {
+    std::string pts;
+    for (const auto& x : p.points) pts += (pts.empty() ? "" : ", ") + vec(x);
+    line("points = [" + pts + "]  # m");
+  } else {
+    line("file = " + str(p.file));
+  }
+  line("fillet_radius = " + num(p.fillet_radius) + "  # m");
+  const MpcSpec& m = s.mpc;
+  line("\n[mpc]");
+  line("strategy = " + str(name_of(m.strategy, kStrategies)));
+  if (m.strategy == MpcStrategy::kAnalytical) line(fmt::format("pulses = {}  # N_L*", m.pulses));
+  line("horizon = " + num(m.horizon) + "  # T_horiz, s");
+  line("step = " + num(m.step) + "  # dt_MPC, s");
+  line("period = " + num(m.period) + "  # T_MPC, s");
+  line("power = " + num(m.power) + "  # p_L, W");
+  line(std::string("optimize_power = ") + (m.optimize_power ? "true" : "false"));
+  line("objective = " + str(name_of(m.objective, kObjectives)));
+  line("lateral_weight = " + num(m.lateral_weight) + "  # omega_n, 1/(m s)");
+  if (m.target >= 0.0) line("target = " + num(m.target) + "  # m");
+  line("target_scale = " + num(m.target_scale) + "  # m");
+  if (std::isfinite(m.temperature_limit)) line("temperature_limit = " + num(m.temperature_limit) + "  # K");
+  line("temperature_weight = " + num(m.temperature_weight) + "  # m/(K^2 s)");
+  line("domain_weight = " + num(m.domain_weight) + "  # 1/(m s)");
+  line("bounds = " + str(name_of(m.bounds, kBounds)));
+  line("bounds_margin = " + num(m.bounds_margin) + "  # m");
+  line(std::string("warm_start = ") + (m.warm_start ? "true" : "false"));
+  line("integrator = " + str(name_of(m.integrator, kIntegrators)));
+  line(std::string("reuse_corrector_gradient = ") + (m.reuse_corrector_gradient ? "true" : "false"));
+  line("curvilinear = " + str(name_of(m.curvilinear, kCurvilinear)));
+  line(fmt::format("threads = {}", m.threads));
+  line(std::string("stop_at_path_end = ") + (m.stop_at_path_end ? "true" : "false"));
+  line("\n[mpc.search]");
+  line("poll = " + str(name_of(m.poll, kPolls)));
+  line("poll_order = " + str(name_of(m.poll_order, kPollOrders)));
+  line(std::string("complete_poll = ") + (m.complete_poll ? "true" : "false"));
+  line("search = " + str(name_of(m.search, kSearches)));
+  line(std::string("complete_search = ") + (m.complete_search ? "true" : "false"));
+  line(fmt::format("search_points = {}", m.search_points));
+  line("initial_mesh_size = " + num(m.initial_mesh_size) + "  # m");
+  line("tol_mesh = " + num(m.tol_mesh) + "  # m");
+  line("tol_x = " + num(m.tol_x) + "  # m");
+  line("tol_fun = " + num(m.tol_fun) + "  # m");
+  line(fmt::format("max_iterations = {}", m.max_iterations));
+  line(fmt::format("max_function_evaluations = {}", m.max_function_evaluations));
+  line(std::string("cache = ") + (m.cache ? "true" : "false"));
 }
 
 std::string to_toml(const Scenario& s) {
@@ -579,8 +756,8 @@ std::string to_toml(const Scenario& s) {
     line("max_current = " + num(s.gantry.max_current) + "  # A");
     line("max_speed = " + num(s.gantry.max_speed) + "    # m/s");
     line("position_gain = " + num(s.position_gain) + "  # 1/s, 0 = 1/time.step");
-    if (s.gantry_position_given) line("position = " + vec(s.gantry_position) + "  # m");
   }
+  if (s.gantry_position_given) line("position = " + vec(s.gantry_position) + "  # m");
   line("\n[domain]");
   line("x = " + vec({s.domain.lower.x(), s.domain.upper.x()}) + "  # m");
   line("y = " + vec({s.domain.lower.y(), s.domain.upper.y()}) + "  # m");
@@ -603,6 +780,9 @@ std::string to_toml(const Scenario& s) {
       line(fmt::format("modes = [{}, {}]  # 0 = all", s.modes_x, s.modes_y));
     }
   }
+  if (s.has_mpc) {
+    append_mpc_toml(s, line, num, vec, str);
+  } else {
   line("\n[program]");
   const ProgramSpec& g = s.program;
   line("type = " + str(name_of(g.type, kPrograms)));
@@ -625,6 +805,7 @@ std::string to_toml(const Scenario& s) {
       break;
     }
     case ProgramType::kCsv: line("file = " + str(g.file)); break;
+  }
   }
   line("\n[output]");
   line("snapshot_interval = " + num(s.snapshot_interval) + "  # s, 0 = none");
@@ -672,15 +853,68 @@ std::unique_ptr<mpc::Controller> make_program(const Scenario& s) {
   return nullptr;
 }
 
+mpc::ReferencePath make_path(const Scenario& s) {
+  mpc::ReferencePath path;
+  std::string error;
+  mpc::ReferencePath::Create(s.path.points, s.path.fillet_radius, &path, &error);  // validated
+  return path;
+}
+
+mpc::TrackingMpcOptions make_mpc_options(const Scenario& s) {
+  const MpcSpec& m = s.mpc;
+  mpc::TrackingMpcOptions o;
+  o.horizon = m.horizon;
+  o.step = m.step;
+  o.period = m.period;
+  o.power = m.power;
+  o.optimize_power = m.optimize_power;
+  // (4.51) fires for T_MPC; the analytical strategy N_L* pulses of dt_MPC (§4.4.1).
+  o.laser_on = m.strategy == MpcStrategy::kAnalytical ? m.pulses * m.step : m.period;
+  o.integrator = m.integrator;
+  o.reuse_corrector_gradient = m.reuse_corrector_gradient;
+  o.curvilinear = m.curvilinear;
+  o.cost.objective = m.objective;
+  o.cost.lateral_weight = m.lateral_weight;
+  o.cost.target = m.target;
+  o.cost.target_scale = m.target_scale;
+  o.cost.temperature_limit = m.temperature_limit;
+  o.cost.temperature_weight = m.temperature_weight;
+  o.cost.domain_weight = m.domain_weight;
+  o.bounds = m.bounds;
+  o.bounds_margin = m.bounds_margin;
+  o.warm_start = m.warm_start;
+  o.threads = m.threads > 0 ? m.threads : kernels::max_threads();
+  mpc::PatternSearchOptions& p = o.search;
+  p.poll_method = m.poll;
+  p.poll_order = m.poll_order;
+  p.complete_poll = m.complete_poll;
+  p.search_method = m.search;
+  p.complete_search = m.complete_search;
+  p.search_points = m.search_points;
+  p.initial_mesh_size = m.initial_mesh_size;
+  p.tol_mesh = m.tol_mesh;
+  p.tol_x = m.tol_x;
+  p.tol_fun = m.tol_fun;
+  p.max_iterations = m.max_iterations;
+  p.max_function_evaluations = m.max_function_evaluations;
+  p.cache = m.cache;
+  return o;
+}
+
 solvers::Plant make_plant(const Scenario& s, std::string* warning) {
   solvers::PlantOptions options;
   options.step = s.step;
   options.gantry_dynamics = s.gantry_dynamics;
   options.position_gain = s.position_gain;
   options.integrator = s.integrator;
-  auto program = make_program(s);
   solvers::PlantState initial;
-  const solvers::LaserCommand first = program->command(0.0, initial);
+  solvers::LaserCommand first;
+  if (s.has_mpc) {
+    // The laser starts dark, at the gantry's position or on the droplet.
+    first.target = s.gantry_position_given ? s.gantry_position : s.droplet_position;
+  } else {
+    first = make_program(s)->command(0.0, initial);
+  }
   initial.gantry.position =
       s.gantry_dynamics && s.gantry_position_given ? s.gantry_position : first.target;
   initial.laser_target = first.target;

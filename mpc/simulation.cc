@@ -34,6 +34,11 @@ SimulationSummary simulate(solvers::Plant& plant, Controller& controller,
       summary.message = "the droplet left the domain";
       break;
     }
+    if (options.finished && options.finished(plant)) {
+      summary.termination = SimulationSummary::Termination::kFinished;
+      summary.message = options.finished_message;
+      break;
+    }
     if (options.progress && ((k + 1) % report_every == 0 || k + 1 == steps) &&
         !options.progress(double(k + 1) / double(steps))) {
       summary.termination = SimulationSummary::Termination::kStopped;

@@ -55,32 +55,35 @@ double TrackingPredictor::terminal_cost(double s) const {
   return -s;
 }
 
-void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<double> cost) const {
+void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const double> fraction,
+                              std::span<double> cost) const {
   // Candidates are independent: any split between threads gives the same values.
-  kernels::ParallelFor(laser.size(), 1, options_.threads,
+  const int threads = forecast_->concurrent_batches() ? options_.threads : 1;
+  kernels::ParallelFor(laser.size(), 1, threads,
                        [&](std::size_t, std::size_t begin, std::size_t end) {
-                         evaluate(laser.subspan(begin, end - begin), cost.subspan(begin, end - begin),
-                                  nullptr);
+                         evaluate(laser.subspan(begin, end - begin),
+                                  fraction.empty() ? fraction : fraction.subspan(begin, end - begin),
+                                  cost.subspan(begin, end - begin), nullptr);
                        });
 }
 
-TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser) const {
+TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser, double power_fraction) const {
   Trajectory t;
   double cost = 0.0;
-  evaluate({&laser, 1}, {&cost, 1}, &t);
+  evaluate({&laser, 1}, {&power_fraction, 1}, {&cost, 1}, &t);
   t.cost = cost;
   return t;
 }
 
-void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<double> cost,
-                                 Trajectory* record) const {
+void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const double> fraction,
+                                 std::span<double> cost, Trajectory* record) const {
   const std::size_t n = laser.size();
   const double h = horizon_.step;
   const TrackingCostOptions& c = options_.cost;
   const solvers::DropletIntegrator integrator = options_.integrator;
   const bool one_probe = integrator == solvers::DropletIntegrator::kEuler ||
                          options_.reuse_corrector_gradient;
-  auto batch = forecast_->begin(laser);
+  auto batch = forecast_->begin(laser, fraction);
 
   std::vector<DropletState> z(n, start_.droplet), next(n);
   std::vector<Vec2> g(n, start_.gradient), probe_at(n), g_probe(n), position(n);
@@ -153,7 +156,14 @@ Box TrackingMpcController::laser_bounds(const solvers::PlantState& state) const 
       break;
     }
     case LaserBoundsRule::kReach:
-      box = solvers::reachable_box(plant_.gantry_parameters(), state.gantry, options_.period);
+      if (plant_.options().gantry_dynamics) {
+        // x_L* is held for T_MPC: the box (4.48) reachable over that time.
+        box = solvers::reachable_box(plant_.gantry_parameters(), state.gantry, options_.period);
+      } else {
+        solvers::GantryState rest;
+        rest.position = state.gantry.position;
+        box = solvers::reachable_box(plant_.gantry_parameters(), rest, options_.period);
+      }
       break;
   }
   // Always inside the domain; an empty intersection collapses onto its nearest face.
@@ -171,20 +181,40 @@ SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
   r.bounds = laser_bounds(state);
   predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi});
 
-  const BatchObjective objective = [this](std::span<const Eigen::VectorXd> x, std::span<double> f) {
+  // Variables: x_L (m) and, optionally, the power fraction u in [0, 1], whose
+  // poll step is scaled so that the first one is a quarter of p_L.
+  const bool with_power = options_.optimize_power;
+  const Eigen::Index n = with_power ? 3 : 2;
+  const BatchObjective objective = [this, with_power](std::span<const Eigen::VectorXd> x,
+                                                      std::span<double> f) {
     std::vector<Vec2> laser(x.size());
-    for (std::size_t i = 0; i < x.size(); ++i) laser[i] = {x[i][0], x[i][1]};
-    predictor_.costs(laser, f);
+    std::vector<double> fraction;
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      laser[i] = {x[i][0], x[i][1]};
+      if (with_power) fraction.push_back(x[i][2]);
+    }
+    predictor_.costs(laser, fraction, f);
   };
-  const Eigen::VectorXd x0 = state.droplet.position;
+  Eigen::VectorXd x0(n), lower(n), upper(n);
+  x0.head<2>() = state.droplet.position;
+  lower.head<2>() = r.bounds.lower;
+  upper.head<2>() = r.bounds.upper;
+  if (with_power) x0[2] = 1.0, lower[2] = 0.0, upper[2] = 1.0;
   std::vector<Eigen::VectorXd> starts;
   if (options_.warm_start) {
     if (have_solution_) starts.push_back(solution_);
-    starts.push_back(Eigen::VectorXd(state.gantry.position));
+    Eigen::VectorXd at_laser = x0;
+    at_laser.head<2>() = state.gantry.position;
+    starts.push_back(at_laser);
   }
-  const PatternSearchSummary s =
-      pattern_search(objective, x0, r.bounds.lower, r.bounds.upper, options_.search, starts);
+  PatternSearchOptions search = options_.search;
+  if (with_power && search.scale.size() != n) {
+    search.scale = Eigen::VectorXd::Ones(n);
+    search.scale[2] = 0.25 / search.initial_mesh_size;
+  }
+  const PatternSearchSummary s = pattern_search(objective, x0, lower, upper, search, starts);
   r.laser = {s.x[0], s.x[1]};
+  r.power = options_.power * (with_power ? s.x[2] : 1.0);
   r.cost = s.f;
   r.iterations = s.iterations;
   r.evaluations = s.function_evaluations;
@@ -192,7 +222,8 @@ SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
   r.termination = s.termination;
   r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   r.fitted = r.wall_time <= options_.period;
-  r.predicted_s = predictor_.trajectory(r.laser).xi.back().s;
+  r.predicted_s = predictor_.trajectory(r.laser, with_power ? s.x[2] : 1.0).xi.back().s;
+  solution_ = s.x;
   return r;
 }
 
@@ -200,7 +231,8 @@ solvers::LaserCommand TrackingMpcController::command(double t, const solvers::Pl
   constexpr double kSlack = 1e-9;  // s: time grids that meet to rounding
   if (state.time + kSlack >= next_solve_) {
     SolveRecord r = solve(state);
-    solution_ = r.laser;
+    laser_ = r.laser;
+    power_ = r.power;
     have_solution_ = true;
     solved_at_ = state.time;
     next_solve_ = state.time + options_.period;
@@ -208,7 +240,7 @@ solvers::LaserCommand TrackingMpcController::command(double t, const solvers::Pl
   }
   // (4.50)-(4.51): at x_L*, on for laser_on after the solve.
   const bool on = t - solved_at_ <= options_.laser_on + kSlack;
-  return {solution_, on ? options_.power : 0.0};
+  return {laser_, on ? power_ : 0.0};
 }
 
 }  // namespace marangoni::mpc

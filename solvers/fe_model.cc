@@ -116,7 +116,10 @@ class FeForecast final : public Forecast {
       model.step_columns(horizon_.step, std::span(free_).subspan(std::size_t(k) * n, n), zero, 1);
     }
   }
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
+                                       std::span<const double> power_scale) const override;
+  // CHOLMOD's solve reuses one workspace: the K candidates go as one multi-RHS solve.
+  bool concurrent_batches() const override { return false; }
 
   const FeThermalModel& model_;
   Horizon horizon_;
@@ -125,10 +128,14 @@ class FeForecast final : public Forecast {
 
 class FeForecastBatch final : public ForecastBatch {
  public:
-  FeForecastBatch(const FeForecast& f, std::span<const Vec2> laser)
+  FeForecastBatch(const FeForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale)
       : f_(f), k_(int(laser.size())), n_(f.model_.state().size()),
         states_(n_ * laser.size(), 0.0), loads_(n_ * laser.size(), 0.0) {
-    for (std::size_t c = 0; c < laser.size(); ++c) per_watt_.push_back(f.model_.load_at(laser[c]));
+    for (std::size_t c = 0; c < laser.size(); ++c) {
+      per_watt_.push_back(f.model_.load_at(laser[c]));
+      if (!power_scale.empty())
+        for (auto& entry : per_watt_.back()) entry.second *= power_scale[c];
+    }
   }
 
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
@@ -165,8 +172,9 @@ class FeForecastBatch final : public ForecastBatch {
   int done_ = 0;
 };
 
-std::unique_ptr<ForecastBatch> FeForecast::begin(std::span<const Vec2> laser) const {
-  return std::make_unique<FeForecastBatch>(*this, laser);
+std::unique_ptr<ForecastBatch> FeForecast::begin(std::span<const Vec2> laser,
+                                        std::span<const double> power_scale) const {
+  return std::make_unique<FeForecastBatch>(*this, laser, power_scale);
 }
 
 }  // namespace

@@ -242,7 +242,8 @@ class PulseSumForecast final : public Forecast {
                               &free_[std::size_t(k)], kernel_);
     }
   }
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
+                                       std::span<const double> power_scale) const override;
 
   const kernels::PulseConstants constants_;
   const kernels::KernelOptions kernel_;
@@ -254,9 +255,12 @@ class PulseSumForecast final : public Forecast {
 
 class PulseSumForecastBatch final : public ForecastBatch {
  public:
-  PulseSumForecastBatch(const PulseSumForecast& forecast, std::span<const Vec2> laser)
-      : f_(forecast), laser_(laser.begin(), laser.end()), qx_(laser.size()), qy_(laser.size()),
-        w_(laser.size()), gx_(laser.size()), gy_(laser.size()) {}
+  PulseSumForecastBatch(const PulseSumForecast& forecast, std::span<const Vec2> laser,
+                        std::span<const double> power_scale)
+      : f_(forecast), laser_(laser.begin(), laser.end()), scale_(laser.size(), 1.0),
+        qx_(laser.size()), qy_(laser.size()), w_(laser.size()), gx_(laser.size()), gy_(laser.size()) {
+    if (!power_scale.empty()) scale_.assign(power_scale.begin(), power_scale.end());
+  }
 
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
                std::span<double> temperature) override {
@@ -279,7 +283,7 @@ class PulseSumForecastBatch final : public ForecastBatch {
       double w = w_[i], gx = gx_[i], gy = gy_[i];
       for (int j = 0; j < fired; ++j) {
         const double emitted = f_.t0_ + (j + f_.emission_offset_) * f_.horizon_.step;
-        const auto g = kernels::pulse_field(f_.constants_, f_.horizon_.power[std::size_t(j)] * f_.horizon_.step,
+        const auto g = kernels::pulse_field(f_.constants_, scale_[i] * f_.horizon_.power[std::size_t(j)] * f_.horizon_.step,
                                             t - emitted, qx_[i] - laser_[i].x(), qy_[i] - laser_[i].y());
         w += g.temperature;
         gx += g.gradient_x;
@@ -293,12 +297,14 @@ class PulseSumForecastBatch final : public ForecastBatch {
  private:
   const PulseSumForecast& f_;
   std::vector<Vec2> laser_;
+  std::vector<double> scale_;
   std::vector<double> qx_, qy_, w_, gx_, gy_;  // workspace
   int k_ = 0;
 };
 
-std::unique_ptr<ForecastBatch> PulseSumForecast::begin(std::span<const Vec2> laser) const {
-  return std::make_unique<PulseSumForecastBatch>(*this, laser);
+std::unique_ptr<ForecastBatch> PulseSumForecast::begin(std::span<const Vec2> laser,
+                                        std::span<const double> power_scale) const {
+  return std::make_unique<PulseSumForecastBatch>(*this, laser, power_scale);
 }
 
 }  // namespace

@@ -176,6 +176,34 @@ double SpectralThermalModel::node_value(std::span<const double> a, std::size_t i
 namespace {
 // The nodal values of a 4 x 4 window of nodes around an element, computed
 // once per probe: the accessor RectMesh interpolates through.
+// The padded row length of the transposed beta (a multiple of the block).
+constexpr std::size_t kBlock = 8;
+std::size_t padded(std::size_t n) { return (n + kBlock - 1) / kBlock * kBlock; }
+
+// rows[d * py + q] = sum_p scaled[p * 4 + d] beta_t[p * stride + q], d < 4:
+// a 4 x 8 register-blocked product per block of q (the accumulators stay in
+// registers; beta_t rows are padded to `stride`, a multiple of 8). Cloned per
+// ISA and picked at load time (GCC ifunc).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx512f", "avx2", "default")))
+#endif
+void window_rows(const double* scaled, std::size_t px, const double* beta_t, std::size_t py,
+                 std::size_t stride, double* rows) {
+  for (std::size_t q0 = 0; q0 < py; q0 += kBlock) {
+    double acc[4][kBlock] = {};
+    for (std::size_t p = 0; p < px; ++p) {
+      const double* b = beta_t + p * stride + q0;
+      for (std::size_t d = 0; d < 4; ++d) {
+        const double sd = scaled[4 * p + d];
+        for (std::size_t j = 0; j < kBlock; ++j) acc[d][j] += sd * b[j];
+      }
+    }
+    const std::size_t width = py - q0 < kBlock ? py - q0 : kBlock;
+    for (std::size_t d = 0; d < 4; ++d)
+      for (std::size_t j = 0; j < width; ++j) rows[d * py + q0 + j] = acc[d][j];
+  }
+}
+
 struct Window {
   std::size_t i0, j0;
   double v[4][4];
@@ -285,64 +313,74 @@ std::unique_ptr<ThermalModel> SpectralThermalModel::clone() const {
 
 namespace {
 
-// Free part a_k = decay^k a_0 per mode, turned into nodal values once per
-// step (one DST-I); each candidate's own part is beta_k (.) (g_x (x) g_y):
+// Free part a_k = decay^k a_0 per mode; each candidate's own part is
+// beta_k (.) (g_x (x) g_y):
 // beta_k (per mode, shared by every candidate) follows the horizon's power
 // schedule, g_x (x) g_y is the candidate's separable modal load. A probe sums
-// the own part on the 4 x 4 nodes around the droplet only: about 4 modes
-// multiply-adds per candidate and step, no solve at all.
+// both parts on the 4 x 4 nodes around the droplet only (the free part once
+// per window and step): about 4 modes multiply-adds per candidate and step,
+// no solve and no full transform at all.
 class SpectralForecast final : public Forecast {
  public:
-  SpectralForecast(const SpectralThermalModel& m, std::vector<double> free_nodal,
+  SpectralForecast(const SpectralThermalModel& m, std::vector<double> free,
                    std::vector<double> beta, std::size_t modes, int steps)
-      : model_(m), free_nodal_(std::move(free_nodal)), beta_(std::move(beta)), modes_(modes),
-        steps_(steps) {}
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const override;
+      : model_(m), free_(std::move(free)), beta_(std::move(beta)), modes_(modes), steps_(steps) {}
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
+                                       std::span<const double> power_scale) const override;
 
   const SpectralThermalModel& model_;
-  std::vector<double> free_nodal_;  // (steps + 1) x free nodes
-  std::vector<double> beta_;        // (steps + 1) x modes
+  std::vector<double> free_;  // (steps + 1) x modes_: a_k, each [p * stride + q] (padded)
+  std::vector<double> beta_;  // (steps + 1) x modes_: beta_k, the same layout
   std::size_t modes_;
   int steps_;
 };
 
 class SpectralForecastBatch final : public ForecastBatch {
  public:
-  SpectralForecastBatch(const SpectralForecast& f, std::span<const Vec2> laser)
+  SpectralForecastBatch(const SpectralForecast& f, std::span<const Vec2> laser,
+                        std::span<const double> power_scale)
       : f_(f), gx_(laser.size()), gy_(laser.size()) {
-    for (std::size_t c = 0; c < laser.size(); ++c) f.model_.modal_load_factors(laser[c], &gx_[c], &gy_[c]);
+    for (std::size_t c = 0; c < laser.size(); ++c) {
+      f.model_.modal_load_factors(laser[c], &gx_[c], &gy_[c]);
+      if (!power_scale.empty())
+        for (double& g : gx_[c]) g *= power_scale[c];
+    }
   }
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
                std::span<double> temperature) override {
+    if (k != k_) cache_.windows.clear();
     k_ = k;
     probe(droplet, gradient, temperature);
   }
   void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
              std::span<double> temperature) override {
-    const std::size_t nodes = f_.free_nodal_.size() / std::size_t(f_.steps_ + 1);
-    const std::span<const double> free(f_.free_nodal_.data() + std::size_t(k_) * nodes, nodes);
+    const std::span<const double> free(f_.free_.data() + std::size_t(k_) * f_.modes_, f_.modes_);
     const std::span<const double> beta(f_.beta_.data() + std::size_t(k_) * f_.modes_, f_.modes_);
     for (std::size_t c = 0; c < gx_.size(); ++c)
-      f_.model_.probe_superposed(free, beta, gx_[c], gy_[c], droplet[c], &temperature[c], &gradient[c]);
+      f_.model_.probe_superposed(free, beta, gx_[c], gy_[c], droplet[c], &temperature[c], &gradient[c],
+                                 &cache_);
   }
 
  private:
   const SpectralForecast& f_;
   std::vector<std::vector<double>> gx_, gy_;
+  SpectralThermalModel::WindowCache cache_;
   int k_ = 0;
 };
 
-std::unique_ptr<ForecastBatch> SpectralForecast::begin(std::span<const Vec2> laser) const {
-  return std::make_unique<SpectralForecastBatch>(*this, laser);
+std::unique_ptr<ForecastBatch> SpectralForecast::begin(std::span<const Vec2> laser,
+                                        std::span<const double> power_scale) const {
+  return std::make_unique<SpectralForecastBatch>(*this, laser, power_scale);
 }
 
 }  // namespace
 
-void SpectralThermalModel::probe_superposed(std::span<const double> free_nodal,
-                                            std::span<const double> beta,
+void SpectralThermalModel::probe_superposed(std::span<const double> a_t,
+                                            std::span<const double> beta_t,
                                             std::span<const double> gx,
                                             std::span<const double> gy, const Vec2& x,
-                                            double* temperature, Vec2* gradient) const {
+                                            double* temperature, Vec2* gradient,
+                                            WindowCache* cache) const {
   std::size_t ei, ej;
   double u, v;
   if (!mesh_.locate(x, &ei, &ej, &u, &v)) {
@@ -350,47 +388,48 @@ void SpectralThermalModel::probe_superposed(std::span<const double> free_nodal,
     *gradient = Vec2::Zero();
     return;
   }
-  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny(), stride = padded(py_);
   Window w{ei > 0 ? ei - 1 : 0, ej > 0 ? ej - 1 : 0, {}};
-  // Own part on the window's four columns: r_q(i) = g_y,q sum_p phi_p(i) g_x,p beta_pq.
-  thread_local std::vector<double> scaled, rows;
-  scaled.assign(4 * px_, 0.0);
-  rows.assign(4 * py_, 0.0);
-  bool column[4];
-  for (std::size_t di = 0; di < 4; ++di) {
-    const std::size_t i = w.i0 + di;
-    column[di] = i > 0 && i < nx;
-    if (!column[di]) continue;
-    for (std::size_t p = 0; p < px_; ++p) scaled[di * px_ + p] = phi_x_[p * (nx - 1) + (i - 1)] * gx[p];
-  }
-  const double* s0 = scaled.data();
-  const double* s1 = s0 + px_;
-  const double* s2 = s1 + px_;
-  const double* s3 = s2 + px_;
-  for (std::size_t q = 0; q < py_; ++q) {
-    const double* b = beta.data() + q * px_;
-    double r0 = 0.0, r1 = 0.0, r2 = 0.0, r3 = 0.0;
-    for (std::size_t p = 0; p < px_; ++p) {
-      r0 += s0[p] * b[p];
-      r1 += s1[p] * b[p];
-      r2 += s2[p] * b[p];
-      r3 += s3[p] * b[p];
+  // Two small products per part on the window's 4 x 4 nodes:
+  //   r_i(q) = sum_p [phi_p(i) s_p] c_pq,  w_ij = sum_q [phi_q(j) t_q] r_i(q),
+  // with (s, t, c) = (g_x, g_y, beta) for the candidate's own part and
+  // (1, 1, a) for the free part.
+  thread_local std::vector<double> scaled_x, rows, rows_t, scaled_y;
+  scaled_x.resize(4 * px_);
+  rows.resize(4 * py_);
+  rows_t.assign(py_ * kBlock, 0.0);
+  scaled_y.resize(4 * py_);
+  auto window = [&](std::span<const double> c, const double* sx, const double* sy, double* out) {
+    for (std::size_t di = 0; di < 4; ++di) {
+      const std::size_t i = w.i0 + di;
+      const bool inside = i > 0 && i < nx;
+      for (std::size_t p = 0; p < px_; ++p)
+        scaled_x[p * 4 + di] = inside ? phi_x_[p * (nx - 1) + (i - 1)] * (sx ? sx[p] : 1.0) : 0.0;
     }
-    rows[0 * py_ + q] = gy[q] * r0;
-    rows[1 * py_ + q] = gy[q] * r1;
-    rows[2 * py_ + q] = gy[q] * r2;
-    rows[3 * py_ + q] = gy[q] * r3;
+    for (std::size_t dj = 0; dj < 4; ++dj) {
+      const std::size_t j = w.j0 + dj;
+      const bool inside = j > 0 && j < ny;
+      for (std::size_t q = 0; q < py_; ++q)
+        scaled_y[q * 4 + dj] = inside ? phi_y_[q * (ny - 1) + (j - 1)] * (sy ? sy[q] : 1.0) : 0.0;
+    }
+    window_rows(scaled_x.data(), px_, c.data(), py_, stride, rows.data());
+    for (std::size_t di = 0; di < 4; ++di)
+      for (std::size_t q = 0; q < py_; ++q) rows_t[q * kBlock + di] = rows[di * py_ + q];
+    window_rows(scaled_y.data(), py_, rows_t.data(), 4, kBlock, out);  // out[dj * 4 + di]
+  };
+  double own[16];
+  window(beta_t, gx.data(), gy.data(), own);
+  const std::size_t key = w.i0 * (ny + 1) + w.j0;
+  const std::array<double, 16>* free = nullptr;
+  for (const auto& [k, values] : cache->windows)
+    if (k == key) free = &values;
+  if (!free) {
+    cache->windows.push_back({key, {}});
+    window(a_t, nullptr, nullptr, cache->windows.back().second.data());
+    free = &cache->windows.back().second;
   }
   for (std::size_t di = 0; di < 4; ++di)
-    for (std::size_t dj = 0; dj < 4; ++dj) {
-      const std::size_t i = w.i0 + di, j = w.j0 + dj;
-      double sum = 0.0;
-      if (column[di] && j > 0 && j < ny) {
-        for (std::size_t q = 0; q < py_; ++q) sum += phi_y_[q * (ny - 1) + (j - 1)] * rows[di * py_ + q];
-        sum += free_nodal[(j - 1) * (nx - 1) + (i - 1)];
-      }
-      w.v[di][dj] = sum;
-    }
+    for (std::size_t dj = 0; dj < 4; ++dj) w.v[di][dj] = own[dj * 4 + di] + (*free)[dj * 4 + di];
   *temperature = mesh_.value_with(w, x);
   *gradient = options_.gradient == FeGradient::kRecovered ? mesh_.recovered_gradient_with(w, x)
                                                           : mesh_.gradient_with(w, x);
@@ -400,17 +439,27 @@ std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon)
   std::vector<double> decay, gain;
   step_factors(horizon.step, &decay, &gain);
   const std::size_t modes = a_.size(), steps = std::size_t(std::max(0, horizon.steps));
-  std::vector<double> free((steps + 1) * modes), beta((steps + 1) * modes, 0.0);
-  std::copy(a_.begin(), a_.end(), free.begin());
-  for (std::size_t k = 1; k <= steps; ++k) {
-    const double p = k - 1 < horizon.power.size() ? horizon.power[k - 1] : 0.0;
-    for (std::size_t m = 0; m < modes; ++m) {
-      free[k * modes + m] = decay[m] * free[(k - 1) * modes + m];
-      beta[k * modes + m] = decay[m] * beta[(k - 1) * modes + m] + gain[m] * 2.0 * p;
+  // a_k = decay a_{k-1}; beta_k = decay beta_{k-1} + gain 2 p_{k-1}, stored for
+  // the probe as [p * stride + q] (q innermost, rows padded).
+  const std::size_t stride = padded(py_), size = px_ * stride;
+  std::vector<double> free_t((steps + 1) * size, 0.0), beta_t((steps + 1) * size, 0.0);
+  std::vector<double> free(a_.begin(), a_.end()), beta(modes, 0.0);
+  for (std::size_t k = 0; k <= steps; ++k) {
+    if (k > 0) {
+      const double p = k - 1 < horizon.power.size() ? horizon.power[k - 1] : 0.0;
+      for (std::size_t m = 0; m < modes; ++m) {
+        free[m] *= decay[m];
+        beta[m] = decay[m] * beta[m] + gain[m] * 2.0 * p;
+      }
     }
+    for (std::size_t q = 0; q < py_; ++q)
+      for (std::size_t pp = 0; pp < px_; ++pp) {
+        free_t[k * size + pp * stride + q] = free[q * px_ + pp];
+        beta_t[k * size + pp * stride + q] = beta[q * px_ + pp];
+      }
   }
-  return std::make_unique<SpectralForecast>(*this, nodal_fields_of(free, steps + 1),
-                                            std::move(beta), modes, horizon.steps);
+  return std::make_unique<SpectralForecast>(*this, std::move(free_t), std::move(beta_t), size,
+                                            horizon.steps);
 }
 
 }  // namespace marangoni::solvers

@@ -77,6 +77,18 @@ std::string edit(const std::string& from, const std::string& to) {
   return s.replace(at, from.size(), to);
 }
 
+// The same scenario closed by the MPC along a straight path.
+std::string mpc_base() {
+  return edit("[program]\ntype = \"fixed\"\nposition = [0.0, 0.0]\n",
+              "[path]\npoints = [[-5e-3, 0.0], [5e-3, 0.0]]\n\n[mpc]\nhorizon = 1.0\nstep = 0.03\n");
+}
+std::string mpc_edit(const std::string& from, const std::string& to) {
+  std::string s = mpc_base();
+  const auto at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  return s.replace(at, from.size(), to);
+}
+
 struct BadCase {
   const char* name;
   std::string text;
@@ -121,7 +133,15 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"power_above_max", edit("position = [0.0, 0.0]", "position = [0.0, 0.0]\npower = 1.0"), "program.power", 29, "at most laser.max_power"},
         BadCase{"bad_toml", edit("[time]", "[time"), "", 22, "not valid TOML"},
         BadCase{"fe_element_too_large", edit("[program]", "[thermal]\nmodel = \"fe\"\nelement_size = 0.5\n\n[program]"), "thermal.element_size", 28, "larger than half the domain"},
-        BadCase{"fe_key_on_pulse_sum", edit("[program]", "[thermal]\nelement_size = 1e-3\n\n[program]"), "thermal.element_size", 27, "applies only with thermal.model = \"fe\""}),
+        BadCase{"fe_key_on_pulse_sum", edit("[program]", "[thermal]\nelement_size = 1e-3\n\n[program]"), "thermal.element_size", 27, "applies only with thermal.model = \"fe\""},
+        BadCase{"mpc_and_program", std::string(kBase) + "[mpc]\nhorizon = 1.0\nstep = 0.03\n", "program", 26, "either [program]"},
+        BadCase{"path_without_mpc", std::string(kBase) + "[path]\npoints = [[0.0, 0.0], [1e-3, 0.0]]\n", "path", 29, "applies only with an [mpc] section"},
+        BadCase{"mpc_step_above_horizon", mpc_edit("step = 0.03", "step = 2.0"), "mpc.step", 31, "at most mpc.horizon"},
+        BadCase{"fillet_does_not_fit", mpc_edit("points = [[-5e-3, 0.0], [5e-3, 0.0]]", "points = [[-5e-3, 0.0], [0.0, 0.0], [0.0, 5e-3]]\nfillet_radius = 0.01"), "path.fillet_radius", 28, "does not fit"},
+        BadCase{"path_outside", mpc_edit("[5e-3, 0.0]]", "[0.05, 0.0]]"), "path.points", 27, "outside the domain"},
+        BadCase{"pulses_with_direct", mpc_edit("step = 0.03", "step = 0.03\npulses = 3"), "mpc.pulses", 32, "applies only with mpc.strategy = \"analytical\""},
+        BadCase{"bad_poll", mpc_base() + "\n[mpc.search]\npoll = \"3N\"\n", "mpc.search.poll", 34, "must be one of"},
+        BadCase{"mpc_typo", mpc_edit("horizon = 1.0", "horizon = 1.0\nlateral_wieght = 1.0"), "mpc.lateral_wieght", 31, "unknown key"}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 
 TEST(Scenario, BadCsvProgramNamesTheCsvFileAndRow) {
@@ -157,6 +177,19 @@ TEST(Scenario, SimulateRejectsBadScenarioWithExitCode2AndWritesNothing) {
       std::string(MARANGONI_BINARY) + " simulate " + kScenarios + "/exp3_classical.toml -o /nonexistent/x.h5");
   EXPECT_EQ(missing_dir.exit_code, 2) << missing_dir.output;
   fs::remove_all(dir);
+}
+
+TEST(Scenario, OpenAndClosedLoopCommandsRefuseTheOtherKind) {
+  const std::string bin = MARANGONI_BINARY;
+  const auto a = marangoni::testing::run_command(bin + " mpc " + kScenarios + "/exp3_classical.toml -o /tmp/never.h5");
+  EXPECT_EQ(a.exit_code, 2) << a.output;
+  EXPECT_NE(a.output.find("has no [mpc] section"), std::string::npos) << a.output;
+  const auto b = marangoni::testing::run_command(bin + " simulate " + kScenarios + "/sec4_4_pulse_sum_mpc.toml -o /tmp/never.h5");
+  EXPECT_EQ(b.exit_code, 2) << b.output;
+  EXPECT_NE(b.output.find("use marangoni mpc"), std::string::npos) << b.output;
+  const auto c = marangoni::testing::run_command(bin + " budget " + kScenarios + "/exp3_classical.toml");
+  EXPECT_EQ(c.exit_code, 2) << c.output;
+  EXPECT_FALSE(fs::exists("/tmp/never.h5"));
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
-// CSV laser programs: a header line "t,x,y,power" (s, m, m, W), then one row
-// per sample; '#' starts a comment line. Times strictly increase.
+// CSV files: a header line of column names, then rows of numbers; '#' starts
+// a comment line. Laser programs: "t,x,y,power" (s, m, m, W), times strictly
+// increase. Reference paths: "x,y" (m).
 #pragma once
 
 #include <string>
@@ -16,6 +17,12 @@ struct CsvError {
   std::string message;
   std::string what() const;
 };
+
+// Any CSV of numbers with exactly this header; at least two rows. `lines`
+// (optional) gets each row's line number.
+bool read_numeric_csv(const std::string& path, const std::vector<std::string>& columns,
+                      const std::vector<std::string>& units, std::vector<std::vector<double>>* rows,
+                      CsvError* error, std::vector<int>* lines = nullptr);
 
 bool read_laser_csv(const std::string& path, std::vector<mpc::LaserSample>* samples,
                     CsvError* error);

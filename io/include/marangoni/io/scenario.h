@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "marangoni/mpc/laser_program.h"
+#include "marangoni/mpc/tracking_mpc.h"
 #include "marangoni/solvers/droplet.h"
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/gantry.h"
@@ -42,6 +43,57 @@ struct ProgramSpec {
   bool operator==(const ProgramSpec&) const;
 };
 
+// [path]: the MPC's reference path (waypoints inline or from a CSV "x,y").
+struct PathSpec {
+  std::vector<Vec2> points;   // m
+  std::string file;           // as written (relative to the scenario file); empty: inline
+  double fillet_radius = 0.0; // m, 0 = sharp corners
+  bool operator==(const PathSpec&) const = default;
+};
+
+enum class MpcStrategy { kAnalytical, kDirect };
+
+// [mpc] and [mpc.search]: the reference-tracking MPC (seed §4.4, §4.5).
+struct MpcSpec {
+  MpcStrategy strategy = MpcStrategy::kDirect;
+  int pulses = 1;                 // N_L*, analytical
+  double horizon = 1.0;           // T_horiz, s
+  double step = 0.03;             // dt_MPC, s
+  double period = 0.03;           // T_MPC, s
+  double power = 0.0;             // p_L, W
+  bool optimize_power = false;    // u in [0, 1] as a third variable
+  mpc::TrackingObjective objective = mpc::TrackingObjective::kProgress;
+  double lateral_weight = 3.33e4; // omega_n, 1/(m s)
+  double target = -1.0;           // L, m (< 0: the path's end)
+  double target_scale = 1e-3;     // m
+  double temperature_limit = std::numeric_limits<double>::infinity();  // K
+  double temperature_weight = 0.0;  // m/(K^2 s)
+  double domain_weight = 0.0;       // 1/(m s)
+  mpc::LaserBoundsRule bounds = mpc::LaserBoundsRule::kPathBox;
+  double bounds_margin = 2e-3;      // m
+  bool warm_start = true;
+  solvers::DropletIntegrator integrator = solvers::DropletIntegrator::kHeun;
+  bool reuse_corrector_gradient = false;
+  mpc::CurvilinearUpdate curvilinear = mpc::CurvilinearUpdate::kHeun;
+  int threads = 0;                  // 0: all the process may use
+  bool stop_at_path_end = true;
+  // [mpc.search]: MATLAB patternsearch options (Tab. 4.7 defaults).
+  mpc::PollMethod poll = mpc::PollMethod::kGpsPositiveBasis2N;
+  mpc::PollOrder poll_order = mpc::PollOrder::kConsecutive;
+  bool complete_poll = true;
+  mpc::SearchMethod search = mpc::SearchMethod::kNone;
+  bool complete_search = true;
+  int search_points = 0;
+  double initial_mesh_size = 0.5e-3;  // m
+  double tol_mesh = 1e-7;             // m
+  double tol_x = 0.05e-3;             // m
+  double tol_fun = 0.0;               // m
+  int max_iterations = 200;
+  int max_function_evaluations = 200;
+  bool cache = false;
+  bool operator==(const MpcSpec&) const = default;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -68,7 +120,10 @@ struct Scenario {
   solvers::FeOptions fe;               // thermal.model = "fe" or "spectral"
   solvers::ModalStep modal_step = solvers::ModalStep::kCrankNicolson;  // "spectral"
   std::size_t modes_x = 0, modes_y = 0;                                 // "spectral", 0 = all
-  ProgramSpec program;
+  ProgramSpec program;        // when has_mpc is false
+  bool has_mpc = false;       // [mpc] instead of [program]
+  MpcSpec mpc;
+  PathSpec path;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;
   long record_every = 1;
@@ -97,6 +152,9 @@ std::string to_toml(const Scenario& scenario);
 // (e.g. a mesh coarser than the beam).
 std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std::string* warning = nullptr);
 std::unique_ptr<mpc::Controller> make_program(const Scenario& s);
+// The MPC's options and path (the scenario must have [mpc]; it was validated).
+mpc::TrackingMpcOptions make_mpc_options(const Scenario& s);
+mpc::ReferencePath make_path(const Scenario& s);
 solvers::Plant make_plant(const Scenario& s, std::string* warning = nullptr);
 
 }  // namespace marangoni::io

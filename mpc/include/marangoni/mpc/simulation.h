@@ -17,10 +17,14 @@ struct SimulationOptions {
   std::function<bool(double)> progress;
   // When set, the run ends once the droplet leaves this box (the dish wall).
   std::optional<solvers::Box> droplet_bounds;
+  // When set, the run ends once this returns true after a step (e.g. the end
+  // of the reference path reached), with `finished_message`.
+  std::function<bool(const solvers::Plant&)> finished;
+  std::string finished_message = "finished";
 };
 
 struct SimulationSummary {
-  enum class Termination { kCompleted, kStopped, kLeftDomain };
+  enum class Termination { kCompleted, kStopped, kLeftDomain, kFinished };
   Termination termination = Termination::kCompleted;
   long steps = 0;
   double final_time = 0.0;                       // s

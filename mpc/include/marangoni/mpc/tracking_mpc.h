@@ -43,7 +43,10 @@ enum class CurvilinearUpdate {
 enum class LaserBoundsRule {
   kDomain,   // the domain only
   kPathBox,  // the path's bounding box grown by bounds_margin (§4.4.2)
-  kReach,    // where the gantry can be after T_MPC, (4.48) (§4.5.2)
+  // (4.48) (§4.5.2) over T_MPC (x_L* is held that long): with gantry dynamics
+  // from the gantry's state; with instant positioning from rest at the laser
+  // (a rate limit).
+  kReach,
 };
 
 struct TrackingCostOptions {
@@ -64,6 +67,10 @@ struct TrackingMpcOptions {
   double step = 0.03;     // dt_MPC, s
   double period = 0.03;   // T_MPC, s
   double power = 0.42;    // p_L, W
+  // false: the seed's parametrisation, x_L only, always at p_L (4.50)-(4.51).
+  // true: a third variable u in [0, 1] fires u p_L, so the MPC can dim or
+  // switch off a laser whose heat would push the droplet off the path.
+  bool optimize_power = false;
   double laser_on = 0.03; // s from the solve; (4.51) uses T_MPC
   solvers::DropletIntegrator integrator = solvers::DropletIntegrator::kHeun;
   // Heun and the trapezoids probe every step twice (the predictor point and
@@ -104,14 +111,17 @@ class TrackingPredictor {
                     const solvers::Box& domain, const TrackingMpcOptions& options);
   // The forecast of `model`'s current state (one per solve).
   void prepare(const solvers::ThermalModel& model, const Start& start);
-  // J of every candidate (the pattern search's objective), over options.threads.
-  void costs(std::span<const Vec2> laser, std::span<double> cost) const;
-  Trajectory trajectory(const Vec2& laser) const;
+  // J of every candidate (the pattern search's objective), over options.threads;
+  // power_fraction[c] scales p_L for candidate c (empty: all 1).
+  void costs(std::span<const Vec2> laser, std::span<const double> power_fraction,
+             std::span<double> cost) const;
+  Trajectory trajectory(const Vec2& laser, double power_fraction = 1.0) const;
   const solvers::Horizon& horizon() const { return horizon_; }
   double target() const;
 
  private:
-  void evaluate(std::span<const Vec2> laser, std::span<double> cost, Trajectory* record) const;
+  void evaluate(std::span<const Vec2> laser, std::span<const double> fraction,
+                std::span<double> cost, Trajectory* record) const;
   double terminal_cost(double s) const;
   const ReferencePath& path_;
   solvers::DropletParameters droplet_;
@@ -126,6 +136,7 @@ class TrackingPredictor {
 struct SolveRecord {
   double time = 0.0;            // t*, s
   Vec2 laser = Vec2::Zero();    // x_L*, m
+  double power = 0.0;           // u* p_L, W
   solvers::Box bounds;          // on x_L, m
   Curvilinear xi;               // of the droplet at t*
   double cost = 0.0;            // J of x_L*, m
@@ -163,7 +174,9 @@ class TrackingMpcController final : public Controller {
   std::vector<SolveRecord> solves_;
   double next_solve_ = 0.0;
   bool have_solution_ = false;
-  Vec2 solution_ = Vec2::Zero();
+  Eigen::VectorXd solution_;  // the last solve's variables (its warm start)
+  Vec2 laser_ = Vec2::Zero();
+  double power_ = 0.0;
   double solved_at_ = 0.0;
 };
 

@@ -13,6 +13,7 @@
 // row, and a probe O(modes). Full fields go through FFTW's DST-I (RODFT00).
 #pragma once
 
+#include <array>
 #include <limits>
 #include <memory>
 #include <vector>
@@ -62,11 +63,17 @@ class SpectralThermalModel final : public ThermalModel {
   // Nodal values (free nodes) of `count` modal fields stored one after another.
   std::vector<double> nodal_fields_of(std::span<const double> a, std::size_t count) const;
   std::vector<double> nodal_field_of(std::span<const double> a) const;
-  // The forecast's probe: the field free_nodal + sum_pq beta_pq g_x,p g_y,q phi_pq
-  // at x, summing the modal part on the 4 x 4 nodes around x only.
-  void probe_superposed(std::span<const double> free_nodal, std::span<const double> beta,
+  // The forecast's probe: the field sum_pq (a_pq + beta_pq g_x,p g_y,q) phi_pq
+  // at x, summed on the 4 x 4 nodes around x only. a_t and beta_t are stored
+  // [p * stride + q] with stride = py rounded up to 8. The free part (a) of a
+  // window is the same for every candidate whose droplet sits in it: `cache`
+  // keeps it (per batch and step; reset it when the step changes).
+  struct WindowCache {
+    std::vector<std::pair<std::size_t, std::array<double, 16>>> windows;  // key i0 * (ny + 1) + j0
+  };
+  void probe_superposed(std::span<const double> a_t, std::span<const double> beta_t,
                         std::span<const double> gx, std::span<const double> gy, const Vec2& x,
-                        double* temperature, Vec2* gradient) const;
+                        double* temperature, Vec2* gradient, WindowCache* cache) const;
   std::span<const double> modes() const { return a_; }
   std::size_t modes_x() const { return px_; }
   std::size_t modes_y() const { return py_; }

@@ -38,8 +38,14 @@ class ForecastBatch {
 class Forecast {
  public:
   virtual ~Forecast() = default;
-  // A batch of K candidates, candidate c firing at laser[c] on the horizon's schedule.
-  virtual std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser) const = 0;
+  // A batch of K candidates, candidate c firing at laser[c] on the horizon's
+  // schedule with its powers scaled by power_scale[c] (empty: 1 for all; each
+  // candidate's own response is linear in its power).
+  virtual std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
+                                               std::span<const double> power_scale = {}) const = 0;
+  // Whether batches may run concurrently in different threads (false where they
+  // share a solver's workspace; then one batch of all candidates is best anyway).
+  virtual bool concurrent_batches() const { return true; }
 };
 
 class ThermalModel {
