@@ -35,6 +35,27 @@ add_test(NAME plot_archive
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni> ${E2E_DIR}/appA.h5 ${E2E_DIR}/appA_plots)
 set_tests_properties(h5py_archive_check plot_archive PROPERTIES FIXTURES_REQUIRED "e2e_archives;e2e_dir")
 
+# ---- The closed loop: marangoni mpc on the presets, checked independently ------
+foreach(preset sec4_4_pulse_sum_mpc sec4_5_spectral_mpc sec4_5_fe_mpc_gantry)
+  add_test(NAME e2e_mpc_${preset}
+    COMMAND $<TARGET_FILE:marangoni> mpc ${CMAKE_SOURCE_DIR}/scenarios/${preset}.toml
+            -o ${E2E_DIR}/${preset}.h5 --no-progress)
+  set_tests_properties(e2e_mpc_${preset} PROPERTIES FIXTURES_SETUP e2e_mpc FIXTURES_REQUIRED e2e_dir)
+endforeach()
+add_test(NAME h5py_mpc_archive_check
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_mpc_archive.py --max-n 1e-3
+          ${E2E_DIR}/sec4_4_pulse_sum_mpc.h5 ${E2E_DIR}/sec4_5_spectral_mpc.h5
+          ${E2E_DIR}/sec4_5_fe_mpc_gantry.h5)
+add_test(NAME plot_mpc_archive
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni>
+          ${E2E_DIR}/sec4_5_fe_mpc_gantry.h5 ${E2E_DIR}/mpc_plots mpc)
+add_test(NAME budget_sec4_5_spectral
+  COMMAND $<TARGET_FILE:marangoni> budget ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_spectral_mpc.toml
+          --warmup 0.3 --repeats 3)
+set_tests_properties(budget_sec4_5_spectral PROPERTIES
+  PASS_REGULAR_EXPRESSION "seed example, N_max = 50 \\| 50 \\| 10 \\| 2 \\| 200")
+set_tests_properties(h5py_mpc_archive_check plot_mpc_archive PROPERTIES FIXTURES_REQUIRED "e2e_mpc;e2e_dir")
+
 # ---- An embedder's build against the installed package ----------------------
 add_test(NAME install_and_find_package
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/consumer/check.sh ${CMAKE_BINARY_DIR} ${CMAKE_SOURCE_DIR})

@@ -2,10 +2,12 @@
 # marangoni plot writes non-empty PNGs (checked by their signature), and
 # refuses a file that is not an archive with exit code 2.
 set -euo pipefail
-bin=$1 archive=$2 out=$3
+bin=$1 archive=$2 out=$3 kind=${4:-}
 rm -rf "$out"
 "$bin" plot "$archive" -o "$out"
-for f in paths distance speed thermal snapshot overview; do
+figures="paths distance speed thermal snapshot overview"
+[ "$kind" = mpc ] && figures="$figures mpc_paths mpc_curvilinear mpc_hysteresis mpc_target mpc_solves mpc_overview"
+for f in $figures; do
   png="$out/$f.png"
   [ -s "$png" ] || { echo "missing $png"; exit 1; }
   [ "$(head -c 8 "$png" | od -An -tx1 | tr -d ' \n')" = "89504e470d0a1a0a" ] || { echo "$png is not a PNG"; exit 1; }
