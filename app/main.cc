@@ -21,20 +21,22 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("marangoni ") + MARANGONI_VERSION);
 
-  SimulateArgs simulate;
-  auto* sim = app.add_subcommand("simulate", "Run an open-loop laser program and archive it (HDF5)");
-  sim->add_option("scenario", simulate.scenario, "Scenario file (TOML)")->required();
-  sim->add_option("-o,--output", simulate.output, "Archive to write (default: <scenario>.h5)");
-  sim->add_flag("-q,--quiet", simulate.quiet, "Print nothing but errors");
-  sim->add_flag("--no-progress", simulate.no_progress, "No progress bar");
-
-  SimulateArgs closed;
+  // simulate and mpc take the same arguments.
+  auto run_command = [&app](const char* name, const char* what, const char* scenario_help,
+                            SimulateArgs* args) {
+    auto* sub = app.add_subcommand(name, what);
+    sub->add_option("scenario", args->scenario, scenario_help)->required();
+    sub->add_option("-o,--output", args->output, "Archive to write (default: <scenario>.h5)");
+    sub->add_flag("-q,--quiet", args->quiet, "Print nothing but errors");
+    sub->add_flag("--no-progress", args->no_progress, "No progress bar");
+    return sub;
+  };
+  SimulateArgs simulate, closed;
   closed.closed_loop = true;
-  auto* mpc = app.add_subcommand("mpc", "Run the scenario's reference-tracking MPC in closed loop and archive it");
-  mpc->add_option("scenario", closed.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
-  mpc->add_option("-o,--output", closed.output, "Archive to write (default: <scenario>.h5)");
-  mpc->add_flag("-q,--quiet", closed.quiet, "Print nothing but errors");
-  mpc->add_flag("--no-progress", closed.no_progress, "No progress bar");
+  auto* sim = run_command("simulate", "Run an open-loop laser program and archive it (HDF5)",
+                          "Scenario file (TOML) with [program]", &simulate);
+  auto* mpc = run_command("mpc", "Run the scenario's reference-tracking MPC in closed loop and archive it",
+                          "Scenario file (TOML) with [mpc] and [path]", &closed);
 
   BudgetArgs budget;
   auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");
