@@ -1,0 +1,307 @@
+#include "marangoni/hw/gantry_driver.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+
+namespace marangoni::hw {
+
+std::unique_ptr<GantryDriver> make_grbl_driver(std::unique_ptr<Port> port, const GantryConfig& c);
+std::unique_ptr<GantryDriver> make_marlin_driver(std::unique_ptr<Port> port, const GantryConfig& c);
+
+const char* to_string(Dialect d) {
+  switch (d) {
+    case Dialect::kAuto: return "auto";
+    case Dialect::kGrbl: return "grbl";
+    case Dialect::kMarlin: return "marlin";
+  }
+  return "?";
+}
+
+GantryDriver::GantryDriver(std::unique_ptr<Port> port, const GantryConfig& config, Dialect dialect)
+    : port_(std::move(port)), config_(config), dialect_(dialect) {
+  last_target_ = last_reply_ = last_poll_ = last_moved_ = Clock::now();
+}
+
+GantryDriver::~GantryDriver() { disconnect(); }
+
+bool GantryDriver::start(const std::string& greeting, std::string* error) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    log_.push_back({Clock::now(), false, greeting});
+    handle_bytes(greeting);
+  }
+  running_ = true;
+  thread_ = std::thread([this] { service_loop(); });
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!handshake(lock, error)) return false;
+  last_reply_ = Clock::now();
+  return true;
+}
+
+void GantryDriver::disconnect() {
+  if (running_) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!port_->lost()) send_laser_off();
+      status_.laser_on = false;
+      status_.power = 0.0;
+    }
+    running_ = false;
+    if (thread_.joinable()) thread_.join();
+  }
+}
+
+Vec2 GantryDriver::to_controller(const Vec2& x) const {
+  return {config_.axes.offset.x() + config_.axes.x_scale * x.x(),
+          config_.axes.offset.y() + config_.axes.y_scale * x.y()};
+}
+
+Vec2 GantryDriver::from_controller(const Vec2& mm) const {
+  return {(mm.x() - config_.axes.offset.x()) / config_.axes.x_scale,
+          (mm.y() - config_.axes.offset.y()) / config_.axes.y_scale};
+}
+
+bool GantryDriver::in_work_area(const Vec2& target, Vec2* clamped) const {
+  *clamped = config_.work_area.clamp(target);
+  return config_.work_area.contains(target);
+}
+
+bool GantryDriver::write_raw(const std::string& bytes) {
+  log_.push_back({Clock::now(), true, bytes});
+  std::string error;
+  if (!port_->write(bytes, &error)) {
+    if (faults_.empty() || faults_.back().what.find("lost") == std::string::npos)
+      faults_.push_back({Clock::now(), Clock::now(), "port lost: " + error});
+    return false;
+  }
+  return true;
+}
+
+void GantryDriver::record_fault(const std::string& what) {
+  Fault f;
+  f.seen = Clock::now();
+  if (!port_->lost()) {
+    send_laser_off();
+    send_hold();
+  }
+  f.laser_off = Clock::now();
+  f.what = what;
+  faults_.push_back(f);
+  status_.laser_on = false;
+  status_.power = 0.0;
+  halted_ = true;
+  changed_.notify_all();
+}
+
+bool GantryDriver::home(std::string* error) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  send_laser_off();
+  status_.laser_on = false;
+  const bool ok = send_home(lock, error);
+  last_target_ = Clock::now();
+  return ok;
+}
+
+bool GantryDriver::retarget(const Vec2& target, std::string* error) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (port_->lost()) {
+    *error = "the gantry's port is lost";
+    return false;
+  }
+  Vec2 clamped;
+  if (!std::isfinite(target.x()) || !std::isfinite(target.y())) {
+    *error = "target is not finite";
+    return false;
+  }
+  if (!in_work_area(target, &clamped) && !config_.clamp_targets) {
+    const auto& a = config_.work_area;
+    *error = fmt::format("target ({:.3f}, {:.3f}) mm is outside the work area x in [{:.3f}, {:.3f}], "
+                         "y in [{:.3f}, {:.3f}] mm: refused", 1e3 * target.x(), 1e3 * target.y(),
+                         1e3 * a.lower.x(), 1e3 * a.upper.x(), 1e3 * a.lower.y(), 1e3 * a.upper.y());
+    log_.push_back({Clock::now(), false, "refused: " + *error});
+    return false;
+  }
+  last_target_ = Clock::now();
+  halted_ = false;
+  send_target(to_controller(clamped));
+  return true;
+}
+
+bool GantryDriver::set_laser(double watts, std::string* error) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (port_->lost()) {
+    *error = "the gantry's port is lost";
+    return false;
+  }
+  if (!(watts >= 0.0) || watts > config_.max_power * (1 + 1e-12)) {
+    *error = fmt::format("laser power {} W outside [0, {}] W", watts, config_.max_power);
+    return false;
+  }
+  if (halted_ && watts > 0.0) {
+    *error = "the driver holds after a fault: send a new target first";
+    return false;
+  }
+  if (watts == 0.0) {
+    send_laser_off();
+  } else {
+    send_laser(watts / config_.max_power);
+    last_moved_ = Clock::now();  // the still-time starts with the laser
+  }
+  status_.laser_on = watts > 0.0;
+  status_.power = watts;
+  return true;
+}
+
+void GantryDriver::laser_off() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!port_->lost()) send_laser_off();
+  status_.laser_on = false;
+  status_.power = 0.0;
+}
+
+bool GantryDriver::stop(std::string* error) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (port_->lost()) {
+    *error = "the gantry's port is lost";
+    return false;
+  }
+  send_laser_off();
+  send_hold();
+  status_.laser_on = false;
+  status_.power = 0.0;
+  return true;
+}
+
+void GantryDriver::emergency_stop() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!port_->lost()) {
+    send_laser_off();
+    send_emergency();
+  }
+  status_.laser_on = false;
+  status_.power = 0.0;
+  halted_ = true;
+}
+
+GantryStatus GantryDriver::status() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return status_;
+}
+std::vector<Fault> GantryDriver::faults() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return faults_;
+}
+std::vector<LogEntry> GantryDriver::log() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return log_;
+}
+bool GantryDriver::healthy() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return !port_->lost() && !halted_;
+}
+
+void GantryDriver::handle_bytes(const std::string& bytes) {
+  partial_ += bytes;
+  std::size_t at;
+  while ((at = partial_.find_first_of("\r\n")) != std::string::npos) {
+    std::string line = partial_.substr(0, at);
+    partial_.erase(0, at + 1);
+    if (line.empty()) continue;
+    on_line(line);
+    changed_.notify_all();
+  }
+}
+
+void GantryDriver::watchdog(Clock::time_point now) {
+  if (halted_) return;
+  if (status_.laser_on && now - last_target_ > config_.target_deadline) {
+    record_fault(fmt::format("no new target for {} ms (deadline {} ms)",
+                             std::chrono::duration_cast<Millis>(now - last_target_).count(),
+                             config_.target_deadline.count()));
+    return;
+  }
+  if (awaiting_reply_ && now - awaiting_since_ > config_.response_timeout) {
+    record_fault(fmt::format("the controller did not answer within {} ms", config_.response_timeout.count()));
+    awaiting_reply_ = false;
+    return;
+  }
+  if (status_.laser_on && now - last_moved_ > config_.max_still_on) {
+    record_fault(fmt::format("the laser was on for {} ms without motion (limit {} ms)",
+                             std::chrono::duration_cast<Millis>(now - last_moved_).count(),
+                             config_.max_still_on.count()));
+  }
+}
+
+void GantryDriver::service_loop() {
+  std::string bytes, error;
+  while (running_) {
+    bytes.clear();
+    const bool ok = port_->read(&bytes, Millis(2), &error);
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto now = Clock::now();
+    if (!bytes.empty()) {
+      log_.push_back({now, false, bytes});
+      handle_bytes(bytes);
+    }
+    if (!ok) {
+      if (!halted_) record_fault("port lost: " + error);
+      changed_.notify_all();
+      break;
+    }
+    if (status_.position != last_position_ &&
+        (status_.position - last_position_).norm() > config_.still_tolerance) {
+      last_position_ = status_.position;
+      last_moved_ = now;
+    }
+    if (now - last_poll_ >= config_.status_interval) {
+      last_poll_ = now;
+      poll_status();
+    }
+    service_queue();
+    watchdog(now);
+  }
+}
+
+std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const GantryConfig& config,
+                                             std::string* error) {
+  // The greeting: GRBL "Grbl 1.1h ['$' for help]", Marlin "start" then "echo:...".
+  std::string greeting;
+  Dialect found = Dialect::kAuto;
+  const auto begin = Clock::now(), deadline = begin + config.greeting_timeout;
+  bool asked = false;
+  while (Clock::now() < deadline && found == Dialect::kAuto) {
+    if (!port->read(&greeting, Millis(20), error)) return nullptr;
+    if (greeting.find("Grbl ") != std::string::npos) found = Dialect::kGrbl;
+    else if (greeting.find("start") != std::string::npos || greeting.find("Marlin") != std::string::npos)
+      found = Dialect::kMarlin;
+    if (found == Dialect::kAuto && !asked && greeting.empty() &&
+        Clock::now() > begin + config.greeting_timeout / 2) {
+      // A board that did not reset on open: ask GRBL for its welcome (soft reset), once.
+      asked = true;
+      port->write(std::string(1, '\x18'), error);
+    }
+  }
+  if (found == Dialect::kAuto) {
+    *error = fmt::format("{}: no GRBL or Marlin greeting within {} ms (got {} bytes)", port->name(),
+                         config.greeting_timeout.count(), greeting.size());
+    return nullptr;
+  }
+  if (config.dialect != Dialect::kAuto && config.dialect != found) {
+    *error = fmt::format("{}: the controller speaks {}, the configuration says {}", port->name(),
+                         to_string(found), to_string(config.dialect));
+    return nullptr;
+  }
+  // Marlin prints more after "start"; let it finish before the handshake.
+  if (found == Dialect::kMarlin) {
+    const auto quiet = Clock::now() + Millis(100);
+    while (Clock::now() < quiet)
+      if (!port->read(&greeting, Millis(20), error)) return nullptr;
+  }
+  auto driver = found == Dialect::kGrbl ? make_grbl_driver(std::move(port), config)
+                                        : make_marlin_driver(std::move(port), config);
+  if (!driver->start(greeting, error)) return nullptr;
+  return driver;
+}
+
+}  // namespace marangoni::hw

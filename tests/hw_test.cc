@@ -1,0 +1,325 @@
+// The gantry drivers against the protocol emulators on pseudo-terminals:
+// transcripts from the protocols' documentation, conformance, fault injection
+// (laser off within 100 ms, nothing outside the work area) and streaming.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <thread>
+
+#include "marangoni/hw/emulator.h"
+#include "marangoni/hw/gantry_driver.h"
+#include "marangoni/hw/protocol.h"
+
+namespace marangoni::hw {
+namespace {
+
+using namespace std::chrono_literals;
+constexpr double mm = 1e-3;
+
+// ---- Documentation transcripts ------------------------------------------------
+
+TEST(Protocol, GrblStatusReportsFromTheInterfaceDocumentation) {
+  // gnea/grbl wiki, "Grbl v1.1 Interface", real-time status reports.
+  GrblStatus s;
+  ASSERT_TRUE(parse_grbl_status("<Idle|MPos:0.000,0.000,0.000|FS:0,0|WCO:0.000,0.000,0.000>", &s));
+  EXPECT_EQ(s.state, "Idle");
+  EXPECT_TRUE(s.has_work_offset);
+  ASSERT_TRUE(parse_grbl_status("<Run|MPos:-5.000,2.500,0.000|Bf:15,128|FS:500,8000|Pn:XZ>", &s));
+  EXPECT_EQ(s.state, "Run");
+  EXPECT_DOUBLE_EQ(s.machine.x(), -5.0);
+  EXPECT_DOUBLE_EQ(s.machine.y(), 2.5);
+  EXPECT_EQ(s.planner_free, 15);
+  EXPECT_EQ(s.rx_free, 128);
+  EXPECT_DOUBLE_EQ(s.feed, 500.0);
+  EXPECT_DOUBLE_EQ(s.spindle, 8000.0);
+  EXPECT_EQ(s.pins, "XZ");
+  // WPos with the last WCO: MPos = WPos + WCO.
+  ASSERT_TRUE(parse_grbl_status("<Jog|WPos:1.000,2.000,3.000|Bf:14,120|F:600>", &s, {10.0, 20.0, 0.0}));
+  EXPECT_DOUBLE_EQ(s.machine.x(), 11.0);
+  EXPECT_DOUBLE_EQ(s.machine.y(), 22.0);
+  EXPECT_EQ(s.state, "Jog");
+  ASSERT_TRUE(parse_grbl_status("<Hold:0|MPos:1.000,1.000,0.000|FS:0,0>", &s));
+  EXPECT_EQ(s.state, "Hold:0");
+  EXPECT_FALSE(parse_grbl_status("<Idle|FS:0,0>", &s));  // no position
+  EXPECT_FALSE(parse_grbl_status("Idle|MPos:0,0,0", &s));
+  EXPECT_NE(grbl_error_text(9).find("alarm or jog"), std::string::npos);
+  EXPECT_NE(grbl_alarm_text(1).find("Hard limit"), std::string::npos);
+}
+
+TEST(Protocol, MarlinChecksumsAndReplies) {
+  // reprap.org/wiki/G-code, "Checking": "N3 T0*57".
+  EXPECT_EQ(marlin_checksum("N3 T0"), 57);
+  EXPECT_EQ(marlin_line(3, "T0"), "N3 T0*57");
+  long n;
+  std::string command;
+  int cs;
+  ASSERT_TRUE(parse_marlin_line("N3 T0*57", &n, &command, &cs));
+  EXPECT_EQ(n, 3);
+  EXPECT_EQ(command, "T0");
+  EXPECT_EQ(cs, 57);
+  EXPECT_FALSE(parse_marlin_line("G1 X1", &n, &command, &cs));
+  Eigen::Vector3d count;
+  ASSERT_TRUE(parse_marlin_m114("X:10.00 Y:0.00 Z:5.00 E:0.00 Count X: 10.00 Y:0.00 Z:5.00", &count));
+  EXPECT_DOUBLE_EQ(count.x(), 10.0);
+  EXPECT_DOUBLE_EQ(count.z(), 5.0);
+  ASSERT_TRUE(parse_marlin_m114("X:0.00Y:1.50Z:2.00E:0.00 Count X: 0.00Y:1.50Z:2.00", &count));  // Marlin 1.0 spacing
+  EXPECT_DOUBLE_EQ(count.y(), 1.5);
+  EXPECT_FALSE(parse_marlin_m114("X:10.00 Y:0.00 Z:5.00 E:0.00", &count));
+  EXPECT_EQ(parse_marlin_resend("Resend: 12"), 12);
+  EXPECT_EQ(parse_marlin_resend("rs 7"), 7);
+  EXPECT_EQ(parse_marlin_resend("ok"), -1);
+}
+
+// ---- Transport -----------------------------------------------------------------
+
+TEST(Port, PseudoTerminalCarriesBytesAt115200And250000Baud) {
+  for (int baud : {115200, 250000}) {
+    PseudoTerminal pty;
+    std::string error;
+    ASSERT_TRUE(open_pseudo_terminal(&pty, &error)) << error;
+    SerialOptions o;
+    o.baud = baud;
+    auto port = open_serial(pty.device, o, &error);
+    ASSERT_TRUE(port) << error;
+    auto master = port_from_fd(pty.master, "master");
+    ASSERT_TRUE(port->write("G1 X1\n", &error)) << error;
+    std::string got;
+    for (int i = 0; i < 50 && got.size() < 6; ++i) master->read(&got, 10ms, &error);
+    EXPECT_EQ(got, "G1 X1\n");
+    ASSERT_TRUE(master->write("ok\r\n", &error));
+    got.clear();
+    for (int i = 0; i < 50 && got.size() < 4; ++i) port->read(&got, 10ms, &error);
+    EXPECT_EQ(got, "ok\r\n");
+    master.reset();  // the device side goes away: the port is lost
+    for (int i = 0; i < 20 && !port->lost(); ++i) port->read(&got, 10ms, &error);
+    EXPECT_TRUE(port->lost());
+  }
+  std::string error;
+  EXPECT_FALSE(open_serial("/nonexistent/ttyUSB9", {}, &error));
+  EXPECT_NE(error.find("cannot open"), std::string::npos);
+}
+
+// ---- Conformance ---------------------------------------------------------------
+
+GantryConfig config_for(Dialect d) {
+  GantryConfig c;
+  c.dialect = d;
+  c.work_area = {{0.0, 0.0}, {0.1, 0.1}};
+  if (d == Dialect::kMarlin) {
+    c.axes.y = 'Z';  // the EvoBot's horizontal plane is Marlin X and Z
+    c.laser = LaserCommand::kM42;
+  } else {
+    c.laser = LaserCommand::kSpindleConstant;
+  }
+  c.target_deadline = 150ms;
+  c.response_timeout = 50ms;
+  c.status_interval = 10ms;
+  c.greeting_timeout = 2000ms;
+  c.feed = 6000.0;
+  return c;
+}
+
+struct Rig {
+  std::unique_ptr<Emulator> emulator;
+  std::unique_ptr<GantryDriver> driver;
+};
+
+Rig connect(Dialect d, EmulatorOptions eo = {}) {
+  Rig r;
+  std::string error;
+  r.emulator = d == Dialect::kGrbl ? make_grbl_emulator(eo, &error) : make_marlin_emulator(eo, &error);
+  EXPECT_TRUE(r.emulator) << error;
+  if (!r.emulator) return r;
+  SerialOptions so;
+  so.baud = d == Dialect::kGrbl ? 115200 : 250000;
+  auto port = open_serial(r.emulator->device(), so, &error);
+  EXPECT_TRUE(port) << error;
+  GantryConfig c = config_for(Dialect::kAuto);
+  c = config_for(d);
+  c.dialect = Dialect::kAuto;  // detected from the greeting
+  r.driver = connect_gantry(std::move(port), c, &error);
+  EXPECT_TRUE(r.driver) << error;
+  return r;
+}
+
+template <class Pred>
+bool eventually(Pred pred, Millis timeout = 2000ms) {
+  const auto end = Clock::now() + timeout;
+  while (Clock::now() < end) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(2ms);
+  }
+  return pred();
+}
+
+bool has_line(const Emulator& e, const std::string& fragment) {
+  for (const auto& [t, l] : e.received_lines())
+    if (l.find(fragment) != std::string::npos) return true;
+  return false;
+}
+
+TEST(Grbl, HandshakeStreamingAndReplies) {
+  Rig r = connect(Dialect::kGrbl);
+  ASSERT_TRUE(r.driver);
+  EXPECT_EQ(r.driver->dialect(), Dialect::kGrbl);
+  // $$ read, laser mode and status mask set by send-and-wait, units, laser off.
+  const auto lines = r.emulator->received_lines();
+  ASSERT_GE(lines.size(), 5u);
+  EXPECT_EQ(lines[0].second, "$$");
+  EXPECT_EQ(lines[1].second, "$32=1");
+  EXPECT_EQ(lines[2].second, "$10=3");
+  EXPECT_EQ(lines[3].second, "G21 G90");
+  EXPECT_EQ(lines[4].second, "M5");
+  std::string error;
+  ASSERT_TRUE(r.driver->retarget({20 * mm, 10 * mm}, &error)) << error;
+  ASSERT_TRUE(r.driver->set_laser(0.21, &error)) << error;
+  EXPECT_TRUE(eventually([&] { return std::abs(r.emulator->laser_watts() - 0.21) < 1e-9; }));
+  for (int i = 0; i < 60; ++i) {  // keep the target alive (the deadline) while it moves
+    r.driver->retarget({20 * mm, 10 * mm}, &error);
+    std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_TRUE(eventually([&] { return (r.driver->status().position - Vec2(20 * mm, 10 * mm)).norm() < 1e-6; }));
+  EXPECT_TRUE(has_line(*r.emulator, "$J=G90 G21 X20.000 Y10.000 F6000"));
+  EXPECT_TRUE(has_line(*r.emulator, "M3 S500"));  // 0.21 of 0.42 W at $30 = 1000
+  // A target outside the work area is refused before anything is sent.
+  const auto before = r.emulator->received_lines().size();
+  EXPECT_FALSE(r.driver->retarget({0.2, 0.0}, &error));
+  EXPECT_NE(error.find("outside the work area"), std::string::npos);
+  for (const auto& [t, l] : r.emulator->received_lines()) EXPECT_EQ(l.find("X200"), std::string::npos);
+  EXPECT_GE(r.emulator->received_lines().size(), before);
+  r.driver->laser_off();
+  EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }));
+  EXPECT_TRUE(r.driver->faults().empty()) << r.driver->faults().front().what;
+  EXPECT_EQ(r.emulator->protocol_errors(), 0);
+  r.driver->disconnect();
+}
+
+TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
+  Rig r = connect(Dialect::kMarlin);
+  ASSERT_TRUE(r.driver);
+  EXPECT_EQ(r.driver->dialect(), Dialect::kMarlin);
+  const auto lines = r.emulator->received_lines();
+  ASSERT_GE(lines.size(), 3u);
+  EXPECT_EQ(lines[0].second, marlin_line(0, "M110 N0"));
+  EXPECT_EQ(lines[1].second, marlin_line(1, "G21"));
+  std::string error;
+  ASSERT_TRUE(r.driver->retarget({30 * mm, 15 * mm}, &error)) << error;
+  ASSERT_TRUE(r.driver->set_laser(0.42, &error)) << error;
+  for (int i = 0; i < 80; ++i) {
+    r.driver->retarget({30 * mm, 15 * mm}, &error);
+    std::this_thread::sleep_for(10ms);
+  }
+  // x on Marlin X, y on Marlin Z; the laser on M42 P9.
+  EXPECT_TRUE(eventually([&] {
+    const auto p = r.emulator->position_mm();
+    return std::abs(p.x() - 30.0) < 1e-9 && std::abs(p.z() - 15.0) < 1e-9 && p.y() == 0.0;
+  }));
+  EXPECT_TRUE(eventually([&] { return (r.driver->status().position - Vec2(30 * mm, 15 * mm)).norm() < 1e-5; }));
+  EXPECT_TRUE(has_line(*r.emulator, "G1 X30.000 Z15.000 F6000"));
+  EXPECT_TRUE(has_line(*r.emulator, "M42 P9 S255"));
+  EXPECT_GT(r.emulator->laser_watts(), 0.0);
+  // Garbled bytes: Marlin asks for a resend, the driver rewinds, the stream goes on.
+  r.emulator->inject(FaultKind::kGarble);
+  for (int i = 0; i < 30; ++i) {
+    r.driver->retarget({(30 + i) * mm, 15 * mm}, &error);
+    std::this_thread::sleep_for(10ms);
+  }
+  r.emulator->inject(FaultKind::kNone);
+  int resends = 0;
+  for (const auto& e : r.driver->log())
+    if (!e.sent && e.text.find("Resend:") != std::string::npos) ++resends;
+  EXPECT_GT(r.emulator->protocol_errors() + resends, 0);
+  r.driver->laser_off();
+  EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }));
+  r.driver->disconnect();
+}
+
+// ---- Fault injection -------------------------------------------------------------
+
+struct FaultCase {
+  Dialect dialect;
+  FaultKind fault;  // kNone: the host stops sending targets
+};
+
+class Faults : public ::testing::TestWithParam<FaultCase> {};
+
+TEST_P(Faults, LaserCommandedOffWithin100msAndNothingLeavesTheWorkArea) {
+  const FaultCase c = GetParam();
+  EmulatorOptions eo;
+  eo.rate = 0.3;
+  Rig r = connect(c.dialect, eo);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  ASSERT_TRUE(r.driver->retarget({10 * mm, 10 * mm}, &error)) << error;
+  ASSERT_TRUE(r.driver->set_laser(0.3, &error)) << error;
+  ASSERT_TRUE(eventually([&] { return r.emulator->laser_watts() > 0.0; })) << "the laser never came on";
+  Clock::time_point last_target;
+  for (int i = 0; i < 10; ++i) {
+    r.driver->retarget({(10 + i) * mm, 10 * mm}, &error);
+    last_target = Clock::now();
+    std::this_thread::sleep_for(20ms);
+  }
+  const auto injected = Clock::now();
+  if (c.fault != FaultKind::kNone) r.emulator->inject(c.fault);
+  // The host goes on retargeting (some of them outside the work area) unless it is the one that stalls.
+  for (int i = 0; i < 25 && c.fault != FaultKind::kNone; ++i) {
+    r.driver->retarget({(20 + 2 * i) * mm, (i % 2 ? 200.0 : 10.0) * mm}, &error);
+    std::this_thread::sleep_for(10ms);
+  }
+  if (c.fault == FaultKind::kNone) std::this_thread::sleep_for(300ms);
+  const auto faults = r.driver->faults();
+  ASSERT_FALSE(faults.empty()) << "no fault recorded for " << to_string(c.fault);
+  // The deadline counts for the host that stalls: from its expiry.
+  const auto reference = c.fault == FaultKind::kNone ? last_target + r.driver->config().target_deadline : injected;
+  const double latency = std::chrono::duration<double>(faults.front().laser_off - reference).count();
+  std::printf("[ fault    ] %s / %s: \"%s\", laser commanded off after %.1f ms\n", to_string(c.dialect),
+              c.fault == FaultKind::kNone ? "host stall" : to_string(c.fault), faults.front().what.c_str(),
+              1e3 * latency);
+  EXPECT_LT(latency, 0.100);
+  EXPECT_FALSE(r.driver->status().laser_on);
+  // Where the link still carries bytes intact, the device's laser must be dark
+  // (a silent or unplugged device cannot be checked; on a corrupting link the
+  // off command itself may arrive damaged).
+  if (c.fault == FaultKind::kNone || c.fault == FaultKind::kDelayOk || c.fault == FaultKind::kAlarm ||
+      c.fault == FaultKind::kReset) {
+    EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }, 500ms)) << "the device's laser stayed on";
+  }
+  // Nothing the driver sent lies outside the 100 x 100 mm work area (what a
+  // corrupting link makes of it on the way is the device's problem: it
+  // rejects the damaged line by its checksum or syntax).
+  for (const auto& entry : r.driver->log()) {
+    if (!entry.sent) continue;
+    const std::string& line = entry.text;
+    for (char axis : {'X', 'Y', 'Z'}) {
+      const auto at = line.find(std::string(" ") + axis);
+      if (at == std::string::npos || line.find("M110") != std::string::npos) continue;
+      const double v = std::atof(line.c_str() + at + 2);
+      EXPECT_LE(v, 100.0 + 1e-9) << line;
+      EXPECT_GE(v, 0.0) << line;
+    }
+  }
+  r.driver->disconnect();
+}
+
+std::vector<FaultCase> all_faults() {
+  std::vector<FaultCase> out;
+  for (Dialect d : {Dialect::kGrbl, Dialect::kMarlin})
+    for (FaultKind f : {FaultKind::kNone, FaultKind::kSilent, FaultKind::kDelayOk, FaultKind::kAlarm,
+                        FaultKind::kReset, FaultKind::kDisconnect, FaultKind::kDropBytes, FaultKind::kGarble})
+      out.push_back({d, f});
+  return out;
+}
+
+INSTANTIATE_TEST_SUITE_P(Injected, Faults, ::testing::ValuesIn(all_faults()),
+                         [](const auto& param_info) {
+                           const FaultCase& p = param_info.param;
+                           std::string name = std::string(to_string(p.dialect)) + "_" +
+                                              (p.fault == FaultKind::kNone ? "host stall" : to_string(p.fault));
+                           std::replace(name.begin(), name.end(), ' ', '_');
+                           return name;
+                         });
+
+}  // namespace
+}  // namespace marangoni::hw
