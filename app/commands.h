@@ -42,6 +42,22 @@ struct BudgetArgs {
 // Eq. 4.55: measures dt_int and prints the budget for the scenario and the seed's example.
 int run_budget(const BudgetArgs& args);
 
+struct GantryArgs {
+  std::string action;    // probe, home, move, laser, run
+  std::string port;      // serial device
+  int baud = 0;          // 0: 115200 (GRBL) or 250000 (Marlin)
+  std::string dialect = "auto";
+  std::string emulate;   // grbl or marlin: the protocol emulator on a pty
+  std::string camera;    // the droplet tracker's source (not in this build)
+  double x = 0.0, y = 0.0;   // move, mm
+  double power = 0.0;        // laser, W
+  double seconds = 1.0;      // laser --for
+  std::vector<double> work_area{0.0, 0.0, 100.0, 100.0};  // mm: x0 y0 x1 y1 (probe..laser)
+  std::string scenario;  // run
+  std::string output;    // run: the archive
+};
+int run_gantry(const GantryArgs& args, const std::string& command_line);
+
 // Runs share/marangoni/<script> (or the build or source tree's copy) with
 // Debian's /usr/bin/python3 (or $MARANGONI_PYTHON); returns its exit code.
 int run_python_script(const std::string& script, const std::vector<std::string>& args);

@@ -48,6 +48,31 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100000))
       ->capture_default_str();
 
+  GantryArgs gantry;
+  auto* gan = app.add_subcommand("gantry", "Drive the laser gantry (GRBL 1.1 or Marlin/EvoBot), or its emulator");
+  gan->require_subcommand(1);
+  auto common = [&gantry](CLI::App* sub) {
+    sub->add_option("--port", gantry.port, "Serial device of the controller (e.g. /dev/ttyUSB0)");
+    sub->add_option("--baud", gantry.baud, "115200 (GRBL) or 250000 (Marlin) by default")->check(CLI::Range(1200, 4000000));
+    sub->add_option("--dialect", gantry.dialect, "auto (from the greeting), grbl or marlin")->capture_default_str();
+    sub->add_option("--emulate", gantry.emulate, "Talk to the grbl or marlin protocol emulator instead");
+    sub->add_option("--camera", gantry.camera, "Droplet tracker source (device, video file, image folder)");
+  };
+  auto* g_probe = gan->add_subcommand("probe", "Connect, print the dialect, state and position");
+  auto* g_home = gan->add_subcommand("home", "Run the homing cycle ($H / G28)");
+  auto* g_move = gan->add_subcommand("move", "Move the laser spot to X Y (mm)");
+  g_move->add_option("x", gantry.x, "mm")->required();
+  g_move->add_option("y", gantry.y, "mm")->required();
+  auto* g_laser = gan->add_subcommand("laser", "Switch the laser on at P watts for S seconds, then off");
+  g_laser->add_option("power", gantry.power, "W")->required()->check(CLI::Range(0.0, 100.0));
+  g_laser->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 3600.0))->capture_default_str();
+  auto* g_run = gan->add_subcommand("run", "Close the loop camera -> MPC -> gantry every T_MPC on a scenario");
+  g_run->add_option("scenario", gantry.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
+  g_run->add_option("-o,--output", gantry.output, "Archive to write (default: <scenario>_gantry.h5)");
+  for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run}) common(sub);
+  for (CLI::App* sub : {g_probe, g_home, g_move, g_laser})
+    sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")->expected(4)->capture_default_str();
+
   PlotArgs plot;
   auto* plt = app.add_subcommand("plot", "Write PNG figures of an archive (matplotlib)");
   plt->add_option("archive", plot.archive, "Archive written by simulate")->required();
@@ -76,6 +101,11 @@ int main(int argc, char** argv) {
   if (sim->parsed()) return run_simulate(simulate, command_line);
   if (mpc->parsed()) return run_simulate(closed, command_line);
   if (bud->parsed()) return run_budget(budget);
+  if (gan->parsed()) {
+    for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run})
+      if (sub->parsed()) gantry.action = sub->get_name();
+    return run_gantry(gantry, command_line);
+  }
   if (plt->parsed()) return run_plot(plot);
   if (ver->parsed()) return run_verify(verify);
   return kExitBadInput;

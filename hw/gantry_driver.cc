@@ -42,10 +42,12 @@ bool GantryDriver::start(const std::string& greeting, std::string* error) {
 void GantryDriver::disconnect() {
   if (running_) {
     {
-      std::lock_guard<std::mutex> lock(mutex_);
+      std::unique_lock<std::mutex> lock(mutex_);
       if (!port_->lost()) send_laser_off();
       status_.laser_on = false;
       status_.power = 0.0;
+      // The off command must reach the controller before the service thread ends.
+      wait_for(lock, Millis(300), [this] { return port_->lost() || drained(); });
     }
     running_ = false;
     if (thread_.joinable()) thread_.join();

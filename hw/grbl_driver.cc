@@ -210,6 +210,7 @@ class GrblDriver final : public GantryDriver {
     queue_line(fmt::format("{} S{:.0f}", m, fraction * config_.spindle_max));
   }
   void send_laser_off() override { queue_line("M5"); }
+  bool drained() const override { return queue_.empty() && in_flight_.empty(); }
   void send_hold() override {
     write_raw("!");  // feed hold: in laser mode the laser goes dark at once
     last_hold_ = Clock::now();

@@ -6,6 +6,7 @@
 // M114's Count fields give the position; the laser sits on a tool output.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <map>
 
 #include "marangoni/hw/gantry_driver.h"
@@ -26,9 +27,10 @@ class MarlinDriver final : public GantryDriver {
     queue_.push_back(command);
     send_next();
   }
-  // One numbered line in flight (the printcore discipline): the next goes once "ok" came.
+  // One numbered line in flight (the printcore discipline): the next goes once
+  // "ok" came. Only the laser-off line may overtake (Marlin buffers 4 lines).
   void send_next() {
-    if (in_flight_ || queue_.empty() || halted_hard_) return;
+    if (outstanding_ > 0 || queue_.empty() || halted_hard_) return;
     const std::string command = queue_.front();
     queue_.pop_front();
     const long n = ++line_number_;
@@ -37,7 +39,7 @@ class MarlinDriver final : public GantryDriver {
     write_line(n, command);
   }
   void write_line(long n, const std::string& command) {
-    in_flight_ = true;
+    ++outstanding_;
     in_flight_command_ = command;
     sent_at_ = Clock::now();
     write_raw(marlin_line(n, command) + "\n");
@@ -50,7 +52,7 @@ class MarlinDriver final : public GantryDriver {
     // "echo:busy" keepalives extend the wait: wait in slices while they come.
     while (true) {
       const auto slice_start = last_reply_;
-      if (wait_for(lock, timeout, [&] { return acks_ > before && queue_.empty() && !in_flight_; }))
+      if (wait_for(lock, timeout, [&] { return acks_ > before && queue_.empty() && outstanding_ == 0; }))
         return !port_->lost();
       if (port_->lost() || last_reply_ == slice_start) {
         *error = fmt::format("'{}': no answer from Marlin within {} ms", command, timeout.count());
@@ -79,7 +81,7 @@ class MarlinDriver final : public GantryDriver {
     mark_reply();
     if (line.rfind("ok", 0) == 0) {
       ++acks_;
-      in_flight_ = false;
+      outstanding_ = std::max(0, outstanding_ - 1);
       if (resend_from_ > 0) {
         // Rewind: resend from the asked line on, in order.
         for (long n = line_number_; n >= resend_from_; --n)
@@ -111,7 +113,7 @@ class MarlinDriver final : public GantryDriver {
     }
     if (line.rfind("start", 0) == 0) {  // the board rebooted
       queue_.clear();
-      in_flight_ = false;
+      outstanding_ = 0;
       if (!in_handshake_) record_fault("Marlin restarted (\"start\" mid-session)");
       return;
     }
@@ -119,6 +121,7 @@ class MarlinDriver final : public GantryDriver {
     if (parse_marlin_m114(line, &count)) {
       awaiting_reply_ = false;
       const Vec2 mm(count[axis_index(config_.axes.x)], count[axis_index(config_.axes.y)]);
+      last_mm_ = mm;
       status_.position = from_controller(mm);
       status_.at = Clock::now();
       status_.state = moving_ ? "Busy" : "Idle";
@@ -126,7 +129,7 @@ class MarlinDriver final : public GantryDriver {
   }
 
   void poll_status() override {
-    if (in_flight_ || !queue_.empty()) return;  // M114 waits its turn in the line stream
+    if (outstanding_ > 0 || !queue_.empty()) return;  // M114 waits its turn in the line stream
     if (!awaiting_reply_) {
       awaiting_reply_ = true;
       awaiting_since_ = Clock::now();
@@ -137,15 +140,22 @@ class MarlinDriver final : public GantryDriver {
     // A line is answered at once ("ok"), or kept alive by "echo:busy" (homing,
     // M400): silence beyond the response timeout is a fault. Homing gets longer.
     const Millis limit = long_command_ ? Millis(5000) : config_.response_timeout;
-    if (in_flight_ && Clock::now() - sent_at_ > limit && !halted_ && Clock::now() - last_reply_ > limit) {
+    if (outstanding_ > 0 && Clock::now() - sent_at_ > limit && !halted_ && Clock::now() - last_reply_ > limit) {
       record_fault(fmt::format("Marlin did not acknowledge '{}' within {} ms", in_flight_command_,
                                limit.count()));
       return;
     }
-    if (have_target_ && !in_flight_ && queue_.empty() && !halted_) {
+    // A new move only once the last one is (nearly) done: Marlin has no jog
+    // cancel, and a planner full of moves would also delay the laser-off
+    // line behind them. "Done": M114 within 0.5 mm of it, or its travel time
+    // at the feed (plus 20 ms) elapsed.
+    const bool last_done = !sent_once_ || (last_mm_ - sent_target_).norm() < 0.5 || Clock::now() >= move_done_at_;
+    if (have_target_ && outstanding_ == 0 && queue_.empty() && !halted_ && last_done) {
       if ((target_ - sent_target_).norm() >= 1e-4 || !sent_once_) {
         queue_command(fmt::format("G1 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(), config_.axes.y,
                                   target_.y(), config_.feed));
+        const double travel = (target_ - (sent_once_ ? sent_target_ : last_mm_)).norm();  // mm
+        move_done_at_ = Clock::now() + Millis(20 + long(60000.0 * travel / config_.feed));
         sent_target_ = target_;
         sent_once_ = true;
         moving_ = true;
@@ -165,19 +175,20 @@ class MarlinDriver final : public GantryDriver {
       queue_command(fmt::format("M42 P{} S{:.0f}", config_.laser_pin, 255.0 * fraction));
   }
   void send_laser_off() override {
-    // Ahead of anything queued: the off command goes next.
-    queue_.push_front(config_.laser == LaserCommand::kM286 ? fmt::format("M286 D{} V0", config_.laser_pin)
-                                                           : fmt::format("M42 P{} S0", config_.laser_pin));
-    if (in_flight_ && Clock::now() - sent_at_ > config_.response_timeout) {
-      // The controller does not answer: write the off line now, out of turn.
-      const long n = ++line_number_;
-      history_[n] = queue_.front();
-      write_raw(marlin_line(n, queue_.front()) + "\n");
-      queue_.pop_front();
+    // Now, ahead of anything queued, even with a line in flight (Marlin buffers 4).
+    const std::string off = config_.laser == LaserCommand::kM286 ? fmt::format("M286 D{} V0", config_.laser_pin)
+                                                                 : fmt::format("M42 P{} S0", config_.laser_pin);
+    // A laser command still queued would overtake this one: drop them all.
+    std::erase_if(queue_, [](const std::string& c) { return c.rfind("M286", 0) == 0 || c.rfind("M42", 0) == 0; });
+    if (outstanding_ >= 3 || halted_hard_) {
+      queue_.push_front(off);
       return;
     }
-    send_next();
+    const long n = ++line_number_;
+    history_[n] = off;
+    write_line(n, off);
   }
+  bool drained() const override { return outstanding_ == 0 && queue_.empty(); }
   void send_hold() override { have_target_ = false; }  // no new moves until a target arrives
   void send_emergency() override {
     write_raw(marlin_line(++line_number_, "M112") + "\n");  // kill(): Marlin halts
@@ -193,10 +204,12 @@ class MarlinDriver final : public GantryDriver {
   std::deque<std::string> queue_;
   std::map<long, std::string> history_;
   long line_number_ = 0, resend_from_ = -1, acks_ = 0, resends_ = 0;
-  bool in_flight_ = false, in_handshake_ = true, halted_hard_ = false, long_command_ = false;
+  int outstanding_ = 0;  // lines sent and not yet answered
+  bool in_handshake_ = true, halted_hard_ = false, long_command_ = false;
   std::string in_flight_command_;
   Clock::time_point sent_at_{};
-  Vec2 target_ = Vec2::Zero(), sent_target_ = Vec2::Zero();
+  Vec2 target_ = Vec2::Zero(), sent_target_ = Vec2::Zero(), last_mm_ = Vec2::Zero();
+  Clock::time_point move_done_at_{};
   bool have_target_ = false, sent_once_ = false, moving_ = false;
 };
 

@@ -6,7 +6,12 @@ foreach(t ${MARANGONI_TESTS})
   target_link_libraries(${t} PRIVATE marangoni::io marangoni::hw GTest::gtest GTest::gtest_main fmt::fmt marangoni_warnings)
   target_compile_definitions(${t} PRIVATE
     MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MARANGONI_BINARY="$<TARGET_FILE:marangoni>")
-  gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60)
+  if(t STREQUAL "hw_test")
+    # Latencies are asserted (laser off within 100 ms): run alone, not beside a busy suite.
+    gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE)
+  else()
+    gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60)
+  endif()
 endforeach()
 
 # ---- End to end: the CLI, an independent NumPy/h5py check, the plots --------
@@ -63,3 +68,13 @@ set_tests_properties(install_and_find_package PROPERTIES LABELS no_sanitize TIME
 
 # ---- marangoni verify (App. A T1) passes its own checks ------------------------
 add_test(NAME verify_t1 COMMAND $<TARGET_FILE:marangoni> verify -q -o ${CMAKE_BINARY_DIR}/verify)
+
+# ---- The live loop against the emulated gantries (software in the loop) ---------
+foreach(dialect grbl marlin)
+  add_test(NAME e2e_gantry_run_${dialect}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_gantry.sh $<TARGET_FILE:marangoni> ${dialect}
+            ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_rig.toml ${E2E_DIR}/gantry_${dialect}.h5)
+  # A real-time loop: the sanitizer build's slowdown would be the test's subject.
+  set_tests_properties(e2e_gantry_run_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir RUN_SERIAL TRUE
+                       LABELS no_sanitize)
+endforeach()

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <thread>
 
+#include <fmt/format.h>
+
 #include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
 #include "marangoni/hw/protocol.h"
@@ -320,6 +322,80 @@ INSTANTIATE_TEST_SUITE_P(Injected, Faults, ::testing::ValuesIn(all_faults()),
                            std::replace(name.begin(), name.end(), ' ', '_');
                            return name;
                          });
+
+}  // namespace
+}  // namespace marangoni::hw
+
+namespace marangoni::hw {
+namespace {
+
+// Ten minutes of targets at 30 ms (20 000 targets) streamed to the GRBL
+// emulator, time accelerated 20x: zero protocol errors, and the retarget
+// latency (retarget() to the $J= line arriving at the controller).
+void stream(Retarget scheme, double minutes, int speedup) {
+  EmulatorOptions eo;
+  eo.time_scale = speedup;
+  std::string error;
+  auto emulator = make_grbl_emulator(eo, &error);
+  ASSERT_TRUE(emulator) << error;
+  auto port = open_serial(emulator->device(), {}, &error);
+  ASSERT_TRUE(port) << error;
+  GantryConfig c = config_for(Dialect::kGrbl);
+  c.retarget = scheme;
+  c.response_timeout = 300ms;  // the sanitizer builds are slow; the fault tests use 50 ms
+  c.target_deadline = 500ms;
+  c.status_interval = 2ms;
+  c.max_still_on = 60000ms;
+  auto driver = connect_gantry(std::move(port), c, &error);
+  ASSERT_TRUE(driver) << error;
+  ASSERT_TRUE(driver->set_laser(0.1, &error)) << error;
+  const int targets = int(minutes * 60.0 / 0.030);
+  const auto interval = std::chrono::microseconds(30000 / speedup);
+  std::vector<Clock::time_point> sent(static_cast<std::size_t>(targets));
+  std::vector<Vec2> where(static_cast<std::size_t>(targets));
+  auto next = Clock::now();
+  for (int i = 0; i < targets; ++i) {
+    // A 20 mm circle at 4 mm/s (simulated), distinct coordinates for every target.
+    const double phase = 0.2 * 0.030 * i;
+    where[std::size_t(i)] = Vec2(50 * mm + 20 * mm * std::cos(phase), 50 * mm + 20 * mm * std::sin(phase));
+    sent[std::size_t(i)] = Clock::now();
+    ASSERT_TRUE(driver->retarget(where[std::size_t(i)], &error)) << error << " at target " << i;
+    next += interval;
+    std::this_thread::sleep_until(next);
+  }
+  std::this_thread::sleep_for(100ms);
+  // Match every $J= line the controller received with the target it carried.
+  std::vector<double> latency;
+  std::size_t k = 0;
+  for (const auto& [t, line] : emulator->received_lines()) {
+    if (line.rfind("$J=", 0) != 0) continue;
+    for (; k < where.size(); ++k) {
+      const std::string expect = fmt::format("X{:.3f} Y{:.3f}", 1e3 * where[k].x(), 1e3 * where[k].y());
+      if (line.find(expect) != std::string::npos) {
+        latency.push_back(std::chrono::duration<double>(t - sent[k]).count());
+        break;
+      }
+    }
+  }
+  ASSERT_GT(latency.size(), std::size_t(targets / 20));
+  std::sort(latency.begin(), latency.end());
+  const double median = latency[latency.size() / 2], worst = latency.back();
+  std::printf("[ stream   ] %s: %d targets in %.1f simulated min (x%d), %zu jogs sent, protocol errors %d, "
+              "faults %zu; retarget latency median %.2f ms, 99%% %.2f ms, max %.2f ms (wall)\n",
+              scheme == Retarget::kStream ? "stream" : "cancel", targets, minutes, speedup, latency.size(),
+              emulator->protocol_errors(), driver->faults().size(), 1e3 * median,
+              1e3 * latency[latency.size() * 99 / 100], 1e3 * worst);
+  EXPECT_EQ(emulator->protocol_errors(), 0);
+  EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
+  // The laser followed: the controller ended near the last target.
+  const auto p = emulator->position_mm();
+  EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 2.0);
+  driver->disconnect();
+}
+
+TEST(Streaming, TenMinutesOfTargetsAt30msWithoutProtocolErrors) { stream(Retarget::kStream, 10.0, 20); }
+
+TEST(Streaming, CancelAndRejogForComparison) { stream(Retarget::kCancel, 1.0, 20); }
 
 }  // namespace
 }  // namespace marangoni::hw

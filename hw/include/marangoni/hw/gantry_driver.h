@@ -133,6 +133,7 @@ class GantryDriver {
   virtual void send_emergency() = 0;
   virtual bool send_home(std::unique_lock<std::mutex>& lock, std::string* error) = 0;
   virtual void service_queue() {}  // send what waits for buffer room
+  virtual bool drained() const { return true; }  // everything sent was answered
 
   // Helpers for the dialects (mutex_ held).
   bool write_raw(const std::string& bytes);
