@@ -48,7 +48,8 @@ struct GantryArgs {
   int baud = 0;          // 0: 115200 (GRBL) or 250000 (Marlin)
   std::string dialect = "auto";
   std::string emulate;   // grbl or marlin: the protocol emulator on a pty
-  std::string camera;    // the droplet tracker's source (not in this build)
+  std::string camera;       // run on a rig: the tracker's frames (device, video, image folder)
+  std::string calibration;  // run on a rig: CSV px,py,x,y (pixels; m), >= 3 points
   double x = 0.0, y = 0.0;   // move, mm
   double power = 0.0;        // laser, W
   double seconds = 1.0;      // laser --for

@@ -14,6 +14,8 @@
 #include "commands.h"
 #include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
+#include "marangoni/hw/tracker.h"
+#include "marangoni/io/csv.h"
 #include "marangoni/io/archive.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/mpc/tracking_mpc.h"
@@ -124,6 +126,117 @@ bool hold(hw::GantryDriver& d, const Vec2& target, double seconds) {
   return true;
 }
 
+// The camera: the droplet (and the laser spot) in the scenario's frame, m.
+class Camera {
+ public:
+  virtual ~Camera() = default;
+  virtual bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) = 0;
+  long frames = 0;
+  double tracking_time = 0.0;  // s spent in the tracker
+};
+
+// The calibration from a CSV "px,py,x,y" (pixels; m).
+bool load_calibration(const std::string& path, hw::Calibration* cal, std::string* error) {
+  std::vector<std::vector<double>> rows;
+  io::CsvError e;
+  if (!io::read_numeric_csv(path, {"px", "py", "x", "y"}, {"px", "px", "m", "m"}, &rows, &e)) {
+    *error = e.what();
+    return false;
+  }
+  std::vector<Vec2> px, world;
+  for (const auto& r : rows) {
+    px.emplace_back(r[0], r[1]);
+    world.emplace_back(r[2], r[3]);
+  }
+  if (!hw::Calibration::Fit(px, world, cal, error)) {
+    *error = path + ": " + *error;
+    return false;
+  }
+  return true;
+}
+
+// Frames from a device, file or folder, tracked and calibrated.
+class RealCamera final : public Camera {
+ public:
+  RealCamera(std::unique_ptr<hw::FrameSource> source, hw::Calibration cal)
+      : source_(std::move(source)), cal_(cal) {}
+  bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) override {
+    hw::Image frame;
+    double t;
+    if (!source_->read(&frame, &t)) {
+      *error = "the camera delivered no frame";
+      return false;
+    }
+    const auto t0 = Clock::now();
+    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
+    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
+    ++frames;
+    if (!d.found) {
+      *error = "the tracker lost the droplet";
+      return false;
+    }
+    *droplet = cal_.to_world(d.pixel);
+    *laser_seen = l.found;
+    if (l.found) *laser = cal_.to_world(l.pixel);
+    return true;
+  }
+
+ private:
+  std::unique_ptr<hw::FrameSource> source_;
+  hw::Calibration cal_;
+};
+
+// Software in the loop: renders the simulated droplet and the spot where the
+// gantry reports it, 20 px/mm, then tracks the frame like a real one.
+class SimulatedCamera final : public Camera {
+ public:
+  SimulatedCamera(const solvers::Plant& truth, const hw::GantryDriver& gantry, const solvers::Box& domain,
+                  double droplet_radius, double beam_radius)
+      : truth_(truth), gantry_(gantry), domain_(domain) {
+    const Vec2 size = domain.upper - domain.lower;
+    options_.width = int(std::ceil(size.x() / kMetresPerPixel));
+    options_.height = int(std::ceil(size.y() / kMetresPerPixel));
+    options_.radius = droplet_radius / kMetresPerPixel;
+    options_.laser_sigma = std::max(1.0, 0.5 * beam_radius / kMetresPerPixel);
+    // The calibration a user would make: four marks at the dish's corners.
+    std::vector<Vec2> px, world;
+    for (const Vec2& w : {domain.lower, Vec2(domain.upper.x(), domain.lower.y()), domain.upper,
+                          Vec2(domain.lower.x(), domain.upper.y())}) {
+      world.push_back(w);
+      px.push_back(to_pixel(w));
+    }
+    std::string error;
+    hw::Calibration::Fit(px, world, &cal_, &error);
+  }
+  bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) override {
+    options_.seed = std::uint64_t(++frames);
+    const hw::Image frame = hw::render_scene(to_pixel(truth_.state().droplet.position),
+                                             to_pixel(gantry_.status().position), options_);
+    const auto t0 = Clock::now();
+    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
+    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
+    if (!d.found) {
+      *error = "the tracker lost the droplet";
+      return false;
+    }
+    *droplet = cal_.to_world(d.pixel);
+    *laser_seen = l.found;
+    if (l.found) *laser = cal_.to_world(l.pixel);
+    return true;
+  }
+
+ private:
+  static constexpr double kMetresPerPixel = 0.05e-3;  // 20 px/mm
+  Vec2 to_pixel(const Vec2& w) const {  // image y grows downwards
+    return {(w.x() - domain_.lower.x()) / kMetresPerPixel, (domain_.upper.y() - w.y()) / kMetresPerPixel};
+  }
+  const solvers::Plant& truth_;
+  const hw::GantryDriver& gantry_;
+  solvers::Box domain_;
+  hw::SceneOptions options_;
+  hw::Calibration cal_;
+};
+
 int run_loop(const GantryArgs& a, const std::string& command_line) {
   io::Scenario scenario;
   io::ScenarioError serror;
@@ -136,11 +249,25 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
     fmt::print(stderr, "marangoni gantry run: {}: has no [mpc] section: nothing closes the loop\n", a.scenario);
     return kExitBadInput;
   }
+  std::string error;
+  std::unique_ptr<hw::FrameSource> frames;
+  hw::Calibration calibration;
   if (a.emulate.empty()) {
-    fmt::print(stderr,
-               "marangoni gantry run: a real rig needs --camera (the droplet tracker), which this build "
-               "does not have yet; run with --emulate grbl|marlin (software in the loop)\n");
-    return kExitBadInput;
+    if (a.camera.empty() || a.calibration.empty()) {
+      fmt::print(stderr,
+                 "marangoni gantry run: a real rig needs --camera SOURCE (device, video or image folder) and "
+                 "--calibration FILE (CSV px,py,x,y); or --emulate grbl|marlin (software in the loop)\n");
+      return kExitBadInput;
+    }
+    if (!load_calibration(a.calibration, &calibration, &error)) {
+      fmt::print(stderr, "marangoni gantry run: --calibration {}\n", error);
+      return kExitBadInput;
+    }
+    frames = hw::open_frames(a.camera, 1.0 / scenario.mpc.period, &error);
+    if (!frames) {
+      fmt::print(stderr, "marangoni gantry run: --camera {}\n", error);
+      return kExitBadInput;
+    }
   }
   Connection c;
   int rc = kExitFailure;
@@ -148,30 +275,57 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant, &c, &rc)) return rc;
   hw::GantryDriver& d = *c.driver;
 
-  // The simulated rig: thermal model and droplet, the laser where the gantry reports it.
-  solvers::Plant plant = io::make_plant(scenario);
+  // The controller's model of the rig: the thermal field from the laser where
+  // the gantry reports it and the power commanded, the droplet from the camera.
+  solvers::Plant model = io::make_plant(scenario);
+  // Software in the loop: the simulated droplet the camera films.
+  std::unique_ptr<solvers::Plant> truth;
+  std::unique_ptr<Camera> camera;
+  if (!a.emulate.empty()) {
+    truth = std::make_unique<solvers::Plant>(io::make_plant(scenario));
+    camera = std::make_unique<SimulatedCamera>(*truth, d, scenario.domain, 2.9e-3 / 2, scenario.beam.radius);
+  } else {
+    camera = std::make_unique<RealCamera>(std::move(frames), calibration);
+  }
   const mpc::ReferencePath path = io::make_path(scenario);
-  mpc::TrackingMpcController controller(plant, path, scenario.domain, io::make_mpc_options(scenario));
+  mpc::TrackingMpcController controller(model, path, scenario.domain, io::make_mpc_options(scenario));
   const double dt = scenario.step, period = scenario.mpc.period;
-  std::string error;
   // Bring the spot to its start before the clock runs.
-  hold(d, plant.state().gantry.position, 0.3);
+  hold(d, model.state().gantry.position, 0.3);
 
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);
   io::Archive archive;
-  std::vector<double> cmd_t, cmd_xy, cmd_p, solve_wall, loop_late;
+  std::vector<double> cmd_t, cmd_xy, cmd_p, solve_wall, loop_late, cam_t, cam_xy, cam_err;
   double next_solve = 0.0, power = 0.0;
-  Vec2 target = plant.state().gantry.position;
+  Vec2 target = model.state().gantry.position;
+  solvers::DropletState seen = model.state().droplet;  // from the camera, velocity by differences
   const auto t0 = Clock::now();
   long steps = 0;
   bool finished = false;
   std::string why = "completed";
-  archive.series.append(plant.state());
-  while (plant.state().time < scenario.duration - 1e-9 && !g_stop) {
-    const double t = plant.state().time;
+  const solvers::Plant& reported = truth ? *truth : model;
+  archive.series.append(reported.state());
+  while (model.state().time < scenario.duration - 1e-9 && !g_stop) {
+    const double t = model.state().time;
     if (t + 1e-9 >= next_solve) {
-      const auto r = controller.solve(plant.state());
+      // The camera, then the MPC on the model with the measured droplet.
+      Vec2 droplet, laser;
+      bool laser_seen = false;
+      if (!camera->measure(&droplet, &laser, &laser_seen, &error)) {
+        why = "camera: " + error;
+        break;
+      }
+      const double since = t - (cam_t.empty() ? 0.0 : cam_t.back());
+      if (!cam_t.empty() && since > 0.0) seen.velocity = (droplet - seen.position) / since;
+      seen.position = droplet;
+      cam_t.push_back(t);
+      cam_xy.insert(cam_xy.end(), {droplet.x(), droplet.y()});
+      if (truth) cam_err.push_back((droplet - truth->state().droplet.position).norm());
+      solvers::PlantState state = model.state();
+      state.droplet = seen;
+      model.thermal().probe(seen.position, &state.temperature, &state.gradient);
+      const auto r = controller.solve(state);
       target = r.laser;
       power = r.power;
       next_solve = t + period;
@@ -186,22 +340,24 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
     } else {
       d.retarget(target, &error);  // keeps the deadline alive
     }
-    // The camera: the laser where the gantry is, the droplet from the simulation.
+    // The laser where the gantry is, at the power commanded (dark after a fault).
     const auto s = d.status();
-    const bool on = s.laser_on && d.healthy();
-    plant.step({s.position, on ? s.power : 0.0});
-    archive.series.append(plant.state());
+    const solvers::LaserCommand applied{s.position, s.laser_on && d.healthy() ? s.power : 0.0};
+    model.step(applied);
+    if (truth) truth->step(applied);
+    archive.series.append(reported.state());
     ++steps;
     if (!d.healthy()) {
       why = "gantry fault: " + (d.faults().empty() ? std::string("?") : d.faults().back().what);
       break;
     }
-    if (scenario.mpc.stop_at_path_end && path.project(plant.state().droplet.position).s >= path.length()) {
+    const Vec2 where = reported.state().droplet.position;
+    if (scenario.mpc.stop_at_path_end && path.project(where).s >= path.length()) {
       finished = true;
       why = "the droplet reached the end of the path";
       break;
     }
-    if (!scenario.domain.contains(plant.state().droplet.position)) {
+    if (!scenario.domain.contains(where)) {
       why = "the droplet left the domain";
       break;
     }
@@ -215,7 +371,6 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   const bool dark = c.emulator ? c.emulator->laser_watts() == 0.0 : true;
   const auto faults = d.faults();
   const auto log = d.log();
-
   d.disconnect();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
@@ -226,6 +381,9 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   ds["hw/commands/t"] = {{cmd_t.size()}, cmd_t, "s"};
   ds["hw/commands/target"] = {{cmd_t.size(), 2}, cmd_xy, "m"};
   ds["hw/commands/power"] = {{cmd_t.size()}, cmd_p, "W"};
+  ds["hw/camera/t"] = {{cam_t.size()}, cam_t, "s"};
+  ds["hw/camera/droplet"] = {{cam_t.size(), 2}, cam_xy, "m"};
+  if (truth) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
   ds["hw/solve_wall_time"] = {{solve_wall.size()}, solve_wall, "s"};
   ds["hw/loop_lateness"] = {{loop_late.size()}, loop_late, "s"};
   std::vector<double> sent_t, fault_seen, fault_off;
@@ -238,13 +396,21 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   ds["hw/sent_at"] = {{sent_t.size()}, sent_t, "s"};
   ds["hw/faults/seen"] = {{fault_seen.size()}, fault_seen, "s"};
   ds["hw/faults/laser_off"] = {{fault_off.size()}, fault_off, "s"};
-  const double s_end = path.project(plant.state().droplet.position).s;
+  const double s_end = path.project(reported.state().droplet.position).s;
+  double max_n = 0.0, cam_rms = 0.0;
+  for (std::size_t i = 0; i + 1 < archive.series.droplet_position.size(); i += 2)
+    max_n = std::max(max_n, std::abs(path.project({archive.series.droplet_position[i],
+                                                   archive.series.droplet_position[i + 1]}).n));
+  for (double e : cam_err) cam_rms += e * e;
+  cam_rms = cam_err.empty() ? 0.0 : std::sqrt(cam_rms / double(cam_err.size()));
   archive.summary = {{"steps", double(steps)},
-                     {"final_time", plant.state().time},
+                     {"final_time", reported.state().time},
                      {"mpc_final_s", s_end},
+                     {"mpc_max_abs_n", max_n},
                      {"reached_path_end", finished ? 1.0 : 0.0},
                      {"faults", double(faults.size())},
                      {"lines_sent", double(sent_t.size())},
+                     {"camera_rms_error", cam_rms},
                      {"laser_off_at_end", dark ? 1.0 : 0.0}};
   const std::string output = a.output.empty() ? std::filesystem::path(a.scenario).stem().string() + "_gantry.h5" : a.output;
   if (!io::write_archive(output, archive, &error)) {
@@ -253,10 +419,16 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   }
   double late_max = 0.0;
   for (double l : loop_late) late_max = std::max(late_max, l);
-  fmt::print("scenario        {} on the {} emulator (software in the loop, real time)\n", a.scenario, a.emulate);
+  fmt::print("scenario        {} {}\n", a.scenario,
+             truth ? fmt::format("on the {} emulator with a simulated camera (software in the loop, real time)", a.emulate)
+                   : "on the rig");
   fmt::print("ran             {:.3f} s in {} steps of {:.0f} ms, {} MPC commands, {} lines to the gantry\n",
-             plant.state().time, steps, 1e3 * dt, cmd_t.size(), sent_t.size());
-  fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path\n", 1e3 * s_end, 1e3 * path.length());
+             reported.state().time, steps, 1e3 * dt, cmd_t.size(), sent_t.size());
+  fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm\n", 1e3 * s_end,
+             1e3 * path.length(), 1e3 * max_n);
+  fmt::print("camera          {} frames, tracker {:.2f} ms per frame{}\n", camera->frames,
+             camera->frames ? 1e3 * camera->tracking_time / double(camera->frames) : 0.0,
+             truth ? fmt::format(", droplet error {:.4f} mm RMS", 1e3 * cam_rms) : "");
   fmt::print("loop            worst lateness {:.2f} ms\n", 1e3 * late_max);
   fmt::print("faults          {}\n", faults.size());
   fmt::print("laser           {} at the end\n", dark ? "off" : "ON");

@@ -69,6 +69,7 @@ int main(int argc, char** argv) {
   auto* g_run = gan->add_subcommand("run", "Close the loop camera -> MPC -> gantry every T_MPC on a scenario");
   g_run->add_option("scenario", gantry.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
   g_run->add_option("-o,--output", gantry.output, "Archive to write (default: <scenario>_gantry.h5)");
+  g_run->add_option("--calibration", gantry.calibration, "CSV px,py,x,y: pixel -> m reference points (>= 3)");
   for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run}) common(sub);
   for (CLI::App* sub : {g_probe, g_home, g_move, g_laser})
     sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")->expected(4)->capture_default_str();

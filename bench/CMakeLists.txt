@@ -5,3 +5,5 @@ target_link_libraries(marangoni_bench_fe PRIVATE marangoni::solvers benchmark::b
 add_executable(marangoni_bench_mpc bench_mpc.cc)
 target_link_libraries(marangoni_bench_mpc PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)
 target_compile_definitions(marangoni_bench_mpc PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_executable(marangoni_bench_hw bench_hw.cc)
+target_link_libraries(marangoni_bench_hw PRIVATE marangoni::hw benchmark::benchmark marangoni_warnings)

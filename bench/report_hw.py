@@ -1,0 +1,67 @@
+#!/usr/bin/python3
+"""Writes results/hw.md from hw_test / tracker_test output (fault, stream and
+tracker lines) and marangoni_bench_hw's JSON (both from one ./run bench)."""
+import json
+import re
+import sys
+
+
+def main():
+    lines = open(sys.argv[1]).read().splitlines()
+    b = json.load(open(sys.argv[2]))
+    out = sys.argv[3]
+    med = {x["run_name"]: x for x in b["benchmarks"] if x.get("aggregate_name") == "median"}
+    faults = [l for l in lines if l.startswith("[ fault")]
+    L = ["# Hardware: drivers, safety, streaming and the tracker (measured)", "",
+         f"Machine: AMD EPYC, {b['context'].get('num_cpus')} cores (shared VM), GCC 12.2, OpenCV 4.6; date "
+         f"{b['context']['date']}. Produced by `./run bench`: the drivers against the project's protocol "
+         "emulators on pseudo-terminals (`tests/hw_test.cc`), the tracker on synthetic frames "
+         "(`tests/tracker_test.cc`, `bench/bench_hw.cc`), this script.", "",
+         "## Fault injection: laser commanded off", "",
+         "Driver settings of the test: target deadline 150 ms, response timeout 50 ms, status poll every 10 ms. "
+         "Latency from the fault's injection (for the host that stops sending targets: from the deadline's "
+         "expiry) to the laser-off command written to the port. After every fault the test also checks that "
+         "nothing the driver sent lies outside the 100 × 100 mm work area (targets outside it were sent on "
+         "purpose: refused), and, where the link still carries bytes intact (stall, delayed ok, alarm, reset), "
+         "that the device's laser is dark.", "",
+         "| dialect | fault | detected as | laser off after |", "|---|---|---|---|"]
+    worst = 0.0
+    for l in faults:
+        m = re.match(r'\[ fault    \] (\w+) / ([^:]+): "(.*)", laser commanded off after ([\d.]+) ms', l)
+        d, f, what, ms = m.groups()
+        worst = max(worst, float(ms))
+        L.append(f"| {d} | {f} | {what} | {float(ms):.1f} ms |")
+    L += ["", f"{len(faults)} faults tried (8 kinds × 2 dialects), worst latency **{worst:.1f} ms** "
+          "(target: 100 ms).", "", "## Streaming (GRBL, character counting)", "",
+          "Ten minutes of targets at 30 ms intervals (20 000 targets on a 20 mm circle), time accelerated 20× "
+          "(emulator motion 20× faster, targets every 1.5 ms of wall time). Latency: `retarget()` to the `$J=` "
+          "line arriving at the controller, wall time.", "",
+          "| scheme | targets | jogs sent | protocol errors | faults | latency median / 99 % / max |",
+          "|---|---|---|---|---|---|"]
+    for l in lines:
+        m = re.search(r"\] (\w+): (\d+) targets.*?(\d+) jogs sent, protocol errors (\d+), faults (\d+); "
+                      r"retarget latency median ([\d.]+) ms, 99% ([\d.]+) ms, max ([\d.]+) ms", l)
+        if l.startswith("[ stream") and m:
+            s, t, j, pe, fa, a, c, mx = m.groups()
+            name = "stream (≤ 2 jogs queued, blended)" if s == "stream" else "cancel 0x85, then jog when idle"
+            L.append(f"| {name} | {t} | {j} | {pe} | {fa} | {a} / {c} / {mx} ms |")
+    tr = [l for l in lines if l.startswith("[ tracker")]
+    L += ["", "## Tracker", ""]
+    if tr:
+        m = re.search(r"droplet ([\d.]+) px RMS, laser ([\d.]+) px RMS", tr[0])
+        L.append(f"60 synthetic 640 × 480 frames (red disk r = 14 px over a violet Gaussian spot σ = 3 px, blur "
+                 f"1.2 px, noise 4 grey levels, random sub-pixel positions): droplet centroid **{m.group(1)} px "
+                 f"RMS**, laser spot {m.group(2)} px RMS (target ≤ 0.5 px).")
+    L += ["", "| frame | tracker (droplet + laser) | frames per second | rendering a synthetic frame |",
+          "|---|---|---|---|"]
+    for w, h in ((640, 480), (320, 240)):
+        t = med.get(f"BM_TrackFrame/{w}/{h}/real_time")
+        r = med.get(f"BM_RenderScene/{w}/{h}/real_time")
+        if t and r:
+            L.append(f"| {w} × {h} | {t['real_time']:.2f} ms | {t['fps']:.0f} | {r['real_time']:.2f} ms |")
+    L += ["", "Google Benchmark medians of 5 repetitions (`results/bench/hw.json`).", ""]
+    open(out, "w").write("\n".join(L) + "\n")
+
+
+if __name__ == "__main__":
+    main()
