@@ -99,15 +99,22 @@ int main(int argc, char** argv) {
                e.what());
     return kExitBadInput;
   }
-  if (sim->parsed()) return run_simulate(simulate, command_line);
-  if (mpc->parsed()) return run_simulate(closed, command_line);
-  if (bud->parsed()) return run_budget(budget);
-  if (gan->parsed()) {
-    for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run})
-      if (sub->parsed()) gantry.action = sub->get_name();
-    return run_gantry(gantry, command_line);
+  // An exception must unwind (the gantry driver's destructor switches the
+  // laser off), so it is caught here rather than left to std::terminate.
+  try {
+    if (sim->parsed()) return run_simulate(simulate, command_line);
+    if (mpc->parsed()) return run_simulate(closed, command_line);
+    if (bud->parsed()) return run_budget(budget);
+    if (gan->parsed()) {
+      for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run})
+        if (sub->parsed()) gantry.action = sub->get_name();
+      return run_gantry(gantry, command_line);
+    }
+    if (plt->parsed()) return run_plot(plot);
+    if (ver->parsed()) return run_verify(verify);
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "marangoni: runtime failure: {}\n", e.what());
+    return kExitFailure;
   }
-  if (plt->parsed()) return run_plot(plot);
-  if (ver->parsed()) return run_verify(verify);
   return kExitBadInput;
 }
