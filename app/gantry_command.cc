@@ -44,9 +44,11 @@ bool parse_dialect(const std::string& s, hw::Dialect* d) {
 
 // Connects to --port, or starts the emulator --emulate names; exit code in *rc on failure.
 bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCommand grbl_laser,
-                 Connection* c, int* rc) {
+                 const io::HardwareSpec* hardware, Connection* c, int* rc) {
+  // --dialect, else the scenario's [hardware] dialect (validated), else auto.
+  const std::string wanted = a.dialect == "auto" && hardware ? hardware->dialect : a.dialect;
   hw::Dialect dialect;
-  if (!parse_dialect(a.dialect, &dialect)) {
+  if (!parse_dialect(wanted, &dialect)) {
     fmt::print(stderr, "marangoni gantry: --dialect {}: must be auto, grbl or marlin\n", a.dialect);
     *rc = kExitBadInput;
     return false;
@@ -87,11 +89,27 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
   config.dialect = dialect;
   config.feed = 30000.0;  // mm/min: 0.5 m/s, the Tab. 4.1 speed limit
   config.work_area = work_area;
-  if (dialect == hw::Dialect::kMarlin) {
-    config.axes.y = 'Z';  // the EvoBot's plane
-    config.laser = hw::LaserCommand::kM286;
-  } else {
-    config.laser = grbl_laser;
+  config.laser = grbl_laser;  // becomes M286 on the EvoBot's X/Z plane if Marlin answers
+  if (hardware) {
+    // The scenario's [hardware] section.
+    config.work_area = hardware->work_area;
+    config.clamp_targets = hardware->clamp_targets;
+    if (!hardware->axes.empty()) {
+      config.axes.x = hardware->axes[0];
+      config.axes.y = hardware->axes[1];
+    }
+    config.axes.x_scale = hardware->axis_scale.x();
+    config.axes.y_scale = hardware->axis_scale.y();
+    config.axes.offset = hardware->axis_offset;
+    if (hardware->laser == "m3") config.laser = hw::LaserCommand::kSpindleConstant;
+    if (hardware->laser == "m4") config.laser = hw::LaserCommand::kSpindleDynamic;
+    if (hardware->laser == "m42") config.laser = hw::LaserCommand::kM42;
+    if (hardware->laser == "m286") config.laser = hw::LaserCommand::kM286;
+    config.laser_pin = hardware->laser_pin;
+    config.feed = hardware->feed;
+    config.target_deadline = std::chrono::milliseconds(long(1e3 * hardware->target_deadline));
+    config.response_timeout = std::chrono::milliseconds(long(1e3 * hardware->response_timeout));
+    config.max_still_on = std::chrono::milliseconds(long(1e3 * hardware->max_still_on));
   }
   c->driver = hw::connect_gantry(std::move(port), config, &error);
   if (!c->driver) {
@@ -272,7 +290,9 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   Connection c;
   int rc = kExitFailure;
   // The MPC parks the spot for T_MPC: constant power (M3), the driver's still-time limit applies.
-  if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant, &c, &rc)) return rc;
+  if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant,
+                   scenario.has_hardware ? &scenario.hardware : nullptr, &c, &rc))
+    return rc;
   hw::GantryDriver& d = *c.driver;
 
   // The controller's model of the rig: the thermal field from the laser where
@@ -445,7 +465,7 @@ int run_gantry(const GantryArgs& a, const std::string& command_line) {
   Connection c;
   int rc = kExitFailure;
   const solvers::Box area{{a.work_area[0] * 1e-3, a.work_area[1] * 1e-3}, {a.work_area[2] * 1e-3, a.work_area[3] * 1e-3}};
-  if (!open_gantry(a, area, hw::LaserCommand::kSpindleDynamic, &c, &rc)) return rc;
+  if (!open_gantry(a, area, hw::LaserCommand::kSpindleDynamic, nullptr, &c, &rc)) return rc;
   hw::GantryDriver& d = *c.driver;
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);

@@ -300,8 +300,17 @@ std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const G
     while (Clock::now() < quiet)
       if (!port->read(&greeting, Millis(20), error)) return nullptr;
   }
-  auto driver = found == Dialect::kGrbl ? make_grbl_driver(std::move(port), config)
-                                        : make_marlin_driver(std::move(port), config);
+  // Settings that only the other dialect understands become this one's defaults:
+  // the EvoBot's X/Z plane and M286 laser for Marlin, M4 for GRBL.
+  GantryConfig c = config;
+  const bool spindle = c.laser == LaserCommand::kSpindleDynamic || c.laser == LaserCommand::kSpindleConstant;
+  if (found == Dialect::kMarlin && spindle) {
+    c.laser = LaserCommand::kM286;
+    if (c.axes.x == 'X' && c.axes.y == 'Y') c.axes.y = 'Z';
+  }
+  if (found == Dialect::kGrbl && !spindle) c.laser = LaserCommand::kSpindleDynamic;
+  auto driver = found == Dialect::kGrbl ? make_grbl_driver(std::move(port), c)
+                                        : make_marlin_driver(std::move(port), c);
   if (!driver->start(greeting, error)) return nullptr;
   return driver;
 }

@@ -167,8 +167,13 @@ std::unique_ptr<FrameSource> open_frames(const std::string& source, double folde
     }
     return std::make_unique<FolderSource>(std::move(files), folder_fps > 0 ? folder_fps : 30.0);
   }
-  cv::VideoCapture cap;
   const bool index = !source.empty() && std::all_of(source.begin(), source.end(), ::isdigit);
+  if (!index && !fs::exists(source)) {
+    // Said here rather than after OpenCV has tried every capture backend on it.
+    *error = source + ": no such camera device, video file or image folder";
+    return nullptr;
+  }
+  cv::VideoCapture cap;
   if (index) cap.open(std::stoi(source));
   else cap.open(source);
   if (!cap.isOpened()) {

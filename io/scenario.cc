@@ -567,6 +567,39 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     root.node("path", false);
   }
 
+  s.has_hardware = root.has("hardware");
+  {
+    Section h = root.table("hardware", false);
+    HardwareSpec& g = s.hardware;
+    g.dialect = h.choice("dialect", {"auto", "grbl", "marlin"}, "auto");
+    g.work_area_given = h.has("work_area");
+    if (g.work_area_given) {
+      const auto corners = h.vec2_list("work_area", "m: [[x0, y0], [x1, y1]]", 2);
+      if (corners.size() != 2 || !(corners[0].array() < corners[1].array()).all())
+        h.fail("work_area", "must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1 (m)");
+      g.work_area = {corners[0], corners[1]};
+    } else {
+      h.node("work_area", false);
+      g.work_area = s.domain;
+    }
+    g.clamp_targets = h.boolean("clamp_targets", false);
+    g.axes = h.string("axes", std::string());
+    if (!g.axes.empty() && (g.axes.size() != 2 || g.axes.find_first_not_of("XYZ") != std::string::npos ||
+                            g.axes[0] == g.axes[1]))
+      h.fail("axes", "must be two different controller axes, e.g. \"XY\" (GRBL) or \"XZ\" (the EvoBot)");
+    const Vec2 unit(1e3, 1e3), zero = Vec2::Zero();
+    g.axis_scale = h.vec2("axis_scale", kAny, "controller units per m, e.g. [1000, -1000]", &unit);
+    if (g.axis_scale.x() == 0.0 || g.axis_scale.y() == 0.0) h.fail("axis_scale", "must not be 0");
+    g.axis_offset = h.vec2("axis_offset", kAny, "controller units at x = y = 0", &zero);
+    g.laser = h.has("laser") ? h.choice("laser", {"m3", "m4", "m42", "m286"}) : (h.node("laser", false), std::string());
+    g.laser_pin = int(h.integer("laser_pin", 0, 255, 9));
+    g.feed = h.number("feed", kPositive, "mm/min", 30000.0);
+    g.target_deadline = h.number("target_deadline", Range{0.0, 10.0, true, true}, "s", 0.15);
+    g.response_timeout = h.number("response_timeout", Range{0.0, 10.0, true, true}, "s", 0.08);
+    g.max_still_on = h.number("max_still_on", Range{0.0, 3600.0, true, true}, "s", 5.0);
+    h.finish();
+  }
+
   Section output = root.table("output", false);
   s.snapshot_interval = output.number("snapshot_interval", kNonNegative, "s, 0 = none", 0.0);
   s.record_every = output.integer("record_every", 1, 1000000, 1);
@@ -616,6 +649,7 @@ bool Scenario::operator==(const Scenario& o) const {
          fe.gradient == o.fe.gradient && modal_step == o.modal_step && modes_x == o.modes_x &&
          modes_y == o.modes_y &&
          has_mpc == o.has_mpc && (has_mpc ? mpc == o.mpc && path == o.path : program == o.program) &&
+         has_hardware == o.has_hardware && (!has_hardware || hardware == o.hardware) &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
 }
@@ -806,6 +840,23 @@ std::string to_toml(const Scenario& s) {
     }
     case ProgramType::kCsv: line("file = " + str(g.file)); break;
   }
+  }
+  if (s.has_hardware) {
+    const HardwareSpec& h = s.hardware;
+    line("\n[hardware]");
+    line("dialect = " + str(h.dialect));
+    if (h.work_area_given)
+      line("work_area = [" + vec(h.work_area.lower) + ", " + vec(h.work_area.upper) + "]  # m");
+    line(std::string("clamp_targets = ") + (h.clamp_targets ? "true" : "false"));
+    if (!h.axes.empty()) line("axes = " + str(h.axes));
+    line("axis_scale = " + vec(h.axis_scale) + "  # controller units per m");
+    line("axis_offset = " + vec(h.axis_offset));
+    if (!h.laser.empty()) line("laser = " + str(h.laser));
+    line(fmt::format("laser_pin = {}", h.laser_pin));
+    line("feed = " + num(h.feed) + "  # mm/min");
+    line("target_deadline = " + num(h.target_deadline) + "  # s");
+    line("response_timeout = " + num(h.response_timeout) + "  # s");
+    line("max_still_on = " + num(h.max_still_on) + "  # s");
   }
   line("\n[output]");
   line("snapshot_interval = " + num(s.snapshot_interval) + "  # s, 0 = none");

@@ -141,6 +141,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"path_outside", mpc_edit("[5e-3, 0.0]]", "[0.05, 0.0]]"), "path.points", 27, "outside the domain"},
         BadCase{"pulses_with_direct", mpc_edit("step = 0.03", "step = 0.03\npulses = 3"), "mpc.pulses", 32, "applies only with mpc.strategy = \"analytical\""},
         BadCase{"bad_poll", mpc_base() + "\n[mpc.search]\npoll = \"3N\"\n", "mpc.search.poll", 34, "must be one of"},
+        BadCase{"hardware_axes", std::string(kBase) + "[hardware]\naxes = \"XX\"\n", "hardware.axes", 30, "two different controller axes"},
+        BadCase{"hardware_laser", std::string(kBase) + "[hardware]\nlaser = \"co2\"\n", "hardware.laser", 30, "must be one of"},
         BadCase{"mpc_typo", mpc_edit("horizon = 1.0", "horizon = 1.0\nlateral_wieght = 1.0"), "mpc.lateral_wieght", 31, "unknown key"}),
     [](const auto& param_info) { return std::string(param_info.param.name); });
 

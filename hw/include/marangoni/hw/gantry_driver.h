@@ -173,6 +173,8 @@ class GantryDriver {
 
 // A driver for the dialect that answers on `port`: the config's, or the one
 // whose greeting arrives first (GRBL "Grbl 1.1…", Marlin "start" / "Marlin").
+// A laser command the dialect lacks becomes its default (Marlin: M286 on the
+// EvoBot's X/Z plane if the axes were left at X/Y; GRBL: M4).
 std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const GantryConfig& config,
                                              std::string* error);
 

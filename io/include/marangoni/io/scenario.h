@@ -94,6 +94,24 @@ struct MpcSpec {
   bool operator==(const MpcSpec&) const = default;
 };
 
+// [hardware]: how `marangoni gantry run` drives the rig (hw::GantryConfig).
+struct HardwareSpec {
+  std::string dialect = "auto";          // auto, grbl, marlin
+  bool work_area_given = false;
+  solvers::Box work_area;                // m (default: the domain)
+  bool clamp_targets = false;            // false: refuse targets outside the work area
+  std::string axes = "";                 // two letters, e.g. "XZ" (default: XY for GRBL, XZ for Marlin)
+  Vec2 axis_scale = Vec2(1e3, 1e3);      // controller units per m (negative: flipped)
+  Vec2 axis_offset = Vec2::Zero();       // controller units at x = y = 0
+  std::string laser = "";                // m3, m4, m42, m286 (default: m3 for GRBL, m286 for Marlin)
+  int laser_pin = 9;
+  double feed = 30000.0;                 // mm/min
+  double target_deadline = 0.15;         // s
+  double response_timeout = 0.08;        // s
+  double max_still_on = 5.0;             // s
+  bool operator==(const HardwareSpec&) const = default;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -124,6 +142,8 @@ struct Scenario {
   bool has_mpc = false;       // [mpc] instead of [program]
   MpcSpec mpc;
   PathSpec path;
+  bool has_hardware = false;
+  HardwareSpec hardware;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;
   long record_every = 1;

@@ -16,6 +16,7 @@ struct Box {
     return (p.array() >= lower.array()).all() && (p.array() <= upper.array()).all();
   }
   Vec2 clamp(const Vec2& p) const { return p.cwiseMax(lower).cwiseMin(upper); }
+  bool operator==(const Box& o) const { return lower == o.lower && upper == o.upper; }
 };
 
 // A regular grid of nx by ny points covering `box` (end points included).
