@@ -51,6 +51,7 @@ struct GantryArgs {
   std::string camera;       // run on a rig: the tracker's frames (device, video, image folder)
   std::string calibration;  // run on a rig: CSV px,py,x,y (pixels; m), >= 3 points
   double x = 0.0, y = 0.0;   // move, mm
+  double feed = 0.0;         // move, mm/min (0: the driver's)
   double power = 0.0;        // laser, W
   double seconds = 1.0;      // laser --for
   std::vector<double> work_area{0.0, 0.0, 100.0, 100.0};  // mm: x0 y0 x1 y1 (probe..laser)

@@ -131,11 +131,11 @@ void print_status(const hw::GantryDriver& d) {
 }
 
 // Holds a target alive (the driver's deadline) for `seconds`.
-bool hold(hw::GantryDriver& d, const Vec2& target, double seconds) {
+bool hold(hw::GantryDriver& d, const Vec2& target, double seconds, double feed = 0.0) {
   std::string error;
   const auto end = Clock::now() + std::chrono::duration<double>(seconds);
   while (Clock::now() < end && !g_stop) {
-    if (!d.retarget(target, &error)) {
+    if (!d.retarget(target, &error, feed)) {
       fmt::print(stderr, "marangoni gantry: {}\n", error);
       return false;
     }
@@ -477,7 +477,13 @@ int run_gantry(const GantryArgs& a, const std::string& command_line) {
     ok = d.home(&error);
   } else if (a.action == "move") {
     const Vec2 target(a.x * 1e-3, a.y * 1e-3);
-    ok = d.retarget(target, &error) && hold(d, target, 1.0);
+    // Until it arrives: the travel at the feed plus two seconds at most.
+    const double feed = a.feed > 0.0 ? a.feed : d.config().feed;  // mm/min
+    const double travel = 60.0 * 1e3 * (target - d.status().position).norm() / feed + 2.0;
+    ok = d.retarget(target, &error, a.feed);
+    const auto end = Clock::now() + std::chrono::duration<double>(travel);
+    while (ok && Clock::now() < end && !g_stop && (d.status().position - target).norm() > 1e-5)
+      ok = hold(d, target, 0.02, a.feed);
   } else if (a.action == "laser") {
     const Vec2 here = d.status().position;
     ok = d.set_laser(a.power, &error) && hold(d, here, a.seconds);

@@ -63,6 +63,7 @@ int main(int argc, char** argv) {
   auto* g_move = gan->add_subcommand("move", "Move the laser spot to X Y (mm)");
   g_move->add_option("x", gantry.x, "mm")->required();
   g_move->add_option("y", gantry.y, "mm")->required();
+  g_move->add_option("--feed", gantry.feed, "mm/min (default: 30000)")->check(CLI::Range(0.0, 1e6));
   auto* g_laser = gan->add_subcommand("laser", "Switch the laser on at P watts for S seconds, then off");
   g_laser->add_option("power", gantry.power, "W")->required()->check(CLI::Range(0.0, 100.0));
   g_laser->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 3600.0))->capture_default_str();

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cmath>
 
 namespace marangoni::hw {
 
@@ -105,8 +106,13 @@ bool GantryDriver::home(std::string* error) {
   return ok;
 }
 
-bool GantryDriver::retarget(const Vec2& target, std::string* error) {
+bool GantryDriver::retarget(const Vec2& target, std::string* error, double feed) {
   std::unique_lock<std::mutex> lock(mutex_);
+  if (!(feed >= 0.0) || !std::isfinite(feed)) {
+    *error = fmt::format("feed {} mm/min: must be >= 0 (0: the configured {} mm/min)", feed, config_.feed);
+    return false;
+  }
+  feed_ = feed > 0.0 ? feed : config_.feed;
   if (port_->lost()) {
     *error = "the gantry's port is lost";
     return false;

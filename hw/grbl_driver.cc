@@ -200,7 +200,7 @@ class GrblDriver final : public GantryDriver {
       cancel_sent_ = false;
     }
     queue_line(fmt::format("$J=G90 G21 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(),
-                           config_.axes.y, target_.y(), config_.feed));
+                           config_.axes.y, target_.y(), feed_));
     ++jogs_sent_;
     sent_target_ = target_;
     jog_sent_once_ = true;

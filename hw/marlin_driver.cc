@@ -153,9 +153,9 @@ class MarlinDriver final : public GantryDriver {
     if (have_target_ && outstanding_ == 0 && queue_.empty() && !halted_ && last_done) {
       if ((target_ - sent_target_).norm() >= 1e-4 || !sent_once_) {
         queue_command(fmt::format("G1 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(), config_.axes.y,
-                                  target_.y(), config_.feed));
+                                  target_.y(), feed_));
         const double travel = (target_ - (sent_once_ ? sent_target_ : last_mm_)).norm();  // mm
-        move_done_at_ = Clock::now() + Millis(20 + long(60000.0 * travel / config_.feed));
+        move_done_at_ = Clock::now() + Millis(20 + long(60000.0 * travel / feed_));
         sent_target_ = target_;
         sent_once_ = true;
         moving_ = true;

@@ -185,6 +185,10 @@ TEST(Grbl, HandshakeStreamingAndReplies) {
   EXPECT_TRUE(eventually([&] { return (r.driver->status().position - Vec2(20 * mm, 10 * mm)).norm() < 1e-6; }));
   EXPECT_TRUE(has_line(*r.emulator, "$J=G90 G21 X20.000 Y10.000 F6000"));
   EXPECT_TRUE(has_line(*r.emulator, "M3 S500"));  // 0.21 of 0.42 W at $30 = 1000
+  // A feed per target.
+  ASSERT_TRUE(r.driver->retarget({25 * mm, 10 * mm}, &error, 1200.0)) << error;
+  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "$J=G90 G21 X25.000 Y10.000 F1200"); }));
+  EXPECT_FALSE(r.driver->retarget({25 * mm, 10 * mm}, &error, -5.0));
   // A target outside the work area is refused before anything is sent.
   const auto before = r.emulator->received_lines().size();
   EXPECT_FALSE(r.driver->retarget({0.2, 0.0}, &error));

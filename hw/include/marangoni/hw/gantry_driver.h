@@ -97,8 +97,9 @@ class GantryDriver {
  public:
   virtual ~GantryDriver();
   bool home(std::string* error);
-  // The laser spot's next target (m); returns false when it is refused.
-  bool retarget(const Vec2& target, std::string* error);
+  // The laser spot's next target (m) at `feed` mm/min (0: the configuration's);
+  // returns false when it is refused.
+  bool retarget(const Vec2& target, std::string* error, double feed = 0.0);
   // Laser power (W, 0 = off).
   bool set_laser(double watts, std::string* error);
   void laser_off();  // never fails: best effort on a lost port
@@ -158,6 +159,7 @@ class GantryDriver {
   std::deque<std::string> lines_;  // received, complete, not yet handled by a waiter
   Clock::time_point last_target_{}, last_reply_{}, last_poll_{}, last_moved_{};
   Vec2 last_position_ = Vec2::Zero();
+  double feed_ = 0.0;  // mm/min of the current target
   bool awaiting_reply_ = false;  // something was sent that must be answered
   Clock::time_point awaiting_since_{};
   bool halted_ = false;          // after a fault: no motion until the next target
