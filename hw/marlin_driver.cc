@@ -122,7 +122,7 @@ class MarlinDriver final : public GantryDriver {
       awaiting_reply_ = false;
       const Vec2 mm(count[axis_index(config_.axes.x)], count[axis_index(config_.axes.y)]);
       last_mm_ = mm;
-      if ((mm - sent_target_).norm() < 1e-3) moving_ = false;  // arrived (M114 has 0.01 mm)
+      if ((mm - sent_target_).norm() < 0.008) moving_ = false;  // arrived (M114 prints 0.01 mm)
       status_.position = from_controller(mm);
       status_.at = Clock::now();
       status_.state = moving_ ? "Busy" : "Idle";
