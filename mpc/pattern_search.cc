@@ -36,7 +36,7 @@ class Evaluator {
   // the points that are neither cached nor duplicates of each other.
   std::vector<double> evaluate(const std::vector<VectorXd>& points) {
     std::vector<double> f(points.size(), std::numeric_limits<double>::quiet_NaN());
-    std::vector<VectorXd> todo;
+    std::vector<VectorXd> to_evaluate;
     std::vector<std::size_t> where;
     for (std::size_t i = 0; i < points.size(); ++i) {
       if (options_.cache) {
@@ -46,20 +46,20 @@ class Evaluator {
           continue;
         }
       }
-      if (int(todo.size()) >= remaining()) continue;
-      todo.push_back(points[i]);
+      if (int(to_evaluate.size()) >= remaining()) continue;
+      to_evaluate.push_back(points[i]);
       where.push_back(i);
     }
-    if (!todo.empty()) {
-      std::vector<double> values(todo.size(), std::numeric_limits<double>::quiet_NaN());
-      objective_(todo, values);
+    if (!to_evaluate.empty()) {
+      std::vector<double> values(to_evaluate.size(), std::numeric_limits<double>::quiet_NaN());
+      objective_(to_evaluate, values);
       ++summary_->objective_calls;
-      summary_->function_evaluations += int(todo.size());
-      for (std::size_t j = 0; j < todo.size(); ++j) {
+      summary_->function_evaluations += int(to_evaluate.size());
+      for (std::size_t j = 0; j < to_evaluate.size(); ++j) {
         // A NaN objective value (a failed evaluation) never improves.
         const double v = std::isnan(values[j]) ? std::numeric_limits<double>::infinity() : values[j];
         f[where[j]] = v;
-        if (options_.cache) cache_.push_back({todo[j], v});
+        if (options_.cache) cache_.push_back({to_evaluate[j], v});
       }
     }
     return f;
