@@ -11,6 +11,9 @@ constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;
 constexpr int kExitBadInput = 2;
 
+// The median of a sample (0 for an empty one).
+double median(std::vector<double> v);
+
 struct SimulateArgs {
   std::string scenario;
   std::string output;  // empty: <scenario stem>.h5 in the working directory

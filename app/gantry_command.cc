@@ -151,6 +151,24 @@ class Camera {
   virtual bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) = 0;
   long frames = 0;
   double tracking_time = 0.0;  // s spent in the tracker
+
+ protected:
+  // Tracks one frame and maps the pixels to the world by the calibration.
+  bool track(const hw::Image& frame, const hw::Calibration& cal, Vec2* droplet, Vec2* laser,
+             bool* laser_seen, std::string* error) {
+    const auto t0 = Clock::now();
+    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
+    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
+    ++frames;
+    if (!d.found) {
+      *error = "the tracker lost the droplet";
+      return false;
+    }
+    *droplet = cal.to_world(d.pixel);
+    *laser_seen = l.found;
+    if (l.found) *laser = cal.to_world(l.pixel);
+    return true;
+  }
 };
 
 // The calibration from a CSV "px,py,x,y" (pixels; m).
@@ -185,18 +203,7 @@ class RealCamera final : public Camera {
       *error = "the camera delivered no frame";
       return false;
     }
-    const auto t0 = Clock::now();
-    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
-    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
-    ++frames;
-    if (!d.found) {
-      *error = "the tracker lost the droplet";
-      return false;
-    }
-    *droplet = cal_.to_world(d.pixel);
-    *laser_seen = l.found;
-    if (l.found) *laser = cal_.to_world(l.pixel);
-    return true;
+    return track(frame, cal_, droplet, laser, laser_seen, error);
   }
 
  private:
@@ -227,20 +234,10 @@ class SimulatedCamera final : public Camera {
     hw::Calibration::Fit(px, world, &cal_, &error);
   }
   bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) override {
-    options_.seed = std::uint64_t(++frames);
+    options_.seed = std::uint64_t(frames + 1);
     const hw::Image frame = hw::render_scene(to_pixel(truth_.state().droplet.position),
                                              to_pixel(gantry_.status().position), options_);
-    const auto t0 = Clock::now();
-    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
-    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
-    if (!d.found) {
-      *error = "the tracker lost the droplet";
-      return false;
-    }
-    *droplet = cal_.to_world(d.pixel);
-    *laser_seen = l.found;
-    if (l.found) *laser = cal_.to_world(l.pixel);
-    return true;
+    return track(frame, cal_, droplet, laser, laser_seen, error);
   }
 
  private:

@@ -13,6 +13,14 @@
 #include "progress.h"
 
 namespace marangoni::app {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
 namespace {
 
 using solvers::Vec2;
@@ -72,13 +80,6 @@ class Recorder {
   double next_snapshot_ = 0.0;
   const solvers::Plant* last_ = nullptr;
 };
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // The MPC's part of the archive: the path, (s, n) of every recorded step and
 // one row per solve (README "Archive schema").

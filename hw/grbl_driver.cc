@@ -17,8 +17,6 @@ namespace {
 constexpr std::size_t kRxBuffer = 128;  // GRBL's serial RX buffer (bytes)
 constexpr int kPlannerBlocks = 15;      // its planner (Bf reports the free blocks)
 
-int axis_index(char a) { return a == 'X' ? 0 : a == 'Y' ? 1 : 2; }
-
 class GrblDriver final : public GantryDriver {
  public:
   GrblDriver(std::unique_ptr<Port> port, const GantryConfig& c)

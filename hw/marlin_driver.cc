@@ -15,8 +15,6 @@
 namespace marangoni::hw {
 namespace {
 
-int axis_index(char a) { return a == 'X' ? 0 : a == 'Y' ? 1 : 2; }
-
 class MarlinDriver final : public GantryDriver {
  public:
   MarlinDriver(std::unique_ptr<Port> port, const GantryConfig& c)

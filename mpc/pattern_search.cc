@@ -227,6 +227,15 @@ PatternSearchSummary pattern_search(const BatchObjective& objective, const Vecto
   std::vector<std::size_t> wide_order(wide.size());
   std::iota(wide_order.begin(), wide_order.end(), 0);
 
+  // A trial's improvement becomes the incumbent.
+  auto accept = [&x, &f](const Trial& t, int* successes) {
+    if (!t.improved) return false;
+    x = t.x;
+    f = t.f;
+    ++*successes;
+    return true;
+  };
+
   double mesh = std::min(options.initial_mesh_size, options.max_mesh_size);
   summary.termination = Termination::kMaxIterations;
   for (int it = 0; it < max_iterations; ++it) {
@@ -250,13 +259,8 @@ PatternSearchSummary pattern_search(const BatchObjective& objective, const Vecto
         const int count = options.search_points > 0 ? options.search_points : int(15 * n);
         points = latin_hypercube(count, lower, upper, rng);
       }
-      const Trial t = try_points(evaluator, points, f, options.complete_search, options.max_batch);
-      if (t.improved) {
-        x = t.x;
-        f = t.f;
-        success = true;
-        ++summary.successful_searches;
-      }
+      success = accept(try_points(evaluator, points, f, options.complete_search, options.max_batch),
+                       &summary.successful_searches);
     }
 
     // 2. Poll.
@@ -265,18 +269,13 @@ PatternSearchSummary pattern_search(const BatchObjective& objective, const Vecto
       const std::vector<VectorXd> points =
           pattern_points(x, basis, order, mesh, scale, lower, upper, &dirs);
       const Trial t = try_points(evaluator, points, f, options.complete_poll, options.max_batch);
-      if (t.improved) {
-        x = t.x;
-        f = t.f;
-        success = true;
-        ++summary.successful_polls;
-        if (options.poll_order == PollOrder::kSuccess) {
-          // The successful direction first, then the basis order.
-          const std::size_t d = dirs[t.index];
-          order.erase(std::find(order.begin(), order.end(), d));
-          std::sort(order.begin(), order.end());
-          order.insert(order.begin(), d);
-        }
+      success = accept(t, &summary.successful_polls);
+      if (success && options.poll_order == PollOrder::kSuccess) {
+        // The successful direction first, then the basis order.
+        const std::size_t d = dirs[t.index];
+        order.erase(std::find(order.begin(), order.end(), d));
+        std::sort(order.begin(), order.end());
+        order.insert(order.begin(), d);
       }
     }
 

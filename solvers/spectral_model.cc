@@ -248,39 +248,23 @@ Vec2 SpectralThermalModel::gradient(std::span<const double> a, const Vec2& x) co
 double SpectralThermalModel::temperature_at(const Vec2& x) const { return value(a_, x); }
 Vec2 SpectralThermalModel::gradient_at(const Vec2& x) const { return gradient(a_, x); }
 
-std::vector<double> SpectralThermalModel::nodal_field() const { return nodal_field_of(a_); }
-
-std::vector<double> SpectralThermalModel::nodal_field_of(std::span<const double> a) const {
-  return nodal_fields_of(a, 1);
-}
-
-std::vector<double> SpectralThermalModel::nodal_fields_of(std::span<const double> a,
-                                                          std::size_t count) const {
+std::vector<double> SpectralThermalModel::nodal_field() const {
   // w_ij = sum_pq phi_p(i) phi_q(j) a_pq = (1/4) RODFT00_2d(a_pq / (c_p c_q)),
-  // with FFTW's RODFT00 Y_k = 2 sum_j X_j sin(pi (j+1)(k+1) / n). One plan for all.
-  const std::size_t nx = mesh_.nx(), ny = mesh_.ny(), nodes = (nx - 1) * (ny - 1);
-  const std::size_t modes = px_ * py_;
-  std::vector<double> coefficient(modes);
+  // with FFTW's RODFT00 Y_k = 2 sum_j X_j sin(pi (j+1)(k+1) / n).
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  std::vector<double> in((nx - 1) * (ny - 1), 0.0), out(in.size());
   for (std::size_t q = 0; q < py_; ++q)
     for (std::size_t p = 0; p < px_; ++p) {
       // phi_p(i) = sin(...) * norm_p: recover norm_p from the stored vector's first entry.
       const double sx = std::sin(std::numbers::pi * double(p + 1) / double(nx));
       const double sy = std::sin(std::numbers::pi * double(q + 1) / double(ny));
-      coefficient[q * px_ + p] = 0.25 * (phi_x_[p * (nx - 1)] / sx) * (phi_y_[q * (ny - 1)] / sy);
+      in[q * (nx - 1) + p] = 0.25 * (phi_x_[p * (nx - 1)] / sx) * (phi_y_[q * (ny - 1)] / sy) * a_[q * px_ + p];
     }
-  std::vector<double> in(nodes, 0.0), out(nodes), result(count * nodes);
   fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), in.data(), out.data(), FFTW_RODFT00,
                                     FFTW_RODFT00, FFTW_ESTIMATE);
-  for (std::size_t c = 0; c < count; ++c) {
-    const double* ac = a.data() + c * modes;
-    for (std::size_t q = 0; q < py_; ++q)
-      for (std::size_t p = 0; p < px_; ++p)
-        in[q * (nx - 1) + p] = coefficient[q * px_ + p] * ac[q * px_ + p];
-    fftw_execute(plan);
-    std::copy(out.begin(), out.end(), result.begin() + std::ptrdiff_t(c * nodes));
-  }
+  fftw_execute(plan);
   fftw_destroy_plan(plan);
-  return result;
+  return out;
 }
 
 void SpectralThermalModel::set_nodal_state(std::span<const double> w) {

@@ -156,7 +156,6 @@ class GantryDriver {
   GantryStatus status_;
   std::vector<Fault> faults_;
   std::vector<LogEntry> log_;
-  std::deque<std::string> lines_;  // received, complete, not yet handled by a waiter
   Clock::time_point last_target_{}, last_reply_{}, last_poll_{}, last_moved_{};
   Vec2 last_position_ = Vec2::Zero();
   double feed_ = 0.0;  // mm/min of the current target

@@ -9,6 +9,9 @@
 
 namespace marangoni::hw {
 
+// The index of a controller axis letter in a position triple (X 0, Y 1, Z 2).
+inline int axis_index(char axis) { return axis == 'X' ? 0 : axis == 'Y' ? 1 : 2; }
+
 // GRBL 1.1 status report, e.g. "<Idle|MPos:10.000,5.000,0.000|Bf:15,128|FS:0,0>"
 // or "<Jog|WPos:1.000,2.000,0.000|Bf:14,120|FS:600,0|WCO:0.000,0.000,0.000>".
 struct GrblStatus {

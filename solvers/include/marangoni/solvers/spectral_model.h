@@ -60,9 +60,6 @@ class SpectralThermalModel final : public ThermalModel {
   // and its two separable factors (modal_load = g_x (x) g_y, [q * px + p]).
   std::vector<double> modal_load(const Vec2& x) const;
   void modal_load_factors(const Vec2& x, std::vector<double>* gx, std::vector<double>* gy) const;
-  // Nodal values (free nodes) of `count` modal fields stored one after another.
-  std::vector<double> nodal_fields_of(std::span<const double> a, std::size_t count) const;
-  std::vector<double> nodal_field_of(std::span<const double> a) const;
   // The forecast's probe: the field sum_pq (a_pq + beta_pq g_x,p g_y,q) phi_pq
   // at x, summed on the 4 x 4 nodes around x only. a_t and beta_t are stored
   // [p * stride + q] with stride = py rounded up to 8. The free part (a) of a
