@@ -46,17 +46,22 @@ struct BudgetArgs {
 int run_budget(const BudgetArgs& args);
 
 struct GantryArgs {
-  std::string action;    // probe, home, move, laser, run
+  std::string action;    // probe, home, unlock, move, laser, stream, run
   std::string port;      // serial device
   int baud = 0;          // 0: 115200 (GRBL) or 250000 (Marlin)
   std::string dialect = "auto";
   std::string emulate;   // grbl or marlin: the protocol emulator on a pty
+  std::vector<std::string> emulate_settings;  // "N=V": the GRBL emulator's EEPROM
   std::string camera;       // run on a rig: the tracker's frames (device, video, image folder)
   std::string calibration;  // run on a rig: CSV px,py,x,y (pixels; m), >= 3 points
+  bool simulated_camera = false;  // run: film the simulated plant (implied by --emulate)
+  double duration = 0.0;          // run: s, 0 = the scenario's
   double x = 0.0, y = 0.0;   // move, mm
   double feed = 0.0;         // move, mm/min (0: the driver's)
   double power = 0.0;        // laser, W
-  double seconds = 1.0;      // laser --for
+  double seconds = 1.0;      // laser, stream --for
+  double period = 0.03;      // stream: s between targets (T_MPC)
+  double radius = 5.0;       // stream: mm
   std::vector<double> work_area{0.0, 0.0, 100.0, 100.0};  // mm: x0 y0 x1 y1 (probe..laser)
   std::string scenario;  // run
   std::string output;    // run: the archive

@@ -7,11 +7,15 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
+#include <cstdio>
+#include <unistd.h>
 #include <filesystem>
 #include <thread>
 
 #include "commands.h"
+#include "progress.h"
 #include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
 #include "marangoni/hw/tracker.h"
@@ -58,6 +62,21 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
     hw::EmulatorOptions eo;
     eo.acceleration = 10000.0;  // mm/s^2: the Tab. 4.1 gantry's b_L i_max / m_L = 10 m/s^2
     eo.max_feed = 30000.0;
+    for (const std::string& kv : a.emulate_settings) {
+      const auto eq = kv.find('=');
+      char* end = nullptr;
+      const long key = eq == std::string::npos ? -1 : std::strtol(kv.c_str(), &end, 10);
+      char* vend = nullptr;
+      const double value = eq == std::string::npos ? 0.0 : std::strtod(kv.c_str() + eq + 1, &vend);
+      if (eq == std::string::npos || end != kv.c_str() + eq || key < 0 || vend == kv.c_str() + eq + 1 ||
+          *vend != '\0' || !(value >= 0.0) || a.emulate != "grbl") {
+        fmt::print(stderr, "marangoni gantry: --emulate-setting {}: must be N=V with a GRBL setting number N and a "
+                   "value V >= 0, with --emulate grbl\n", kv);
+        *rc = kExitBadInput;
+        return false;
+      }
+      eo.settings.emplace_back(int(key), value);
+    }
     if (a.emulate == "grbl") c->emulator = hw::make_grbl_emulator(eo, &error);
     else if (a.emulate == "marlin") c->emulator = hw::make_marlin_emulator(eo, &error);
     else {
@@ -121,13 +140,74 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
   return true;
 }
 
-void print_status(const hw::GantryDriver& d) {
+void print_status(const hw::GantryDriver& d, const hw::LaserOffCheck& off) {
   const auto s = d.status();
   fmt::print("dialect         {}\n", hw::to_string(d.dialect()));
   fmt::print("state           {}\n", s.state);
   fmt::print("position        ({:.3f}, {:.3f}) mm\n", 1e3 * s.position.x(), 1e3 * s.position.y());
-  fmt::print("laser           {}\n", s.laser_on ? fmt::format("on, {:.3f} W", s.power) : "off");
+  fmt::print("laser           {}\n", off.verified ? "off (verified: " + off.evidence + ")"
+                                                    : "NOT VERIFIED OFF: " + off.evidence);
   for (const auto& f : d.faults()) fmt::print("fault           {}\n", f.what);
+  for (const auto& [reply, n] : d.error_counts()) fmt::print("replies         {} x {}\n", n, reply);
+}
+
+// Printable log text: real-time bytes as <0x18>.
+std::string printable(const std::string& bytes) {
+  std::string out;
+  for (char c : bytes) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u >= 0x20 && u < 0x7f) out += c;
+    else if (c != '\n' && c != '\r') out += fmt::format("<0x{:02x}>", u);
+  }
+  return out;
+}
+
+// The driver's log as /hw/log (time, sent or received, text; received bytes
+// split into lines) and the faults as /hw/faults, so that protocol errors can
+// be counted from the archive.
+void archive_log(const std::vector<hw::LogEntry>& log, const std::vector<hw::Fault>& faults, Clock::time_point t0,
+                 io::Archive* archive) {
+  std::vector<double> t, sent;
+  std::vector<std::string> text;
+  std::string partial;
+  for (const auto& e : log) {
+    const double at = std::chrono::duration<double>(e.at - t0).count();
+    if (e.sent) {
+      t.push_back(at);
+      sent.push_back(1.0);
+      text.push_back(printable(e.text));
+      continue;
+    }
+    if (e.text.rfind("fault: ", 0) == 0 || e.text.rfind("refused: ", 0) == 0) continue;
+    partial += e.text;
+    std::size_t p;
+    while ((p = partial.find_first_of("\r\n")) != std::string::npos) {
+      const std::string line = partial.substr(0, p);
+      partial.erase(0, p + 1);
+      if (line.empty()) continue;
+      t.push_back(at);
+      sent.push_back(0.0);
+      text.push_back(printable(line));
+    }
+  }
+  auto& ds = archive->datasets;
+  ds["hw/log/t"] = {{t.size()}, t, "s"};
+  ds["hw/log/sent"] = {{sent.size()}, sent, "1"};
+  archive->texts["hw/log/text"] = text;
+  std::vector<double> seen, off, written;
+  std::vector<std::string> what, cause;
+  for (const auto& f : faults) {
+    seen.push_back(std::chrono::duration<double>(f.seen - t0).count());
+    off.push_back(std::chrono::duration<double>(f.laser_off - t0).count());
+    written.push_back(f.off_written ? 1.0 : 0.0);
+    what.push_back(f.what);
+    cause.push_back(f.cause);
+  }
+  ds["hw/faults/seen"] = {{seen.size()}, seen, "s"};
+  ds["hw/faults/laser_off"] = {{off.size()}, off, "s"};
+  ds["hw/faults/off_written"] = {{written.size()}, written, "1"};
+  archive->texts["hw/faults/what"] = what;
+  archive->texts["hw/faults/cause"] = cause;
 }
 
 // Holds a target alive (the driver's deadline) for `seconds`.
@@ -267,7 +347,14 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   std::string error;
   std::unique_ptr<hw::FrameSource> frames;
   hw::Calibration calibration;
-  if (a.emulate.empty()) {
+  const bool simulated = !a.emulate.empty() || a.simulated_camera;
+  if (a.simulated_camera && (!a.camera.empty() || !a.calibration.empty())) {
+    fmt::print(stderr, "marangoni gantry run: --simulated-camera films the simulated droplet: give no --camera or "
+               "--calibration with it\n");
+    return kExitBadInput;
+  }
+  if (a.duration > 0.0) scenario.duration = a.duration;
+  if (!simulated) {
     if (a.camera.empty() || a.calibration.empty()) {
       fmt::print(stderr,
                  "marangoni gantry run: a real rig needs --camera SOURCE (device, video or image folder) and "
@@ -298,7 +385,7 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   // Software in the loop: the simulated droplet the camera films.
   std::unique_ptr<solvers::Plant> truth;
   std::unique_ptr<Camera> camera;
-  if (!a.emulate.empty()) {
+  if (simulated) {
     truth = std::make_unique<solvers::Plant>(io::make_plant(scenario));
     camera = std::make_unique<SimulatedCamera>(*truth, d, scenario.domain, 2.9e-3 / 2, scenario.beam.radius);
   } else {
@@ -368,7 +455,8 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
       why = "gantry fault: " + (d.faults().empty() ? std::string("?") : d.faults().back().what);
       break;
     }
-    const Vec2 where = reported.state().droplet.position;
+    // On a rig the camera says where the droplet is; in the loop, the simulated droplet.
+    const Vec2 where = truth ? truth->state().droplet.position : seen.position;
     if (scenario.mpc.stop_at_path_end && path.project(where).s >= path.length()) {
       finished = true;
       why = "the droplet reached the end of the path";
@@ -384,10 +472,13 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
     std::this_thread::sleep_until(due);
   }
   d.laser_off();
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  const bool dark = c.emulator ? c.emulator->laser_watts() == 0.0 : true;
+  // "Off" from the controller's own word (GRBL: FS:...,0 in a report after M5).
+  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(1500));
+  const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : off.verified;
+  const bool dark = off.verified && emulator_dark;
   const auto faults = d.faults();
   const auto log = d.log();
+  const auto errors = d.error_counts();
   d.disconnect();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
@@ -403,16 +494,23 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   if (truth) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
   ds["hw/solve_wall_time"] = {{solve_wall.size()}, solve_wall, "s"};
   ds["hw/loop_lateness"] = {{loop_late.size()}, loop_late, "s"};
-  std::vector<double> sent_t, fault_seen, fault_off;
+  std::vector<double> sent_t;
   for (const auto& e : log)
     if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - t0).count());
-  for (const auto& f : faults) {
-    fault_seen.push_back(std::chrono::duration<double>(f.seen - t0).count());
-    fault_off.push_back(std::chrono::duration<double>(f.laser_off - t0).count());
-  }
   ds["hw/sent_at"] = {{sent_t.size()}, sent_t, "s"};
-  ds["hw/faults/seen"] = {{fault_seen.size()}, fault_seen, "s"};
-  ds["hw/faults/laser_off"] = {{fault_off.size()}, fault_off, "s"};
+  archive_log(log, faults, t0, &archive);
+  std::vector<double> error_n;
+  std::vector<std::string> error_reply;
+  double error9 = 0.0, error8 = 0.0;
+  for (const auto& [reply, n] : errors) {
+    error_reply.push_back(reply);
+    error_n.push_back(double(n));
+    if (reply == "error:9") error9 = n;
+    if (reply == "error:8") error8 = n;
+  }
+  ds["hw/errors/count"] = {{error_n.size()}, error_n, "1"};
+  archive.texts["hw/errors/reply"] = error_reply;
+  archive.texts["hw/laser_off_evidence"] = {off.evidence};
   const double s_end = path.project(reported.state().droplet.position).s;
   double max_n = 0.0, cam_rms = 0.0;
   for (std::size_t i = 0; i + 1 < archive.series.droplet_position.size(); i += 2)
@@ -428,7 +526,10 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
                      {"faults", double(faults.size())},
                      {"lines_sent", double(sent_t.size())},
                      {"camera_rms_error", cam_rms},
-                     {"laser_off_at_end", dark ? 1.0 : 0.0}};
+                     {"laser_off_verified", off.verified ? 1.0 : 0.0},
+                     {"laser_off_at_end", emulator_dark ? 1.0 : 0.0},
+                     {"error9_replies", error9},
+                     {"error8_replies", error8}};
   const std::string output = a.output.empty() ? std::filesystem::path(a.scenario).stem().string() + "_gantry.h5" : a.output;
   if (!io::write_archive(output, archive, &error)) {
     fmt::print(stderr, "marangoni gantry run: {}\n", error);
@@ -437,7 +538,9 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   double late_max = 0.0;
   for (double l : loop_late) late_max = std::max(late_max, l);
   fmt::print("scenario        {} {}\n", a.scenario,
-             truth ? fmt::format("on the {} emulator with a simulated camera (software in the loop, real time)", a.emulate)
+             truth ? (c.emulator ? fmt::format("on the {} emulator with a simulated camera (software in the loop, "
+                                               "real time)", a.emulate)
+                                 : fmt::format("on {} with a simulated camera (software in the loop, real time)", a.port))
                    : "on the rig");
   fmt::print("ran             {:.3f} s in {} steps of {:.0f} ms, {} MPC commands, {} lines to the gantry\n",
              reported.state().time, steps, 1e3 * dt, cmd_t.size(), sent_t.size());
@@ -448,7 +551,10 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
              truth ? fmt::format(", droplet error {:.4f} mm RMS", 1e3 * cam_rms) : "");
   fmt::print("loop            worst lateness {:.2f} ms\n", 1e3 * late_max);
   fmt::print("faults          {}\n", faults.size());
-  fmt::print("laser           {} at the end\n", dark ? "off" : "ON");
+  for (const auto& f : faults) fmt::print("fault           {}\n", f.what);
+  for (const auto& [reply, n] : errors) fmt::print("replies         {} x {}\n", n, reply);
+  fmt::print("laser           {} at the end ({})\n", dark ? "off" : off.verified ? "ON (emulator)" : "NOT VERIFIED OFF",
+             off.evidence);
   fmt::print("note            {}\n", why);
   fmt::print("archive         {}\n", output);
   return dark && faults.empty() && !g_stop ? kExitOk : kExitFailure;
@@ -459,21 +565,46 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
 int run_gantry(const GantryArgs& a, const std::string& command_line) {
   g_stop = false;
   if (a.action == "run") return run_loop(a, command_line);
+  const solvers::Box area{{a.work_area[0] * 1e-3, a.work_area[1] * 1e-3}, {a.work_area[2] * 1e-3, a.work_area[3] * 1e-3}};
+  if (!(area.lower.x() < area.upper.x() && area.lower.y() < area.upper.y())) {
+    fmt::print(stderr, "marangoni gantry {}: --work-area {} {} {} {}: needs x0 < x1 and y0 < y1 (mm)\n", a.action,
+               a.work_area[0], a.work_area[1], a.work_area[2], a.work_area[3]);
+    return kExitBadInput;
+  }
+  // Refusals that need no controller come before connecting.
+  const Vec2 target(a.x * 1e-3, a.y * 1e-3);
+  if (a.action == "move" && !area.contains(target)) {
+    fmt::print(stderr, "marangoni gantry move: target ({}, {}) mm is outside the work area x in [{}, {}], y in [{}, {}] "
+               "mm (--work-area): refused, nothing sent\n", a.x, a.y, a.work_area[0], a.work_area[2],
+               a.work_area[1], a.work_area[3]);
+    return kExitBadInput;
+  }
+  const hw::GantryConfig defaults;
+  if ((a.action == "laser" || a.action == "stream") && a.power > defaults.max_power) {
+    fmt::print(stderr, "marangoni gantry {}: power {} W: must be in [0, {}] W (the laser's full output)\n", a.action, a.power,
+               defaults.max_power);
+    return kExitBadInput;
+  }
   Connection c;
   int rc = kExitFailure;
-  const solvers::Box area{{a.work_area[0] * 1e-3, a.work_area[1] * 1e-3}, {a.work_area[2] * 1e-3, a.work_area[3] * 1e-3}};
-  if (!open_gantry(a, area, hw::LaserCommand::kSpindleDynamic, nullptr, &c, &rc)) return rc;
+  // The spot stands still for `laser`: constant power (M3), lit while still.
+  if (!open_gantry(a, area, hw::LaserCommand::kSpindleConstant, nullptr, &c, &rc)) return rc;
   hw::GantryDriver& d = *c.driver;
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);
   std::string error;
   bool ok = true;
+  // unlock and home recover from what was latched before them (an alarm at connect).
+  const std::size_t faults_before = a.action == "unlock" || a.action == "home" ? d.faults().size() : 0;
   if (a.action == "probe") {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));  // a status report or two
   } else if (a.action == "home") {
     ok = d.home(&error);
+    if (ok) fmt::print("homed           the controller answered ok at the end of its cycle\n");
+  } else if (a.action == "unlock") {
+    ok = d.unlock(&error);
+    if (ok) fmt::print("unlocked        the controller is {}\n", d.status().state);
   } else if (a.action == "move") {
-    const Vec2 target(a.x * 1e-3, a.y * 1e-3);
     // Until it arrives: the travel at the feed plus two seconds at most.
     const double feed = a.feed > 0.0 ? a.feed : d.config().feed;  // mm/min
     const double travel = 60.0 * 1e3 * (target - d.status().position).norm() / feed + 2.0;
@@ -481,19 +612,61 @@ int run_gantry(const GantryArgs& a, const std::string& command_line) {
     const auto end = Clock::now() + std::chrono::duration<double>(travel);
     while (ok && Clock::now() < end && !g_stop && (d.status().position - target).norm() > 1e-5)
       ok = hold(d, target, 0.02, a.feed);
+    if (ok && (d.status().position - target).norm() > 1e-5) {
+      ok = false;
+      error = fmt::format("the spot did not arrive within {:.1f} s", travel);
+    }
   } else if (a.action == "laser") {
+    // Hold the spot, and watch the firmware's own report of its output (GRBL FS).
     const Vec2 here = d.status().position;
-    ok = d.set_laser(a.power, &error) && hold(d, here, a.seconds);
+    ok = d.set_laser(a.power, &error);
+    const auto end = Clock::now() + std::chrono::duration<double>(a.seconds);
+    double lit_s = -1.0;
+    Clock::time_point first{}, last{};
+    while (ok && Clock::now() < end && !g_stop) {
+      ok = hold(d, here, 0.01);
+      const auto st = d.status();
+      if (st.reported_spindle > 0.0) {
+        if (first == Clock::time_point{}) first = st.at;
+        last = st.at;
+        lit_s = st.reported_spindle;
+      }
+    }
+    if (lit_s > 0.0)
+      fmt::print("fired           S{:.0f} (GRBL FS) for {:.2f} s\n", lit_s,
+                 std::chrono::duration<double>(last - first).count());
+  } else if (a.action == "stream") {
+    // A target every --period along a circle at the work area's centre (one
+    // turn per 200 targets), the laser on: the MPC's load on the link.
+    const Vec2 centre = 0.5 * (area.lower + area.upper);
+    const double r = std::min({a.radius * 1e-3, 0.5 * (area.upper - area.lower).minCoeff()});
+    const long n = long(a.seconds / a.period);
+    ok = d.retarget(centre + Vec2(r, 0.0), &error) && d.set_laser(a.power, &error);
+    auto next = Clock::now();
+    ProgressBar bar("stream", isatty(fileno(stderr)) != 0);
+    for (long i = 0; ok && i < n && !g_stop; ++i) {
+      const double phase = 2.0 * M_PI * double(i) / 200.0;
+      ok = d.retarget(centre + r * Vec2(std::cos(phase), std::sin(phase)), &error);
+      if (i % 100 == 0) bar.update(double(i) / double(n));
+      next += std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(a.period));
+      std::this_thread::sleep_until(next);
+    }
+    bar.finish();
+    long jogs = 0;
+    for (const auto& e : d.log()) jogs += e.sent && e.text.rfind("$J=", 0) == 0;
+    fmt::print("streamed        {} targets every {:.0f} ms, {} jog lines\n", n, 1e3 * a.period, jogs);
   }
   d.laser_off();
+  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(1500));
   if (!ok && !error.empty()) fmt::print(stderr, "marangoni gantry {}: {}\n", a.action, error);
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  print_status(d);
+  print_status(d, off);
+  const bool faulted = d.faults().size() > faults_before;
   d.disconnect();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
-  if (!ok && error.find("outside the work area") != std::string::npos) return kExitBadInput;
-  return ok && !g_stop ? kExitOk : kExitFailure;
+  if (faulted) fmt::print(stderr, "marangoni gantry {}: the driver recorded faults (above)\n", a.action);
+  if (!off.verified) fmt::print(stderr, "marangoni gantry {}: the laser is not verified off: {}\n", a.action, off.evidence);
+  return ok && !faulted && off.verified && !g_stop ? kExitOk : kExitFailure;
 }
 
 }  // namespace marangoni::app

@@ -56,10 +56,12 @@ int main(int argc, char** argv) {
     sub->add_option("--baud", gantry.baud, "115200 (GRBL) or 250000 (Marlin) by default")->check(CLI::Range(1200, 4000000));
     sub->add_option("--dialect", gantry.dialect, "auto (from the greeting), grbl or marlin")->capture_default_str();
     sub->add_option("--emulate", gantry.emulate, "Talk to the grbl or marlin protocol emulator instead");
-    sub->add_option("--camera", gantry.camera, "Droplet tracker source (device, video file, image folder)");
+    sub->add_option("--emulate-setting", gantry.emulate_settings,
+                    "N=V: the GRBL emulator's EEPROM setting $N (e.g. 22=1: homing enabled, boots in Alarm)");
   };
   auto* g_probe = gan->add_subcommand("probe", "Connect, print the dialect, state and position");
-  auto* g_home = gan->add_subcommand("home", "Run the homing cycle ($H / G28)");
+  auto* g_home = gan->add_subcommand("home", "Run the homing cycle ($H / G28) and wait for its end");
+  auto* g_unlock = gan->add_subcommand("unlock", "Clear an alarm or a latched fault (GRBL $X)");
   auto* g_move = gan->add_subcommand("move", "Move the laser spot to X Y (mm)");
   g_move->add_option("x", gantry.x, "mm")->required();
   g_move->add_option("y", gantry.y, "mm")->required();
@@ -67,12 +69,23 @@ int main(int argc, char** argv) {
   auto* g_laser = gan->add_subcommand("laser", "Switch the laser on at P watts for S seconds, then off");
   g_laser->add_option("power", gantry.power, "W")->required()->check(CLI::Range(0.0, 100.0));
   g_laser->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 3600.0))->capture_default_str();
+  auto* g_stream = gan->add_subcommand("stream", "Soak test: retarget along a circle every --period s for --for s, laser at P W");
+  g_stream->add_option("power", gantry.power, "W (0: dark)")->check(CLI::Range(0.0, 100.0));
+  g_stream->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 86400.0))->capture_default_str();
+  g_stream->add_option("--period", gantry.period, "s between targets")->check(CLI::Range(0.001, 10.0))->capture_default_str();
+  g_stream->add_option("--radius", gantry.radius, "mm, the circle's radius about the work area's centre")
+      ->check(CLI::Range(0.0, 1e4))->capture_default_str();
   auto* g_run = gan->add_subcommand("run", "Close the loop camera -> MPC -> gantry every T_MPC on a scenario");
   g_run->add_option("scenario", gantry.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
   g_run->add_option("-o,--output", gantry.output, "Archive to write (default: <scenario>_gantry.h5)");
+  g_run->add_option("--camera", gantry.camera, "Droplet tracker source (device, video file, image folder)");
   g_run->add_option("--calibration", gantry.calibration, "CSV px,py,x,y: pixel -> m reference points (>= 3)");
-  for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run}) common(sub);
-  for (CLI::App* sub : {g_probe, g_home, g_move, g_laser})
+  g_run->add_flag("--simulated-camera", gantry.simulated_camera,
+                  "Film the simulated droplet instead of a camera (with a real controller: software in the loop)");
+  g_run->add_option("--duration", gantry.duration, "s: run this long instead of the scenario's [time] duration")
+      ->check(CLI::Range(0.0, 86400.0));
+  for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run}) common(sub);
+  for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream})
     sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")->expected(4)->capture_default_str();
 
   PlotArgs plot;
@@ -107,7 +120,7 @@ int main(int argc, char** argv) {
     if (mpc->parsed()) return run_simulate(closed, command_line);
     if (bud->parsed()) return run_budget(budget);
     if (gan->parsed()) {
-      for (CLI::App* sub : {g_probe, g_home, g_move, g_laser, g_run})
+      for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run})
         if (sub->parsed()) gantry.action = sub->get_name();
       return run_gantry(gantry, command_line);
     }

@@ -23,6 +23,8 @@ const char* to_string(FaultKind f) {
     case FaultKind::kAlarm: return "spontaneous alarm";
     case FaultKind::kReset: return "spontaneous reset";
     case FaultKind::kDisconnect: return "disconnect";
+    case FaultKind::kSoftReset: return "soft reset";
+    case FaultKind::kFeedHold: return "feed hold";
   }
   return "?";
 }
@@ -55,6 +57,7 @@ void Emulator::inject(FaultKind fault) {
   fault_time_ = Clock::now();
   if (fault == FaultKind::kAlarm) on_alarm();
   if (fault == FaultKind::kReset) on_reset();
+  if (fault == FaultKind::kSoftReset || fault == FaultKind::kFeedHold) on_fault(fault);
   if (fault == FaultKind::kDisconnect && !closed_) {
     ::close(pty_.master);
     closed_ = true;
@@ -183,208 +186,7 @@ void Emulator::loop() {
   }
 }
 
-// ---- GRBL 1.1 ------------------------------------------------------------------
-
 namespace {
-
-constexpr std::size_t kGrblRx = 128;
-constexpr std::size_t kGrblPlanner = 15;
-const char* kGrblWelcome = "\r\nGrbl 1.1h ['$' for help]\r\n";
-
-class GrblEmulator final : public Emulator {
- public:
-  GrblEmulator(const EmulatorOptions& o, std::string* error) : Emulator(o, error) {
-    settings_ = {{0, 10},   {1, 25},     {2, 0},      {3, 0},      {4, 0},     {5, 0},     {6, 0},
-                 {10, 1},   {11, 0.010}, {12, 0.002}, {13, 0},     {20, 0},    {21, 0},    {22, 0},
-                 {23, 0},   {24, 25},    {25, 500},   {26, 250},   {27, 1},    {30, 1000}, {31, 0},
-                 {32, 0},   {100, 250},  {101, 250},  {102, 250},  {110, 500}, {111, 500}, {112, 500},
-                 {120, 10}, {121, 10},   {122, 10},   {130, 200},  {131, 200}, {132, 200}};
-    if (pty_.master >= 0) start();
-  }
-  ~GrblEmulator() override { stop(); }
-
- private:
-  void on_byte(char c) override {
-    switch (static_cast<unsigned char>(c)) {
-      case '?': report(); return;
-      case '!':
-        if (state_ == "Run" || state_ == "Jog") state_ = "Hold:0";
-        update_laser();
-        return;
-      case '~':
-        if (state_.rfind("Hold", 0) == 0) state_ = blocks_.empty() ? "Idle" : (blocks_.front().jog ? "Jog" : "Run");
-        update_laser();
-        return;
-      case 0x18: on_reset(); return;
-      case 0x85:  // jog cancel: flush the jog blocks, stop
-        if (state_ == "Jog" || (state_.rfind("Hold", 0) == 0 && !blocks_.empty() && blocks_.front().jog)) {
-          std::deque<Block> keep;
-          for (const Block& b : blocks_)
-            if (!b.jog) keep.push_back(b);
-          blocks_ = keep;
-          speed_ = 0.0;  // decelerated within the emulator's tick
-          state_ = blocks_.empty() ? "Idle" : "Run";
-        }
-        return;
-      default: break;
-    }
-    if (static_cast<unsigned char>(c) >= 0x80) return;  // other real-time overrides: ignored
-    if (rx_.size() >= kGrblRx) {
-      ++protocol_errors_;  // the host overflowed the RX buffer: GRBL would lose this byte
-      return;
-    }
-    rx_ += c;
-  }
-
-  void on_reset() override {
-    rx_.clear();
-    blocks_.clear();
-    speed_ = 0.0;
-    spindle_ = 5;
-    state_ = state_ == "Alarm" ? "Alarm" : "Idle";
-    update_laser();
-    greet();
-  }
-  void greet() override { reply(kGrblWelcome); }
-  void on_alarm() override {
-    blocks_.clear();
-    speed_ = 0.0;
-    state_ = "Alarm";
-    update_laser();
-    reply("ALARM:1\r\n[MSG:Reset to continue]\r\n");
-  }
-
-  void report() {
-    const double free_planner = double(kGrblPlanner - std::min(kGrblPlanner, blocks_.size()));
-    std::string s = fmt::format("<{}|MPos:{:.3f},{:.3f},{:.3f}|Bf:{:.0f},{}|FS:{:.0f},{:.0f}", state_, position_.x(),
-                                position_.y(), position_.z(), free_planner, kGrblRx - rx_.size(), speed_ * 60.0, s_);
-    if (++reports_ % 10 == 1) s += "|WCO:0.000,0.000,0.000";
-    reply(s + ">\r\n");
-  }
-
-  void update_laser() {
-    const bool dark = spindle_ == 5 || state_ == "Alarm" || state_.rfind("Hold", 0) == 0;
-    const double fraction = std::clamp(s_ / settings_[30], 0.0, 1.0);
-    double w = dark ? 0.0 : fraction * options_.laser_watts;
-    if (spindle_ == 4 && !dark) w = speed_ > 0.0 ? w : 0.0;  // M4: dark when motion stops
-    set_laser(w);
-  }
-
-  void tick(double dt) override {
-    // Lines leave the RX buffer while the planner has room.
-    std::size_t at;
-    while (blocks_.size() < kGrblPlanner && (at = rx_.find('\n')) != std::string::npos) {
-      std::string line = rx_.substr(0, at);
-      rx_.erase(0, at + 1);
-      if (!line.empty() && line.back() == '\r') line.pop_back();
-      note_line(line);
-      execute(line);
-    }
-    if (state_ == "Run" || state_ == "Jog") {
-      const bool moving = advance(&blocks_, dt);
-      if (!moving) state_ = "Idle";
-      else state_ = blocks_.front().jog ? "Jog" : "Run";
-    }
-    update_laser();
-  }
-
-  void execute(const std::string& raw) {
-    std::string line;
-    for (char c : raw)
-      if (c != ' ') line += char(std::toupper(static_cast<unsigned char>(c)));
-    if (line.empty()) return reply("ok\r\n");
-    if (line[0] == '$') return system_command(line);
-    if (state_ == "Alarm") return reply("error:9\r\n");
-    motion_block(line, false);
-  }
-
-  void system_command(const std::string& line) {
-    if (line == "$$") {
-      for (const auto& [k, v] : settings_) reply(fmt::format("${}={}\r\n", k, v));
-      return reply("ok\r\n");
-    }
-    if (line == "$X") {
-      if (state_ == "Alarm") state_ = "Idle";
-      return reply("[MSG:Caution: Unlocked]\r\nok\r\n");
-    }
-    if (line == "$H") {
-      if (state_ != "Idle" && state_ != "Alarm") return reply("error:8\r\n");
-      position_.setZero();
-      state_ = "Idle";
-      return reply("ok\r\n");
-    }
-    if (line.rfind("$J=", 0) == 0) {
-      if (state_ == "Alarm") return reply("error:9\r\n");
-      return motion_block(line.substr(3), true);
-    }
-    const auto eq = line.find('=');
-    if (eq != std::string::npos && eq > 1) {
-      char* end = nullptr;
-      const long key = std::strtol(line.c_str() + 1, &end, 10);
-      if (end != line.c_str() + eq || !settings_.count(int(key))) return reply("error:3\r\n");
-      settings_[int(key)] = std::atof(line.c_str() + eq + 1);
-      return reply("ok\r\n");
-    }
-    reply("error:3\r\n");
-  }
-
-  // G-code words of one block: letters and numbers.
-  void motion_block(const std::string& line, bool jog) {
-    std::map<char, double> words;
-    bool relative = relative_;
-    bool motion = jog;
-    for (std::size_t i = 0; i < line.size();) {
-      const char letter = line[i];
-      if (!std::isalpha(static_cast<unsigned char>(letter))) return reply("error:1\r\n");
-      char* end = nullptr;
-      const double value = std::strtod(line.c_str() + i + 1, &end);
-      if (end == line.c_str() + i + 1) return reply("error:2\r\n");
-      i = std::size_t(end - line.c_str());
-      if (letter == 'G') {
-        const int g = int(std::lround(value));
-        if (g == 90) relative = false;
-        else if (g == 91) relative = true;
-        else if (g == 0 || g == 1) motion = true;
-        else if (g != 21) return reply("error:20\r\n");
-      } else if (letter == 'M') {
-        const int m = int(std::lround(value));
-        if (jog || (m != 3 && m != 4 && m != 5)) return reply(jog ? "error:16\r\n" : "error:20\r\n");
-        spindle_ = m;
-      } else if (std::string("XYZFS").find(letter) != std::string::npos) {
-        words[letter] = value;
-      } else {
-        return reply("error:20\r\n");
-      }
-    }
-    if (!jog) relative_ = relative;
-    if (words.count('S')) s_ = words['S'];
-    if (words.count('F')) feed_ = words['F'];
-    if (motion && (words.count('X') || words.count('Y') || words.count('Z'))) {
-      if (jog && !words.count('F')) return reply("error:22\r\n");
-      Eigen::Vector3d base = blocks_.empty() ? position_ : blocks_.back().target;
-      Eigen::Vector3d target = base;
-      const char axes[3] = {'X', 'Y', 'Z'};
-      for (int a = 0; a < 3; ++a)
-        if (words.count(axes[a])) target[a] = relative ? base[a] + words[axes[a]] : words[axes[a]];
-      if (settings_[20] == 1.0)
-        for (int a = 0; a < 3; ++a)
-          if (target[a] < 0.0 || target[a] > settings_[130 + a]) return reply(jog ? "error:15\r\n" : "error:20\r\n");
-      blocks_.push_back({target, jog ? words['F'] : feed_, jog});
-      if (state_ == "Idle") state_ = jog ? "Jog" : "Run";
-    }
-    update_laser();
-    reply("ok\r\n");
-  }
-
-  std::string rx_;
-  std::deque<Block> blocks_;
-  std::map<int, double> settings_;
-  std::string state_ = "Idle";
-  int spindle_ = 5;
-  double s_ = 0.0, feed_ = 1000.0;
-  bool relative_ = false;
-  long reports_ = 0;
-};
 
 // ---- Marlin 1.0 / EvoBot -------------------------------------------------------
 
@@ -398,19 +200,29 @@ class MarlinEmulator final : public Emulator {
  private:
   static constexpr const char* kStart = "start\necho:Marlin 1.0.2 (EvoBot, emulated)\necho:SD init fail\n";
 
+  // get_command(): lines move from the 128-byte serial ring into the
+  // 4-line command buffer (BUFSIZE) while it has room; a full ring loses bytes.
   void on_byte(char c) override {
-    if (halted_) return;
-    if (c == '\n' || c == '\r') {
-      if (!line_.empty()) lines_in_.push_back(line_);
-      line_.clear();
+    if (halted_) return;  // kill(): interrupts off, nothing is read
+    if (rx_.size() >= 127) {
+      ++protocol_errors_;
       return;
     }
-    line_ += c;
+    rx_ += c;
+    move_lines();
+  }
+  void move_lines() {
+    std::size_t at;
+    while (lines_in_.size() < 4 && (at = rx_.find_first_of("\r\n")) != std::string::npos) {
+      const std::string line = rx_.substr(0, at);
+      rx_.erase(0, at + 1);
+      if (!line.empty()) lines_in_.push_back(line);
+    }
   }
   void on_reset() override {
     blocks_.clear();
     lines_in_.clear();
-    line_.clear();
+    rx_.clear();
     last_line_ = 0;
     speed_ = 0.0;
     set_laser(0.0);
@@ -418,10 +230,11 @@ class MarlinEmulator final : public Emulator {
     greet();
   }
   void greet() override { reply(kStart); }
+  // kill() (e.g. a thermal runaway): heaters and steppers off, M42/M286
+  // outputs untouched, then an endless loop until reset.
   void on_alarm() override {
     blocks_.clear();
     speed_ = 0.0;
-    set_laser(0.0);
     reply("Error:Printer halted. kill() called!\n");
     halted_ = true;
   }
@@ -453,6 +266,7 @@ class MarlinEmulator final : public Emulator {
       lines_in_.pop_front();
       note_line(line);
       handle(line);
+      move_lines();
     }
     advance(&blocks_, dt);
   }
@@ -507,7 +321,7 @@ class MarlinEmulator final : public Emulator {
     }
     if (code == "G28") {
       blocks_.clear();
-      homing_left_ = 1.0;
+      homing_left_ = options_.homing_seconds;
       busy_clock_ = 0.0;
       return;
     }
@@ -521,8 +335,7 @@ class MarlinEmulator final : public Emulator {
       return;
     }
     if (code == "M112") {
-      blocks_.clear();
-      set_laser(0.0);
+      blocks_.clear();  // kill(): the laser output keeps its state
       halted_ = true;
       return reply("Error:Printer halted. kill() called!\n");
     }
@@ -539,7 +352,7 @@ class MarlinEmulator final : public Emulator {
     reply(fmt::format("echo:Unknown command: \"{}\"\nok\n", command));
   }
 
-  std::string line_;
+  std::string rx_;
   std::deque<std::string> lines_in_;
   std::deque<Block> blocks_;
   long last_line_ = 0;
@@ -548,11 +361,6 @@ class MarlinEmulator final : public Emulator {
 };
 
 }  // namespace
-
-std::unique_ptr<Emulator> make_grbl_emulator(const EmulatorOptions& options, std::string* error) {
-  auto e = std::unique_ptr<Emulator>(new GrblEmulator(options, error));
-  return e->device().empty() ? nullptr : std::move(e);
-}
 
 std::unique_ptr<Emulator> make_marlin_emulator(const EmulatorOptions& options, std::string* error) {
   auto e = std::unique_ptr<Emulator>(new MarlinEmulator(options, error));

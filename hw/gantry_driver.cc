@@ -24,7 +24,12 @@ GantryDriver::GantryDriver(std::unique_ptr<Port> port, const GantryConfig& confi
   last_target_ = last_reply_ = last_poll_ = last_moved_ = Clock::now();
 }
 
-GantryDriver::~GantryDriver() { disconnect(); }
+GantryDriver::~GantryDriver() { stop_service(); }
+
+void GantryDriver::stop_service() {
+  running_ = false;
+  if (thread_.joinable()) thread_.join();
+}
 
 bool GantryDriver::start(const std::string& greeting, std::string* error) {
   {
@@ -41,18 +46,29 @@ bool GantryDriver::start(const std::string& greeting, std::string* error) {
 }
 
 void GantryDriver::disconnect() {
-  if (running_) {
-    {
-      std::unique_lock<std::mutex> lock(mutex_);
-      if (!port_->lost()) send_laser_off();
-      status_.laser_on = false;
-      status_.power = 0.0;
-      // The off command must reach the controller before the service thread ends.
-      wait_for(lock, Millis(300), [this] { return port_->lost() || drained(); });
-    }
-    running_ = false;
-    if (thread_.joinable()) thread_.join();
+  if (!running_) return;
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    request_laser(0.0);
+    status_.laser_on = false;
+    status_.power = 0.0;
+    // The off command must be executed before the service thread ends; if the
+    // controller does not confirm it, the fault stop (GRBL: soft reset).
+    const LaserOffCheck check = check_laser_off(lock, Millis(1500));
+    if (!check.verified && !port_->lost() && !halted_) send_fault_stop();
+    if (!port_->lost()) wait_for(lock, Millis(100), [this] { return port_->lost() || drained(); });
   }
+  stop_service();
+}
+
+LaserOffCheck GantryDriver::verify_laser_off(Millis timeout) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  return check_laser_off(lock, timeout);
+}
+
+std::vector<std::pair<std::string, int>> GantryDriver::error_counts() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return {error_counts_.begin(), error_counts_.end()};
 }
 
 Vec2 GantryDriver::to_controller(const Vec2& x) const {
@@ -71,38 +87,59 @@ bool GantryDriver::in_work_area(const Vec2& target, Vec2* clamped) const {
 }
 
 bool GantryDriver::write_raw(const std::string& bytes) {
+  if (port_->lost()) return false;
   log_.push_back({Clock::now(), true, bytes});
   std::string error;
   if (!port_->write(bytes, &error)) {
-    if (faults_.empty() || faults_.back().what.find("lost") == std::string::npos)
-      faults_.push_back({Clock::now(), Clock::now(), "port lost: " + error});
+    record_fault("port lost", "port lost: " + error);
     return false;
   }
   return true;
 }
 
-void GantryDriver::record_fault(const std::string& what) {
+void GantryDriver::record_fault(const std::string& cause, const std::string& what, bool command_off) {
+  if (std::find(fault_causes_.begin(), fault_causes_.end(), cause) != fault_causes_.end()) return;
+  fault_causes_.push_back(cause);
   Fault f;
   f.seen = Clock::now();
-  if (!port_->lost()) {
-    send_laser_off();
-    send_hold();
-  }
-  f.laser_off = Clock::now();
+  f.cause = cause;
   f.what = what;
-  faults_.push_back(f);
+  const bool first = !halted_;
+  halted_ = true;  // before the stop: a write that fails inside it records its own cause
   status_.laser_on = false;
   status_.power = 0.0;
-  halted_ = true;
+  if (first && command_off && !port_->lost()) f.off_written = send_fault_stop();
+  f.laser_off = Clock::now();
+  faults_.push_back(f);
+  log_.push_back({f.seen, false, "fault: " + what});
   changed_.notify_all();
 }
 
 bool GantryDriver::home(std::string* error) {
   std::unique_lock<std::mutex> lock(mutex_);
-  send_laser_off();
+  if (port_->lost()) {
+    *error = "the gantry's port is lost";
+    return false;
+  }
   status_.laser_on = false;
+  status_.power = 0.0;
+  long_operation_ = true;
   const bool ok = send_home(lock, error);
-  last_target_ = Clock::now();
+  long_operation_ = false;
+  last_target_ = last_reply_ = Clock::now();
+  awaiting_reply_ = false;
+  return ok;
+}
+
+bool GantryDriver::unlock(std::string* error) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (port_->lost()) {
+    *error = "the gantry's port is lost: reconnect";
+    return false;
+  }
+  const bool ok = send_unlock(lock, error);
+  last_target_ = last_reply_ = Clock::now();
+  awaiting_reply_ = false;
   return ok;
 }
 
@@ -130,8 +167,11 @@ bool GantryDriver::retarget(const Vec2& target, std::string* error, double feed)
     log_.push_back({Clock::now(), false, "refused: " + *error});
     return false;
   }
+  if (halted_) {
+    *error = halt_message();
+    return false;
+  }
   last_target_ = Clock::now();
-  halted_ = false;
   send_target(to_controller(clamped));
   return true;
 }
@@ -147,15 +187,11 @@ bool GantryDriver::set_laser(double watts, std::string* error) {
     return false;
   }
   if (halted_ && watts > 0.0) {
-    *error = "the driver holds after a fault: send a new target first";
+    *error = halt_message();
     return false;
   }
-  if (watts == 0.0) {
-    send_laser_off();
-  } else {
-    send_laser(watts / config_.max_power);
-    last_moved_ = Clock::now();  // the still-time starts with the laser
-  }
+  if (watts > 0.0 && !status_.laser_on) last_moved_ = Clock::now();  // the still-time starts with the laser
+  request_laser(watts / config_.max_power);
   status_.laser_on = watts > 0.0;
   status_.power = watts;
   return true;
@@ -163,33 +199,23 @@ bool GantryDriver::set_laser(double watts, std::string* error) {
 
 void GantryDriver::laser_off() {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!port_->lost()) send_laser_off();
+  if (!port_->lost()) request_laser(0.0);
   status_.laser_on = false;
   status_.power = 0.0;
-}
-
-bool GantryDriver::stop(std::string* error) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (port_->lost()) {
-    *error = "the gantry's port is lost";
-    return false;
-  }
-  send_laser_off();
-  send_hold();
-  status_.laser_on = false;
-  status_.power = 0.0;
-  return true;
 }
 
 void GantryDriver::emergency_stop() {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!port_->lost()) {
-    send_laser_off();
-    send_emergency();
-  }
   status_.laser_on = false;
   status_.power = 0.0;
   halted_ = true;
+  if (!port_->lost()) send_emergency();
+}
+
+std::string GantryDriver::halt_message() const {
+  std::string why = faults_.empty() ? std::string("a fault") : faults_.back().what;
+  return "the driver is halted after " + why +
+         ": recover explicitly (unlock(), `marangoni gantry unlock`, home, or reconnect)";
 }
 
 GantryStatus GantryDriver::status() const {
@@ -208,6 +234,10 @@ bool GantryDriver::healthy() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return !port_->lost() && !halted_;
 }
+bool GantryDriver::halted() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return halted_;
+}
 
 void GantryDriver::handle_bytes(const std::string& bytes) {
   partial_ += bytes;
@@ -222,20 +252,20 @@ void GantryDriver::handle_bytes(const std::string& bytes) {
 }
 
 void GantryDriver::watchdog(Clock::time_point now) {
-  if (halted_) return;
+  if (halted_ || long_operation_) return;
   if (status_.laser_on && now - last_target_ > config_.target_deadline) {
-    record_fault(fmt::format("no new target for {} ms (deadline {} ms)",
+    record_fault("deadline", fmt::format("no new target for {} ms (deadline {} ms)",
                              std::chrono::duration_cast<Millis>(now - last_target_).count(),
                              config_.target_deadline.count()));
     return;
   }
   if (awaiting_reply_ && now - awaiting_since_ > config_.response_timeout) {
-    record_fault(fmt::format("the controller did not answer within {} ms", config_.response_timeout.count()));
+    record_fault("timeout", fmt::format("the controller did not answer within {} ms", config_.response_timeout.count()));
     awaiting_reply_ = false;
     return;
   }
   if (status_.laser_on && now - last_moved_ > config_.max_still_on) {
-    record_fault(fmt::format("the laser was on for {} ms without motion (limit {} ms)",
+    record_fault("still", fmt::format("the laser was on for {} ms without motion (limit {} ms)",
                              std::chrono::duration_cast<Millis>(now - last_moved_).count(),
                              config_.max_still_on.count()));
   }
@@ -253,7 +283,7 @@ void GantryDriver::service_loop() {
       handle_bytes(bytes);
     }
     if (!ok) {
-      if (!halted_) record_fault("port lost: " + error);
+      record_fault("port lost", "port lost: " + error);
       changed_.notify_all();
       break;
     }

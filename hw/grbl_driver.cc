@@ -1,12 +1,45 @@
-// GRBL 1.1 (github.com/gnea/grbl/wiki: "Grbl v1.1 Interface", "Jogging",
-// "Laser Mode"): character-counting streaming into the 128-byte RX buffer,
-// real-time bytes outside it ('?' status, '!' hold, '~' resume, 0x18 reset,
-// 0x85 jog cancel), `$J=` jogging, laser mode `$32=1`.
+// GRBL 1.1 (gnea/grbl wiki: "Grbl v1.1 Interface", "Jogging", "Laser Mode";
+// the firmware's own source for what the wiki leaves out): character-counting
+// streaming into the 128-byte RX buffer, real-time bytes outside it ('?'
+// status, 0x18 reset, 0x85 jog cancel), `$J=` jogging, laser mode `$32=1`.
+//
+// What the firmware accepts, and so what this driver sends:
+//   - Every G-code line is refused with error:9 in Jog and in Alarm
+//     (protocol_main_loop). The driver sends G-code only when no jog is in
+//     flight: every $J= it sent was acknowledged and a status report that GRBL
+//     wrote after that ok reads Idle with an empty planner.
+//   - The laser: jogs carry the parser's spindle state and speed into their
+//     planner blocks (gc_execute_line, jog_execute), so the laser power is set
+//     by a G-code line between jogs and then rides along with them. The line
+//     is "G1 M3 S<s>" (constant, the default for `gantry run` and `laser`):
+//     G1 without axis words moves nothing, and puts the parser in a motion
+//     mode where laser mode lets M3 light the laser while still (GRBL powers
+//     up in G0, where it stays dark). "G1 M4 S<s>" for dynamic power (dark
+//     while still). "M5" for off. A power change waits until the jog in
+//     flight has ended; the next jog follows at once.
+//   - The normal laser-off in a jog: 0x85 (jog cancel; the laser stays lit
+//     while it decelerates, ~v^2/2a), then M5 once Idle.
+//   - A fault's laser-off: 0x18 (soft reset). mc_reset() stops the spindle
+//     at once in every state; GRBL answers ALARM:3 if it was moving (then
+//     Alarm until $X), waits 500 ms and prints its welcome. These answers are
+//     expected and are no new faults. Nothing else is sent but status polls
+//     until unlock() ($X) or home().
+//   - $J= is refused with error:8 outside Idle and Jog. A jog planned just
+//     after the stepper ran dry but before GRBL noticed is run as a cycle
+//     (Run), and the next $J= then gets error:8 (gnea/grbl#536). Such an
+//     error:8 is counted and absorbed: the target is jogged again once GRBL
+//     reads Idle or Jog. Only 20 in a row are a fault.
+//   - A feed hold from outside (Hold:0/1): a fault (the firmware processes no
+//     line in Hold).
+//   - EEPROM: $32=1 (laser mode) and $10=3 (MPos and buffer state in the
+//     status report) are written when they differ, and not restored.
 #include <fmt/format.h>
 
 #include <cmath>
 #include <cstdlib>
+#include <algorithm>
 #include <map>
+#include <optional>
 
 #include "marangoni/hw/gantry_driver.h"
 #include "marangoni/hw/protocol.h"
@@ -14,64 +47,130 @@
 namespace marangoni::hw {
 namespace {
 
-constexpr std::size_t kRxBuffer = 128;  // GRBL's serial RX buffer (bytes)
+constexpr std::size_t kRxBuffer = 128;  // GRBL's serial RX buffer (bytes; 127 usable)
 constexpr int kPlannerBlocks = 15;      // its planner (Bf reports the free blocks)
+constexpr int kMaxEdgeErrors = 20;      // error:8 on $J= in a row before it is a fault
 
 class GrblDriver final : public GantryDriver {
  public:
   GrblDriver(std::unique_ptr<Port> port, const GantryConfig& c)
       : GantryDriver(std::move(port), c, Dialect::kGrbl) {}
+  ~GrblDriver() override { disconnect(); }
 
  private:
+  struct Line {
+    std::string text;  // with the newline
+    long id = 0;
+    bool jog = false;
+    bool waited = false;  // by send_and_wait: its error goes to the caller, not to a fault
+  };
+
   // ---- streaming -------------------------------------------------------------
   // Character counting: a line goes out only while the bytes of all
   // unacknowledged lines, its own included, fit the RX buffer.
-  void queue_line(const std::string& line) {
-    queue_.push_back(line + "\n");
+  long queue_line(const std::string& text, bool waited = false) {
+    Line l{text + "\n", ++next_id_, text.rfind("$J=", 0) == 0, waited};
+    queue_.push_back(l);
     flush_queue();
+    return l.id;
   }
   void flush_queue() {
-    while (!queue_.empty() && in_flight_bytes_ + queue_.front().size() <= kRxBuffer - 1) {
-      const std::string line = queue_.front();
+    while (!queue_.empty() && in_flight_bytes_ + queue_.front().text.size() <= kRxBuffer - 1) {
+      const Line l = queue_.front();
       queue_.pop_front();
-      if (!write_raw(line)) return;
-      in_flight_.push_back(line);
-      in_flight_bytes_ += line.size();
+      if (!write_raw(l.text)) return;
+      in_flight_.push_back(l);
+      in_flight_bytes_ += l.text.size();
       if (in_flight_.size() == 1) oldest_sent_ = Clock::now();
     }
   }
-  void acknowledge() {
-    if (in_flight_.empty()) return;
-    const std::string& line = in_flight_.front();
-    in_flight_bytes_ -= line.size();
-    if (line.rfind("$J=", 0) == 0) ++jogs_acked_;
+  // The answer (ok or error:N) of the oldest line in flight.
+  Line acknowledge(const std::string& answer) {
+    if (in_flight_.empty()) return {};
+    Line l = in_flight_.front();
     in_flight_.pop_front();
+    in_flight_bytes_ -= l.text.size();
     oldest_sent_ = Clock::now();
+    answers_[l.id] = answer;
+    if (answers_.size() > 64) answers_.erase(answers_.begin());
+    if (l.jog) {
+      if (answer == "ok") edge_errors_ = 0;
+      --jogs_unacked_;
+      last_jog_answer_ = Clock::now();
+      report_since_jog_ = false;
+    }
+    return l;
   }
   void clear_stream() {
     queue_.clear();
     in_flight_.clear();
     in_flight_bytes_ = 0;
+    jogs_unacked_ = 0;
+    jog_sent_once_ = false;  // GRBL flushed its planner: no jog target to arrive at
+    jog_pending_ = false;
   }
-  // Sends a line and waits for its ok (settings, homing): "send and wait".
+  // Sends a line and waits for its own answer (settings, homing, unlock).
   bool send_and_wait(std::unique_lock<std::mutex>& lock, const std::string& line, Millis timeout,
                      std::string* error) {
-    const int before = acks_;
-    const int errors_before = error_replies_;
-    queue_line(line);
-    if (!wait_for(lock, timeout, [&] { return acks_ > before || error_replies_ > errors_before || port_->lost(); })) {
+    const long id = queue_line(line, true);
+    const std::size_t faults_before = faults_.size();
+    // A fault (an ALARM during $H: ALARM:9 without switches) clears the stream: no answer will come.
+    const bool fault = !wait_for(lock, timeout, [&] {
+      return answers_.count(id) || port_->lost() || faults_.size() > faults_before;
+    }) ? false : !answers_.count(id) && !port_->lost();
+    if (fault) {
+      *error = fmt::format("'{}': {}", line, faults_.back().what);
+      return false;
+    }
+    if (!answers_.count(id) && !port_->lost()) {
       *error = fmt::format("'{}': no answer from GRBL within {} ms", line, timeout.count());
       return false;
     }
-    if (error_replies_ > errors_before) {
-      *error = fmt::format("'{}': GRBL answered {}", line, last_error_);
+    if (port_->lost()) {
+      *error = fmt::format("'{}': the port was lost", line);
       return false;
     }
-    return !port_->lost();
+    const std::string answer = answers_[id];
+    if (answer != "ok") {
+      *error = fmt::format("'{}': GRBL answered {}", line, describe(answer));
+      return false;
+    }
+    return true;
+  }
+  static std::string describe(const std::string& answer) {
+    if (answer.rfind("error:", 0) == 0) return answer + " (" + grbl_error_text(std::atoi(answer.c_str() + 6)) + ")";
+    return answer;
+  }
+  // A status report that GRBL wrote after `since` (replies arrive in order).
+  bool fresh_report(std::unique_lock<std::mutex>& lock, Millis timeout) {
+    const long before = reports_;
+    poll_status();
+    return wait_for(lock, timeout, [&] { return reports_ > before || port_->lost(); }) && !port_->lost();
   }
 
   // ---- handshake -------------------------------------------------------------
   bool handshake(std::unique_lock<std::mutex>& lock, std::string* error) override {
+    if (config_.laser != LaserCommand::kSpindleDynamic && config_.laser != LaserCommand::kSpindleConstant) {
+      *error = "GRBL drives the laser on its spindle output: laser must be M4 (dynamic) or M3 (constant)";
+      return false;
+    }
+    // The state first: the welcome may be followed by "[MSG:'$H'|'$X' to unlock]".
+    if (!fresh_report(lock, Millis(1000))) {
+      *error = "GRBL sent its welcome but no status report within 1000 ms";
+      return false;
+    }
+    const std::string state = status_.state;
+    if (state != "Idle" && state != "Alarm" && state != "Check") {
+      // A controller that did not reset on open and is still busy: a soft
+      // reset gives a known state with the laser off.
+      expect_reset_ = true;
+      write_raw("\x18");
+      wait_for(lock, Millis(1500), [&] { return !expect_reset_ || port_->lost(); });
+      if (!fresh_report(lock, Millis(1000))) {
+        *error = fmt::format("GRBL was in {} at connect and did not report after a soft reset", state);
+        return false;
+      }
+    }
     settings_.clear();
     if (!send_and_wait(lock, "$$", Millis(1000), error)) return false;
     for (int key : {30, 32, 10})
@@ -80,18 +179,28 @@ class GrblDriver final : public GantryDriver {
         return false;
       }
     config_.spindle_max = settings_[30];
-    const bool spindle_laser = config_.laser == LaserCommand::kSpindleDynamic ||
-                               config_.laser == LaserCommand::kSpindleConstant;
-    if (!spindle_laser) {
-      *error = "GRBL drives the laser on its spindle output: laser must be M4 (dynamic) or M3 (constant)";
+    if (!(config_.spindle_max > 0.0)) {
+      *error = fmt::format("GRBL's $30 (maximum spindle speed) is {}: must be > 0", config_.spindle_max);
       return false;
     }
+    // EEPROM writes, allowed in Idle and Alarm (system_execute_line).
     if (settings_[32] != 1.0 && !send_and_wait(lock, "$32=1", Millis(1000), error)) return false;
-    // Status reports with the machine position and the buffer state (MPos, Bf).
     if (settings_[10] != 3.0 && !send_and_wait(lock, "$10=3", Millis(1000), error)) return false;
+    in_handshake_ = false;
+    if (status_.state == "Alarm") {
+      // Every G-code line would get error:9: connected, but halted until unlock or home.
+      record_fault("alarm at connect", fmt::format("GRBL is in Alarm at connect{}: unlock ($X, `marangoni gantry "
+                                                   "unlock`) or home first", alarm_ ? " (" + *alarm_ + ")" : ""),
+                   /*command_off=*/false);  // every alarm passed through mc_reset(): the laser is off
+      return true;
+    }
+    return modal_setup(lock, error);
+  }
+  // Units, absolute coordinates, laser off: G-code, so only outside Alarm and Jog.
+  bool modal_setup(std::unique_lock<std::mutex>& lock, std::string* error) {
     if (!send_and_wait(lock, "G21 G90", Millis(1000), error)) return false;
     if (!send_and_wait(lock, "M5", Millis(1000), error)) return false;
-    in_handshake_ = false;
+    applied_s_ = desired_s_ = 0.0;
     return true;
   }
 
@@ -99,29 +208,45 @@ class GrblDriver final : public GantryDriver {
   void on_line(const std::string& line) override {
     mark_reply();
     if (line == "ok") {
-      ++acks_;
-      acknowledge();
+      acknowledge(line);
       return;
     }
     if (line.rfind("error:", 0) == 0) {
-      ++error_replies_;
-      last_error_ = line + " (" + grbl_error_text(std::atoi(line.c_str() + 6)) + ")";
-      acknowledge();
-      status_.alarm = last_error_;
-      if (!in_handshake_) record_fault("GRBL " + last_error_);
+      count_error(line);
+      const Line l = acknowledge(line);
+      status_.alarm = describe(line);
+      if (l.waited || in_handshake_) return;  // the waiting caller reports it
+      if (l.jog && line == "error:8") {
+        // The Jog->Idle edge: jog again once GRBL reads Idle or Jog.
+        ++edge_errors_;
+        jog_pending_ = true;
+        if (edge_errors_ >= kMaxEdgeErrors)
+          record_fault("error:8", fmt::format("GRBL refused {} jogs in a row with error:8 (not idle)", edge_errors_));
+        return;
+      }
+      record_fault(line, fmt::format("GRBL {} to '{}'", describe(line), trim(l.text)));
       return;
     }
     if (line.rfind("ALARM:", 0) == 0) {
-      status_.alarm = line + " (" + grbl_alarm_text(std::atoi(line.c_str() + 6)) + ")";
+      alarm_ = line + " (" + grbl_alarm_text(std::atoi(line.c_str() + 6)) + ")";
+      status_.alarm = *alarm_;
       status_.state = "Alarm";
-      record_fault("GRBL " + status_.alarm);
+      if (expect_reset_ && (line == "ALARM:3" || line == "ALARM:6")) return;  // our own soft reset while moving
+      record_fault(line, "GRBL " + *alarm_);
       return;
     }
     if (line.rfind("Grbl ", 0) == 0) {  // the welcome: the controller was reset
       clear_stream();
-      jogs_sent_ = jogs_acked_ = 0;
-      if (started_) record_fault("GRBL reset (welcome message mid-session)");
+      applied_s_ = 0.0;  // gc_init(): M5, S0, G0
+      if (expect_reset_) expect_reset_ = false;
+      else if (started_) record_fault("reset", "GRBL reset (welcome message mid-session)");
       started_ = true;
+      return;
+    }
+    if (line.rfind("[MSG:", 0) == 0) {
+      if (line.find("to unlock") != std::string::npos || line.find("Reset to continue") != std::string::npos)
+        status_.state = "Alarm";
+      critical_ = line.find("Reset to continue") != std::string::npos ? true : critical_;
       return;
     }
     if (line.front() == '$' && line.find('=') != std::string::npos) {
@@ -130,18 +255,39 @@ class GrblDriver final : public GantryDriver {
     }
     if (line.front() == '<') {
       GrblStatus s;
-      if (!parse_grbl_status(line, &s)) return;
+      if (!parse_grbl_status(line, &s, work_offset_)) return;
+      if (s.has_work_offset) work_offset_ = s.work_offset;
       awaiting_reply_ = false;
+      ++reports_;
+      report_since_jog_ = true;
       status_.state = s.state;
       status_.position = from_controller(
           {s.machine[axis_index(config_.axes.x)], s.machine[axis_index(config_.axes.y)]});
       status_.at = Clock::now();
       status_.planner_free = s.planner_free;
       status_.rx_free = s.rx_free;
+      status_.reported_spindle = s.spindle;
       planner_used_ = s.planner_free >= 0 ? kPlannerBlocks - s.planner_free : planner_used_;
+      const Vec2 mm(s.machine[axis_index(config_.axes.x)], s.machine[axis_index(config_.axes.y)]);
+      if (!in_handshake_ && !long_operation_ && !halted_) {
+        if (s.state.rfind("Hold", 0) == 0) record_fault("hold", "GRBL in " + s.state + " (a feed hold from outside)");
+        else if (s.pins.find('H') != std::string::npos)
+          record_fault("hold", "GRBL's feed-hold input is active (Pn:" + s.pins + "): in Jog it cancels the jog");
+        else if (s.pins.find('R') != std::string::npos)
+          record_fault("reset pin", "GRBL's reset input is active (Pn:" + s.pins + ")");
+        else if (s.state == "Idle" && jog_sent_once_ && !jog_pending_ && !own_cancel_ && jogs_unacked_ == 0 &&
+                 (mm - sent_target_).norm() > 0.02)
+          // A feed hold in Jog cancels the jog (protocol_exec_rt_system): GRBL
+          // stops short of the target and reads Idle again, saying nothing else.
+          record_fault("jog cut short", fmt::format("GRBL stopped at ({:.3f}, {:.3f}) mm, short of the jog's target "
+                                                    "({:.3f}, {:.3f}) mm: a feed hold or jog cancel from outside",
+                                                    mm.x(), mm.y(), sent_target_.x(), sent_target_.y()));
+        else if (s.state == "Alarm" && !expect_reset_) record_fault("alarm state", "GRBL reports Alarm");
+        else if (s.state.rfind("Door", 0) == 0) record_fault("door", "GRBL reports " + s.state + " (safety door)");
+      }
       return;
     }
-    // [MSG:...], [GC:...] and the like: logged only.
+    // [GC:...], [HLP:...] and the like: logged only.
   }
 
   // ---- commands --------------------------------------------------------------
@@ -152,74 +298,165 @@ class GrblDriver final : public GantryDriver {
     }
     write_raw("?");
   }
+  // No jog in flight: every $J= answered, and a report written after the
+  // last answer reads Idle with an empty planner.
+  bool jog_in_flight() const {
+    if (jogs_unacked_ > 0) return true;
+    if (!report_since_jog_) return true;
+    return !(status_.state == "Idle" && (status_.planner_free < 0 || status_.planner_free == kPlannerBlocks));
+  }
   void send_target(const Vec2& mm) override {
     target_ = mm;
     have_target_ = true;
-    if (halted_after_hold_) {
-      // After a fault's hold: drop what was queued in the planner, then resume.
-      write_raw("\x85");
-      write_raw("~");
-      halted_after_hold_ = false;
-    }
+    service_queue();
+  }
+  void request_laser(double fraction) override {
+    desired_s_ = std::round(std::clamp(fraction, 0.0, 1.0) * config_.spindle_max);
     service_queue();
   }
   void service_queue() override {
     flush_queue();
-    if (!in_flight_.empty() && Clock::now() - oldest_sent_ > config_.response_timeout * 4 &&
-        !halted_) {
-      record_fault(fmt::format("GRBL did not acknowledge '{}' within {} ms", trim(in_flight_.front()),
-                               (config_.response_timeout * 4).count()));
+    if (in_handshake_ || halted_ || port_->lost()) return;
+    if (!in_flight_.empty() && !long_operation_ && Clock::now() - oldest_sent_ > config_.response_timeout * 4) {
+      record_fault("no ack", fmt::format("GRBL did not acknowledge '{}' within {} ms", trim(in_flight_.front().text),
+                                         (config_.response_timeout * 4).count()));
       return;
     }
-    if (halted_) {
-      // Until a new target: repeat the feed hold (one real-time byte, harmless
-      // in Hold) in case a corrupted link lost the first one.
-      if (Clock::now() - last_hold_ > Millis(50)) {
-        write_raw("!");
-        last_hold_ = Clock::now();
+    if (long_operation_) return;
+    // The laser: set between jogs (no G-code while one is in flight).
+    if (desired_s_ != applied_s_) {
+      if (!jog_in_flight()) {
+        const char* m = config_.laser == LaserCommand::kSpindleConstant ? "M3" : "M4";
+        queue_line(desired_s_ > 0.0 ? fmt::format("G1 {} S{:.0f}", m, desired_s_) : std::string("M5"));
+        applied_s_ = desired_s_;
+        cancel_sent_ = false;
+      } else {
+        if (desired_s_ == 0.0 && !cancel_sent_ && status_.state == "Jog") {
+          write_raw("\x85");  // jog cancel: stop, then M5 once Idle
+          cancel_sent_ = own_cancel_ = true;
+        }
+        return;  // no new jog until the power is set
       }
-      return;
     }
     if (!have_target_) return;
-    if ((target_ - sent_target_).norm() < 1e-4 && jog_sent_once_) return;  // 0.1 um: nothing new
-    const int queued = planner_used_ + int(jogs_sent_ - jogs_acked_);
+    const bool changed = (target_ - sent_target_).norm() >= 1e-4 || !jog_sent_once_;  // 0.1 um
+    if (!changed && !jog_pending_) return;
+    if (status_.state != "Idle" && status_.state != "Jog" && report_since_jog_) return;  // Run (the edge): wait
+    const int queued = planner_used_ + jogs_unacked_;
     if (config_.retarget == Retarget::kStream) {
       // At most two jog blocks ahead: GRBL blends consecutive jogs without stopping.
       if (queued >= 2) return;
     } else {
       // Cancel the running jog, then jog anew once GRBL is idle.
-      if (queued > 0 || status_.state == "Jog") {
-        if (!cancel_sent_) {
+      if (jog_in_flight()) {
+        if (!cancel_sent_ && status_.state == "Jog") {
           write_raw("\x85");
-          cancel_sent_ = true;
+          cancel_sent_ = own_cancel_ = true;
         }
         return;
       }
       cancel_sent_ = false;
     }
-    queue_line(fmt::format("$J=G90 G21 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(),
-                           config_.axes.y, target_.y(), feed_));
-    ++jogs_sent_;
+    queue_line(fmt::format("$J=G90 G21 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(), config_.axes.y,
+                           target_.y(), feed_));
+    ++jogs_unacked_;
+    report_since_jog_ = false;
+    own_cancel_ = false;
     sent_target_ = target_;
     jog_sent_once_ = true;
+    jog_pending_ = false;
   }
-  void send_laser(double fraction) override {
-    const char* m = config_.laser == LaserCommand::kSpindleConstant ? "M3" : "M4";
-    queue_line(fmt::format("{} S{:.0f}", m, fraction * config_.spindle_max));
-  }
-  void send_laser_off() override { queue_line("M5"); }
   bool drained() const override { return queue_.empty() && in_flight_.empty(); }
-  void send_hold() override {
-    write_raw("!");  // feed hold: in laser mode the laser goes dark at once
-    last_hold_ = Clock::now();
-    halted_after_hold_ = true;
-  }
-  void send_emergency() override {
-    write_raw("\x18");  // soft reset: motion and laser stop, GRBL prints its welcome
+  bool send_fault_stop() override {
+    // 0x18: mc_reset() -> spindle_stop() at once, in every state.
+    expect_reset_ = true;
+    const bool ok = write_raw("\x18");
     clear_stream();
+    desired_s_ = applied_s_ = 0.0;  // gc_init() after the reset: M5
+    have_target_ = false;
+    jog_pending_ = false;
+    return ok;
   }
+  void send_emergency() override { send_fault_stop(); }
   bool send_home(std::unique_lock<std::mutex>& lock, std::string* error) override {
-    return send_and_wait(lock, "$H", Millis(60000), error);
+    if (critical_ && !reset_for_recovery(lock, error)) return false;
+    if (status_.state != "Alarm" && (applied_s_ != 0.0 || desired_s_ != 0.0)) {
+      // The laser off first: M5 is G-code, accepted outside Alarm and Jog.
+      desired_s_ = 0.0;
+      if (jog_in_flight()) {
+        own_cancel_ = true;
+        write_raw("\x85");
+        wait_for(lock, Millis(2000), [&] { return !jog_in_flight() || port_->lost(); });
+      }
+      if (!send_and_wait(lock, "M5", Millis(1000), error)) return false;
+      applied_s_ = 0.0;
+    }
+    // $H answers when the cycle has ended (mc_homing_cycle runs inside
+    // system_execute_line); error:5 when $22=0.
+    if (!send_and_wait(lock, "$H", Millis(120000), error)) return false;
+    clear_halt();
+    critical_ = false;
+    alarm_.reset();
+    return modal_setup(lock, error);
+  }
+  bool send_unlock(std::unique_lock<std::mutex>& lock, std::string* error) override {
+    if (critical_ && !reset_for_recovery(lock, error)) return false;
+    if (expect_reset_) wait_for(lock, Millis(1500), [&] { return !expect_reset_ || port_->lost(); });
+    if (!fresh_report(lock, Millis(1000))) {
+      *error = "GRBL sent no status report within 1000 ms";
+      return false;
+    }
+    if (status_.state.rfind("Hold", 0) == 0) {
+      // A hold from outside: a soft reset ends it (lines wait unanswered in Hold).
+      if (!reset_for_recovery(lock, error)) return false;
+    }
+    if (!send_and_wait(lock, "$X", Millis(1000), error)) return false;
+    if (!fresh_report(lock, Millis(1000)) || status_.state != "Idle") {
+      *error = fmt::format("GRBL is in {} after $X", status_.state);
+      return false;
+    }
+    clear_halt();
+    alarm_.reset();
+    have_target_ = false;
+    return modal_setup(lock, error);
+  }
+  // A critical alarm blocks every line until a reset.
+  bool reset_for_recovery(std::unique_lock<std::mutex>& lock, std::string* error) {
+    expect_reset_ = true;
+    write_raw("\x18");
+    clear_stream();
+    if (!wait_for(lock, Millis(2000), [&] { return !expect_reset_ || port_->lost(); })) {
+      *error = "GRBL did not print its welcome within 2000 ms of a soft reset";
+      return false;
+    }
+    critical_ = false;
+    return true;
+  }
+  LaserOffCheck check_laser_off(std::unique_lock<std::mutex>& lock, Millis timeout) override {
+    LaserOffCheck c;
+    if (port_->lost()) {
+      c.evidence = "the port is lost: the controller cannot be asked";
+      return c;
+    }
+    const auto end = Clock::now() + timeout;
+    // The off command executed (nothing pending or in flight), then a report written after it.
+    wait_for(lock, timeout, [&] {
+      return port_->lost() ||
+             (desired_s_ == applied_s_ && drained() && (!expect_reset_ || status_.state == "Alarm"));
+    });
+    while (Clock::now() < end && !port_->lost()) {
+      const auto left = std::chrono::duration_cast<Millis>(end - Clock::now());
+      if (!fresh_report(lock, std::min(left, Millis(500)))) continue;
+      if (desired_s_ == applied_s_ && drained() && status_.reported_spindle == 0.0) {
+        c.verified = true;
+        c.evidence = fmt::format("GRBL reports {} with FS:...,0 (spindle/laser output 0)", status_.state);
+        return c;
+      }
+      wait_for(lock, Millis(20), [&] { return port_->lost(); });
+    }
+    c.evidence = fmt::format("GRBL did not confirm within {} ms (last report: {}, spindle {})", timeout.count(),
+                             status_.state, status_.reported_spindle);
+    return c;
   }
 
   static std::string trim(std::string s) {
@@ -227,17 +464,21 @@ class GrblDriver final : public GantryDriver {
     return s;
   }
 
-  std::deque<std::string> queue_, in_flight_;
+  std::deque<Line> queue_, in_flight_;
+  std::map<long, std::string> answers_;
+  long next_id_ = 0, reports_ = 0;
   std::size_t in_flight_bytes_ = 0;
-  Clock::time_point oldest_sent_{}, last_hold_{};
-  int acks_ = 0, error_replies_ = 0;
-  std::string last_error_;
+  Clock::time_point oldest_sent_{}, last_jog_answer_{};
   std::map<int, double> settings_;
-  bool started_ = false, in_handshake_ = true;
+  std::optional<std::string> alarm_;
+  Eigen::Vector3d work_offset_ = Eigen::Vector3d::Zero();
+  bool started_ = false, in_handshake_ = true, expect_reset_ = false, critical_ = false;
   Vec2 target_ = Vec2::Zero(), sent_target_ = Vec2::Zero();
-  bool have_target_ = false, jog_sent_once_ = false, cancel_sent_ = false, halted_after_hold_ = false;
-  long jogs_sent_ = 0, jogs_acked_ = 0;
-  int planner_used_ = 0;
+  bool have_target_ = false, jog_sent_once_ = false, cancel_sent_ = false, jog_pending_ = false;
+  bool report_since_jog_ = true;
+  bool own_cancel_ = false;  // the driver sent 0x85 since its last jog
+  int jogs_unacked_ = 0, planner_used_ = 0, edge_errors_ = 0;
+  double desired_s_ = 0.0, applied_s_ = 0.0;  // S of the laser wanted and last commanded
 };
 
 }  // namespace

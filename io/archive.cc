@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 #include <stdexcept>
 
@@ -106,9 +107,9 @@ Handle create_group(hid_t parent, const std::string& name) {
                 "group " + name);
 }
 
-// Writes d at "group/sub/name", creating the groups on the way; the first
-// component must be one of kDatasetGroups.
-void write_dataset_at(hid_t file, const std::string& path, const Dataset& d) {
+// Creates the groups of "group/sub/name" on the way; the first component
+// must be one of kDatasetGroups.
+void create_parent_groups(hid_t file, const std::string& path) {
   const auto slash = path.find('/');
   const std::string top = path.substr(0, slash);
   bool allowed = false;
@@ -122,8 +123,26 @@ void write_dataset_at(hid_t file, const std::string& path, const Dataset& d) {
       Handle(H5Gcreate2(file, group.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
              "group " + group);
   }
+}
+
+void write_dataset_at(hid_t file, const std::string& path, const Dataset& d) {
+  create_parent_groups(file, path);
   const std::vector<hsize_t> dims(d.shape.begin(), d.shape.end());
   write_doubles(file, path, dims, d.values, d.units);
+}
+
+void write_texts_at(hid_t file, const std::string& path, const std::vector<std::string>& rows) {
+  create_parent_groups(file, path);
+  std::size_t width = 1;
+  for (const auto& r : rows) width = std::max(width, r.size() + 1);
+  Handle type = string_type(width);
+  const hsize_t n = rows.size();
+  Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose, "space " + path);
+  Handle ds(H5Dcreate2(file, path.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+            "dataset " + path);
+  std::vector<char> buffer(width * rows.size(), '\0');
+  for (std::size_t i = 0; i < rows.size(); ++i) std::copy(rows[i].begin(), rows[i].end(), buffer.begin() + i * width);
+  if (n > 0) check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), "dataset " + path);
 }
 
 std::string read_string(hid_t object, bool attribute, const std::string& name) {
@@ -153,8 +172,28 @@ std::vector<double> read_doubles(hid_t group, const std::string& name) {
 struct DatasetVisit {
   std::string prefix;
   std::map<std::string, Dataset>* out;
+  std::map<std::string, std::vector<std::string>>* texts;
   std::string error;
 };
+
+std::vector<std::string> read_texts(hid_t ds, const std::string& name) {
+  Handle file_type(H5Dget_type(ds), H5Tclose, name);
+  if (H5Tis_variable_str(file_type) > 0) throw H5Failure(name + ": variable-length strings are not written here");
+  const std::size_t width = H5Tget_size(file_type);
+  Handle space(H5Dget_space(ds), H5Sclose, name);
+  if (H5Sget_simple_extent_ndims(space) != 1) throw H5Failure(name + ": a text dataset must be 1-D");
+  hsize_t n = 0;
+  H5Sget_simple_extent_dims(space, &n, nullptr);
+  std::vector<char> buffer(std::max<std::size_t>(width * n, 1));
+  Handle type = string_type(width);
+  if (n > 0) check(H5Dread(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), name);
+  std::vector<std::string> rows(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const char* row = buffer.data() + i * width;
+    rows[i].assign(row, strnlen(row, width));
+  }
+  return rows;
+}
 
 herr_t collect_dataset(hid_t group, const char* name, const H5L_info_t*, void* data) {
   auto* visit = static_cast<DatasetVisit*>(data);
@@ -162,6 +201,13 @@ herr_t collect_dataset(hid_t group, const char* name, const H5L_info_t*, void* d
   if (id < 0) return 0;  // a group
   try {
     Handle ds(id, H5Dclose, name);
+    {
+      Handle type(H5Dget_type(ds), H5Tclose, name);
+      if (H5Tget_class(type) == H5T_STRING) {
+        (*visit->texts)[visit->prefix + "/" + name] = read_texts(ds, name);
+        return 0;
+      }
+    }
     Handle space(H5Dget_space(ds), H5Sclose, name);
     const int rank = H5Sget_simple_extent_ndims(space);
     std::vector<hsize_t> dims(std::size_t(std::max(rank, 0)));
@@ -232,6 +278,7 @@ void write_file(const std::string& path, const Archive& a) {
     for (const auto& [k, v] : a.summary) write_number_attribute(g, k, v);
   }
   for (const auto& [name, d] : a.datasets) write_dataset_at(file, name, d);
+  for (const auto& [name, rows] : a.texts) write_texts_at(file, name, rows);
   check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush");
 }
 
@@ -333,7 +380,7 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
     for (const char* top : kDatasetGroups) {
       if (H5Lexists(file, top, H5P_DEFAULT) <= 0) continue;
       Handle g(H5Gopen2(file, top, H5P_DEFAULT), H5Gclose, std::string("group /") + top);
-      DatasetVisit visit{top, &a.datasets, {}};
+      DatasetVisit visit{top, &a.datasets, &a.texts, {}};
       if (H5Lvisit(g, H5_INDEX_NAME, H5_ITER_INC, collect_dataset, &visit) < 0)
         throw H5Failure("datasets under /" + std::string(top) + ": " + visit.error);
     }

@@ -1,12 +1,12 @@
 include(GoogleTest)
 set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test pulse_sum_model_test compression_test fe_test spectral_test scenario_test archive_test
-  pattern_search_test reference_path_test tracking_mpc_test hw_test tracker_test)
+  pattern_search_test reference_path_test tracking_mpc_test hw_test emulator_test tracker_test)
 foreach(t ${MARANGONI_TESTS})
   add_executable(${t} ${t}.cc)
   target_link_libraries(${t} PRIVATE marangoni::io marangoni::hw GTest::gtest GTest::gtest_main fmt::fmt marangoni_warnings)
   target_compile_definitions(${t} PRIVATE
     MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MARANGONI_BINARY="$<TARGET_FILE:marangoni>")
-  if(t STREQUAL "hw_test")
+  if(t STREQUAL "hw_test" OR t STREQUAL "emulator_test")
     # Latencies are asserted (laser off within 100 ms): run alone, not beside a busy suite.
     gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE)
   else()

@@ -61,6 +61,10 @@ TEST(Archive, WriteThenReadIsTheIdentity) {
   a.snapshots.time = {0.1, 0.2};
   for (int i = 0; i < 12; ++i) a.snapshots.temperature.push_back(n(rng));
   a.summary = {{"steps", 56.0}, {"final_time", 0.56}};
+  a.datasets["hw/log/t"] = {{3}, {0.0, 0.5, 1.25}, "s"};
+  // Text rows of any length, an empty one and UTF-8 among them.
+  a.texts["hw/log/text"] = {"$J=G90 G21 X1.000 Y2.000 F600", "", "<Idle|MPos:0.000,0.000,0.000|FS:0,0> \u00b5m"};
+  a.texts["hw/faults/what"] = {};
   std::string error;
   ASSERT_TRUE(mio::write_archive((dir / "a.h5").string(), a, &error)) << error;
   mio::Archive b;

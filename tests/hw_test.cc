@@ -1,6 +1,8 @@
 // The gantry drivers against the protocol emulators on pseudo-terminals:
 // transcripts from the protocols' documentation, conformance, fault injection
-// (laser off within 100 ms, nothing outside the work area) and streaming.
+// (laser off within 100 ms by a command the state accepts, latched, one fault
+// per cause, nothing outside the work area) and streaming. The emulators'
+// own fidelity to the firmware is tested in emulator_test.cc.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -128,7 +130,7 @@ struct Rig {
   std::unique_ptr<GantryDriver> driver;
 };
 
-Rig connect(Dialect d, EmulatorOptions eo = {}) {
+Rig connect(Dialect d, EmulatorOptions eo = {}, GantryConfig c = config_for(Dialect::kAuto), bool expect = true) {
   Rig r;
   std::string error;
   r.emulator = d == Dialect::kGrbl ? make_grbl_emulator(eo, &error) : make_marlin_emulator(eo, &error);
@@ -138,11 +140,12 @@ Rig connect(Dialect d, EmulatorOptions eo = {}) {
   so.baud = d == Dialect::kGrbl ? 115200 : 250000;
   auto port = open_serial(r.emulator->device(), so, &error);
   EXPECT_TRUE(port) << error;
-  GantryConfig c = config_for(Dialect::kAuto);
-  c = config_for(d);
+  if (c.dialect == Dialect::kAuto) c = config_for(d);
   c.dialect = Dialect::kAuto;  // detected from the greeting
   r.driver = connect_gantry(std::move(port), c, &error);
-  EXPECT_TRUE(r.driver) << error;
+  if (expect) {
+    EXPECT_TRUE(r.driver) << error;
+  }
   return r;
 }
 
@@ -162,44 +165,204 @@ bool has_line(const Emulator& e, const std::string& fragment) {
   return false;
 }
 
-TEST(Grbl, HandshakeStreamingAndReplies) {
+int replies(const GantryDriver& d, const std::string& reply) {
+  for (const auto& [r, n] : d.error_counts())
+    if (r == reply) return n;
+  return 0;
+}
+
+// Keeps a target alive (the deadline) for `time`.
+void keep(GantryDriver& d, const Vec2& target, Millis time) {
+  std::string error;
+  const auto end = Clock::now() + time;
+  while (Clock::now() < end) {
+    d.retarget(target, &error);
+    std::this_thread::sleep_for(10ms);
+  }
+}
+
+TEST(Grbl, HandshakeSetsLaserModeAndStatusMaskThenUnitsAndLaserOff) {
   Rig r = connect(Dialect::kGrbl);
   ASSERT_TRUE(r.driver);
   EXPECT_EQ(r.driver->dialect(), Dialect::kGrbl);
-  // $$ read, laser mode and status mask set by send-and-wait, units, laser off.
   const auto lines = r.emulator->received_lines();
   ASSERT_GE(lines.size(), 5u);
   EXPECT_EQ(lines[0].second, "$$");
-  EXPECT_EQ(lines[1].second, "$32=1");
+  EXPECT_EQ(lines[1].second, "$32=1");  // the emulator boots with the defaults ($32=0, $10=1)
   EXPECT_EQ(lines[2].second, "$10=3");
   EXPECT_EQ(lines[3].second, "G21 G90");
   EXPECT_EQ(lines[4].second, "M5");
+  EXPECT_TRUE(r.driver->faults().empty());
+  EXPECT_TRUE(r.driver->error_counts().empty());
+}
+
+// `gantry laser P --for S`: lit while the spot stands still ("G1 M3 S": M3 in
+// a G1 motion mode; GRBL boots in G0, where laser mode keeps M3 dark), for
+// the whole time, then dark, by the firmware's own report.
+TEST(Grbl, LaserFiresWhileStillAndEndsDarkVerifiedByTheStatusReport) {
+  Rig r = connect(Dialect::kGrbl);
+  ASSERT_TRUE(r.driver);
   std::string error;
-  ASSERT_TRUE(r.driver->retarget({20 * mm, 10 * mm}, &error)) << error;
-  ASSERT_TRUE(r.driver->set_laser(0.21, &error)) << error;
-  EXPECT_TRUE(eventually([&] { return std::abs(r.emulator->laser_watts() - 0.21) < 1e-9; }));
-  for (int i = 0; i < 60; ++i) {  // keep the target alive (the deadline) while it moves
-    r.driver->retarget({20 * mm, 10 * mm}, &error);
-    std::this_thread::sleep_for(10ms);
+  const Vec2 here = r.driver->status().position;
+  ASSERT_TRUE(r.driver->set_laser(0.21, &error)) << error;  // half of 0.42 W: S500 of $30 = 1000
+  ASSERT_TRUE(eventually([&] { return std::abs(r.emulator->laser_watts() - 0.21) < 1e-9; }));
+  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S500"));
+  keep(*r.driver, here, 400ms);
+  EXPECT_DOUBLE_EQ(r.driver->status().reported_spindle, 500.0);  // FS:0,500
+  EXPECT_NEAR(r.emulator->laser_watts(), 0.21, 1e-12);
+  r.driver->laser_off();
+  const LaserOffCheck off = r.driver->verify_laser_off(1000ms);
+  EXPECT_TRUE(off.verified) << off.evidence;
+  EXPECT_EQ(r.emulator->laser_watts(), 0.0);
+  EXPECT_TRUE(r.driver->faults().empty()) << r.driver->faults().front().what;
+  EXPECT_TRUE(r.driver->error_counts().empty());
+}
+
+// The old driver's M4 S... and a zero-length jog: GRBL keeps M4 dark while
+// still. The dynamic mode is for moving spots only.
+TEST(Grbl, DynamicLaserStaysDarkWhileStillAndScalesWithSpeedInJogs) {
+  GantryConfig c = config_for(Dialect::kGrbl);
+  c.laser = LaserCommand::kSpindleDynamic;
+  Rig r = connect(Dialect::kGrbl, {}, c);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  ASSERT_TRUE(r.driver->set_laser(0.42, &error));
+  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "G1 M4 S1000"); }));
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(r.emulator->laser_watts(), 0.0);
+  ASSERT_TRUE(r.driver->retarget({40 * mm, 0.0}, &error));
+  keep(*r.driver, {40 * mm, 0.0}, 600ms);
+  double lit = 0.0;
+  for (const auto& e : r.emulator->laser_events()) lit = std::max(lit, e.watts);
+  EXPECT_GT(lit, 0.0);         // on while jogging,
+  EXPECT_LE(lit, 0.42 + 1e-12);
+  EXPECT_EQ(r.emulator->laser_watts(), 0.0);  // dark again at rest
+  r.driver->laser_off();
+  EXPECT_TRUE(r.driver->verify_laser_off(1000ms).verified);
+}
+
+// Jogs carry the laser; power changes go between jogs; no G-code line ever
+// reaches GRBL while it jogs (it would answer error:9).
+TEST(Grbl, RetargetingWithPowerChangesNeverSendsGcodeDuringAJog) {
+  Rig r = connect(Dialect::kGrbl);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  ASSERT_TRUE(r.driver->set_laser(0.1, &error));
+  for (int i = 0; i < 60; ++i) {
+    const Vec2 target{(10.0 + 0.5 * i) * mm, (10.0 + 0.3 * (i % 7)) * mm};
+    ASSERT_TRUE(r.driver->retarget(target, &error)) << error << " at " << i;
+    ASSERT_TRUE(r.driver->set_laser(i % 3 == 0 ? 0.05 : 0.1, &error)) << error;
+    std::this_thread::sleep_for(30ms);
   }
-  EXPECT_TRUE(eventually([&] { return (r.driver->status().position - Vec2(20 * mm, 10 * mm)).norm() < 1e-6; }));
-  EXPECT_TRUE(has_line(*r.emulator, "$J=G90 G21 X20.000 Y10.000 F6000"));
-  EXPECT_TRUE(has_line(*r.emulator, "M3 S500"));  // 0.21 of 0.42 W at $30 = 1000
-  // A feed per target.
+  keep(*r.driver, {39.5 * mm, 10 * mm}, 300ms);
+  EXPECT_EQ(replies(*r.driver, "error:9"), 0);
+  EXPECT_TRUE(r.driver->faults().empty()) << r.driver->faults().front().what;
+  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S119"));  // 0.05 of 0.42 W
+  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S238"));
+  const auto p = r.emulator->position_mm();
+  EXPECT_NEAR(p.x(), 39.5, 1e-9);
+  // The laser was lit during the jogs (they carry M3 S), not only between them.
+  bool lit_while_moving = false;
+  for (const auto& e : r.emulator->laser_events()) lit_while_moving |= e.watts > 0.0;
+  EXPECT_TRUE(lit_while_moving);
+  r.driver->laser_off();
+  EXPECT_TRUE(r.driver->verify_laser_off(1000ms).verified);
+}
+
+TEST(Grbl, TargetsOutsideTheWorkAreaAreRefusedBeforeSending) {
+  Rig r = connect(Dialect::kGrbl);
+  ASSERT_TRUE(r.driver);
+  std::string error;
   ASSERT_TRUE(r.driver->retarget({25 * mm, 10 * mm}, &error, 1200.0)) << error;
   EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "$J=G90 G21 X25.000 Y10.000 F1200"); }));
   EXPECT_FALSE(r.driver->retarget({25 * mm, 10 * mm}, &error, -5.0));
-  // A target outside the work area is refused before anything is sent.
-  const auto before = r.emulator->received_lines().size();
   EXPECT_FALSE(r.driver->retarget({0.2, 0.0}, &error));
   EXPECT_NE(error.find("outside the work area"), std::string::npos);
+  EXPECT_FALSE(r.driver->retarget({std::nan(""), 0.0}, &error));
   for (const auto& [t, l] : r.emulator->received_lines()) EXPECT_EQ(l.find("X200"), std::string::npos);
-  EXPECT_GE(r.emulator->received_lines().size(), before);
+}
+
+// A controller that boots in Alarm ($22=1: homing enabled, HOMING_INIT_LOCK):
+// the old driver crashed ("pure virtual method called") on the handshake's
+// error:9. Now: connected, halted, nothing but $-commands sent; unlock works.
+TEST(Grbl, AlarmAtConnectIsLatchedAndUnlockRecovers) {
+  EmulatorOptions eo;
+  eo.settings = {{22, 1}};
+  Rig r = connect(Dialect::kGrbl, eo);
+  ASSERT_TRUE(r.driver);
+  EXPECT_TRUE(r.driver->halted());
+  ASSERT_EQ(r.driver->faults().size(), 1u);
+  EXPECT_EQ(r.driver->faults()[0].cause, "alarm at connect");
+  std::string error;
+  EXPECT_FALSE(r.driver->retarget({10 * mm, 10 * mm}, &error));
+  EXPECT_NE(error.find("halted"), std::string::npos);
+  EXPECT_FALSE(r.driver->set_laser(0.1, &error));
+  for (const auto& [t, l] : r.emulator->received_lines()) EXPECT_EQ(l.front(), '$') << l;
+  EXPECT_EQ(replies(*r.driver, "error:9"), 0);
+  ASSERT_TRUE(r.driver->unlock(&error)) << error;
+  EXPECT_EQ(r.driver->status().state, "Idle");
+  EXPECT_FALSE(r.driver->halted());
+  ASSERT_TRUE(r.driver->set_laser(0.1, &error)) << error;
+  EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() > 0.0; }));
   r.driver->laser_off();
-  EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }));
-  EXPECT_TRUE(r.driver->faults().empty()) << r.driver->faults().front().what;
-  EXPECT_EQ(r.emulator->protocol_errors(), 0);
-  r.driver->disconnect();
+  EXPECT_TRUE(r.driver->verify_laser_off(1000ms).verified);
+}
+
+TEST(Grbl, DestroyingADriverInAlarmDoesNotCrash) {
+  EmulatorOptions eo;
+  eo.settings = {{22, 1}};
+  for (int i = 0; i < 3; ++i) {
+    Rig r = connect(Dialect::kGrbl, eo);
+    ASSERT_TRUE(r.driver);
+    r.driver.reset();  // the destructor: no virtual call from the base, the laser commanded off
+    EXPECT_EQ(r.emulator->laser_watts(), 0.0);
+  }
+}
+
+// $H waits for the firmware's own answer: error:5 with $22=0 (the old driver
+// took the ok of the preceding M5), the ok at the end of the cycle with $22=1.
+TEST(Grbl, HomeReportsTheFirmwaresAnswerAndWaitsForTheCycle) {
+  {
+    Rig r = connect(Dialect::kGrbl);
+    ASSERT_TRUE(r.driver);
+    std::string error;
+    EXPECT_FALSE(r.driver->home(&error));
+    EXPECT_NE(error.find("error:5"), std::string::npos) << error;
+  }
+  EmulatorOptions eo;
+  eo.settings = {{22, 1}};
+  eo.homing_seconds = 0.6;
+  Rig r = connect(Dialect::kGrbl, eo);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  const auto start = Clock::now();
+  ASSERT_TRUE(r.driver->home(&error)) << error;
+  EXPECT_GE(Clock::now() - start, 550ms);  // not before the cycle ended
+  EXPECT_FALSE(r.driver->halted());  // homing clears the alarm at connect
+  EXPECT_TRUE(eventually([&] { return r.driver->status().state == "Idle"; }));
+  EXPECT_TRUE(has_line(*r.emulator, "$H"));
+  EXPECT_TRUE(r.driver->retarget({10 * mm, 10 * mm}, &error)) << error;
+}
+
+// An exception thrown in the middle of a jog with the laser on: the driver's
+// destructor commands the laser off by a means the state accepts.
+TEST(Grbl, AnExceptionMidJogLeavesTheLaserOff) {
+  std::unique_ptr<Emulator> emulator;
+  try {
+    Rig r = connect(Dialect::kGrbl);
+    ASSERT_TRUE(r.driver);
+    emulator = std::move(r.emulator);
+    std::string error;
+    ASSERT_TRUE(r.driver->set_laser(0.3, &error));
+    ASSERT_TRUE(eventually([&] { return emulator->laser_watts() > 0.0; }));
+    ASSERT_TRUE(r.driver->retarget({90 * mm, 90 * mm}, &error, 600.0));  // a long, slow jog
+    ASSERT_TRUE(eventually([&] { return r.driver->status().state == "Jog"; }));
+    throw std::runtime_error("the caller failed mid-jog");
+  } catch (const std::runtime_error&) {
+  }
+  ASSERT_TRUE(emulator);
+  EXPECT_EQ(emulator->laser_watts(), 0.0);
+  EXPECT_TRUE(has_line(*emulator, "M5") || !emulator->laser_events().empty());
 }
 
 TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
@@ -213,10 +376,7 @@ TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
   std::string error;
   ASSERT_TRUE(r.driver->retarget({30 * mm, 15 * mm}, &error)) << error;
   ASSERT_TRUE(r.driver->set_laser(0.42, &error)) << error;
-  for (int i = 0; i < 80; ++i) {
-    r.driver->retarget({30 * mm, 15 * mm}, &error);
-    std::this_thread::sleep_for(10ms);
-  }
+  keep(*r.driver, {30 * mm, 15 * mm}, 800ms);
   // x on Marlin X, y on Marlin Z; the laser on M42 P9.
   EXPECT_TRUE(eventually([&] {
     const auto p = r.emulator->position_mm();
@@ -226,6 +386,10 @@ TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
   EXPECT_TRUE(has_line(*r.emulator, "G1 X30.000 Z15.000 F6000"));
   EXPECT_TRUE(has_line(*r.emulator, "M42 P9 S255"));
   EXPECT_GT(r.emulator->laser_watts(), 0.0);
+  // One laser line per change, not per call.
+  int laser_lines = 0;
+  for (const auto& [t, l] : r.emulator->received_lines()) laser_lines += l.find("M42 P9 S255") != std::string::npos;
+  EXPECT_EQ(laser_lines, 1);
   // Garbled bytes: Marlin asks for a resend, the driver rewinds, the stream goes on.
   r.emulator->inject(FaultKind::kGarble);
   for (int i = 0; i < 30; ++i) {
@@ -238,8 +402,40 @@ TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
     if (!e.sent && e.text.find("Resend:") != std::string::npos) ++resends;
   EXPECT_GT(r.emulator->protocol_errors() + resends, 0);
   r.driver->laser_off();
+  const LaserOffCheck off = r.driver->verify_laser_off(1000ms);
+  EXPECT_TRUE(off.verified || r.driver->halted()) << off.evidence;
   EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }));
-  r.driver->disconnect();
+}
+
+// Marlin's kill() (M112, or a firmware error) disables heaters and steppers
+// only: an M42 output keeps its state. The emergency stop sends the laser-off
+// line first; a kill from elsewhere with the laser on is reported as such.
+TEST(Marlin, KillLeavesTheOutputsSoTheOffLineGoesFirst) {
+  {
+    Rig r = connect(Dialect::kMarlin);
+    ASSERT_TRUE(r.driver);
+    std::string error;
+    ASSERT_TRUE(r.driver->set_laser(0.42, &error));
+    ASSERT_TRUE(eventually([&] { return r.emulator->laser_watts() > 0.0; }));
+    r.driver->emergency_stop();
+    EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "M112"); }));
+    EXPECT_EQ(r.emulator->laser_watts(), 0.0);
+    const LaserOffCheck off = r.driver->verify_laser_off(500ms);
+    EXPECT_TRUE(off.verified) << off.evidence;
+    EXPECT_FALSE(r.driver->unlock(&error));  // only a reboot recovers kill()
+  }
+  Rig r = connect(Dialect::kMarlin);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  ASSERT_TRUE(r.driver->retarget({10 * mm, 10 * mm}, &error));
+  ASSERT_TRUE(r.driver->set_laser(0.42, &error));
+  ASSERT_TRUE(eventually([&] { return r.emulator->laser_watts() > 0.0; }));
+  r.emulator->inject(FaultKind::kAlarm);  // kill() from a firmware error
+  ASSERT_TRUE(eventually([&] { return r.driver->halted(); }));
+  EXPECT_GT(r.emulator->laser_watts(), 0.0);  // as on the board
+  const LaserOffCheck off = r.driver->verify_laser_off(300ms);
+  EXPECT_FALSE(off.verified);
+  EXPECT_NE(r.driver->faults().front().what.find("cut its power"), std::string::npos);
 }
 
 // ---- Fault injection -------------------------------------------------------------
@@ -247,54 +443,95 @@ TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
 struct FaultCase {
   Dialect dialect;
   FaultKind fault;  // kNone: the host stops sending targets
+  bool jogging = false;  // inject while a long jog runs
 };
 
 class Faults : public ::testing::TestWithParam<FaultCase> {};
 
-TEST_P(Faults, LaserCommandedOffWithin100msAndNothingLeavesTheWorkArea) {
+// Every fault: the laser commanded off within 100 ms, by a command the state
+// accepts (GRBL: the soft reset, accepted in every state; never M5 in Jog or
+// Alarm), the driver halted and refusing targets, one fault per cause, no storm.
+TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
   const FaultCase c = GetParam();
   EmulatorOptions eo;
   eo.rate = 0.3;
   Rig r = connect(c.dialect, eo);
   ASSERT_TRUE(r.driver);
   std::string error;
-  ASSERT_TRUE(r.driver->retarget({10 * mm, 10 * mm}, &error)) << error;
   ASSERT_TRUE(r.driver->set_laser(0.3, &error)) << error;
-  ASSERT_TRUE(eventually([&] { return r.emulator->laser_watts() > 0.0; })) << "the laser never came on";
+  ASSERT_TRUE(eventually([&] {
+    r.driver->retarget({10 * mm, 10 * mm}, &error);
+    return r.emulator->laser_watts() > 0.0;
+  })) << "the laser never came on";
   Clock::time_point last_target;
   for (int i = 0; i < 10; ++i) {
     r.driver->retarget({(10 + i) * mm, 10 * mm}, &error);
     last_target = Clock::now();
     std::this_thread::sleep_for(20ms);
   }
+  if (c.jogging) {
+    r.driver->retarget({90 * mm, 10 * mm}, &error);  // ~0.8 s at 6000 mm/min
+    last_target = Clock::now();
+    std::this_thread::sleep_for(50ms);
+  }
   const auto injected = Clock::now();
   if (c.fault != FaultKind::kNone) r.emulator->inject(c.fault);
   // The host goes on retargeting (some of them outside the work area) unless it is the one that stalls.
-  for (int i = 0; i < 25 && c.fault != FaultKind::kNone; ++i) {
-    r.driver->retarget({(20 + 2 * i) * mm, (i % 2 ? 200.0 : 10.0) * mm}, &error);
+  int accepted_after_halt = 0, tried_after_halt = 0;
+  for (int i = 0; i < 40 && c.fault != FaultKind::kNone; ++i) {
+    const bool halted = r.driver->halted();
+    const bool accepted = r.driver->retarget({(20 + i) * mm, (i % 2 ? 200.0 : 10.0) * mm}, &error);
+    if (halted && i % 2 == 0) {
+      ++tried_after_halt;
+      accepted_after_halt += accepted;
+    }
+    r.driver->set_laser(0.3, &error);
     std::this_thread::sleep_for(10ms);
   }
-  if (c.fault == FaultKind::kNone) std::this_thread::sleep_for(300ms);
+  if (c.fault == FaultKind::kNone) std::this_thread::sleep_for(400ms);
   const auto faults = r.driver->faults();
   ASSERT_FALSE(faults.empty()) << "no fault recorded for " << to_string(c.fault);
-  // The deadline counts for the host that stalls: from its expiry.
   const auto reference = c.fault == FaultKind::kNone ? last_target + r.driver->config().target_deadline : injected;
   const double latency = std::chrono::duration<double>(faults.front().laser_off - reference).count();
-  std::printf("[ fault    ] %s / %s: \"%s\", laser commanded off after %.1f ms\n", to_string(c.dialect),
-              c.fault == FaultKind::kNone ? "host stall" : to_string(c.fault), faults.front().what.c_str(),
-              1e3 * latency);
+  std::printf("[ fault    ] %s / %s%s: \"%s\", laser commanded off after %.1f ms; %zu fault(s)\n",
+              to_string(c.dialect), c.fault == FaultKind::kNone ? "host stall" : to_string(c.fault),
+              c.jogging ? " in Jog" : "", faults.front().what.c_str(), 1e3 * latency, faults.size());
   EXPECT_LT(latency, 0.100);
+  EXPECT_TRUE(r.driver->halted());
   EXPECT_FALSE(r.driver->status().laser_on);
-  // Where the link still carries bytes intact, the device's laser must be dark
-  // (a silent or unplugged device cannot be checked; on a corrupting link the
-  // off command itself may arrive damaged).
-  if (c.fault == FaultKind::kNone || c.fault == FaultKind::kDelayOk || c.fault == FaultKind::kAlarm ||
-      c.fault == FaultKind::kReset) {
+  if (c.fault != FaultKind::kNone) {
+    EXPECT_GT(tried_after_halt, 5);
+    EXPECT_EQ(accepted_after_halt, 0);  // no re-arming by retarget()
+  }
+  // One fault per cause.
+  std::vector<std::string> causes;
+  for (const auto& f : faults) {
+    EXPECT_EQ(std::count(causes.begin(), causes.end(), f.cause), 0) << f.cause;
+    causes.push_back(f.cause);
+  }
+  EXPECT_LE(faults.size(), 3u);
+  // No storm: after the fault stop, nothing but status polls (and, for GRBL,
+  // the one soft reset) went out.
+  int after = 0, resets = 0;
+  for (const auto& e : r.driver->log()) {
+    if (!e.sent || e.at <= faults.front().laser_off) continue;
+    if (e.text == "?" || e.text.find(" M114*") != std::string::npos) continue;  // status polls
+    if (e.text == "\x18") ++resets;
+    ++after;
+    std::printf("  sent after the fault: %s\n", e.text.c_str());
+  }
+  EXPECT_EQ(after, resets) << "lines sent after the fault";
+  EXPECT_EQ(replies(*r.driver, "error:9"), 0);
+  // Where the link still carries bytes intact, the device's laser must be
+  // dark (a silent or unplugged device cannot be checked; on a corrupting
+  // link the off command itself may arrive damaged; Marlin's kill() keeps it).
+  const bool intact = c.fault == FaultKind::kNone || c.fault == FaultKind::kDelayOk ||
+                      c.fault == FaultKind::kReset || c.fault == FaultKind::kSoftReset ||
+                      c.fault == FaultKind::kFeedHold || (c.fault == FaultKind::kAlarm && c.dialect == Dialect::kGrbl);
+  if (intact) {
     EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }, 500ms)) << "the device's laser stayed on";
   }
-  // Nothing the driver sent lies outside the 100 x 100 mm work area (what a
-  // corrupting link makes of it on the way is the device's problem: it
-  // rejects the damaged line by its checksum or syntax).
+  // Nothing the driver sent lies outside the 100 x 100 mm work area.
   for (const auto& entry : r.driver->log()) {
     if (!entry.sent) continue;
     const std::string& line = entry.text;
@@ -306,7 +543,6 @@ TEST_P(Faults, LaserCommandedOffWithin100msAndNothingLeavesTheWorkArea) {
       EXPECT_GE(v, 0.0) << line;
     }
   }
-  r.driver->disconnect();
 }
 
 std::vector<FaultCase> all_faults() {
@@ -315,6 +551,9 @@ std::vector<FaultCase> all_faults() {
     for (FaultKind f : {FaultKind::kNone, FaultKind::kSilent, FaultKind::kDelayOk, FaultKind::kAlarm,
                         FaultKind::kReset, FaultKind::kDisconnect, FaultKind::kDropBytes, FaultKind::kGarble})
       out.push_back({d, f});
+  for (FaultKind f : {FaultKind::kSoftReset, FaultKind::kFeedHold, FaultKind::kAlarm, FaultKind::kDisconnect})
+    out.push_back({Dialect::kGrbl, f, true});
+  out.push_back({Dialect::kGrbl, FaultKind::kFeedHold, false});
   return out;
 }
 
@@ -322,10 +561,34 @@ INSTANTIATE_TEST_SUITE_P(Injected, Faults, ::testing::ValuesIn(all_faults()),
                          [](const auto& param_info) {
                            const FaultCase& p = param_info.param;
                            std::string name = std::string(to_string(p.dialect)) + "_" +
-                                              (p.fault == FaultKind::kNone ? "host stall" : to_string(p.fault));
+                                              (p.fault == FaultKind::kNone ? "host stall" : to_string(p.fault)) +
+                                              (p.jogging ? "_in_jog" : "");
                            std::replace(name.begin(), name.end(), ' ', '_');
                            return name;
                          });
+
+// After a fault, unlock() recovers GRBL ($X after the soft reset's ALARM:3)
+// and the laser can be lit again.
+TEST(Grbl, UnlockAfterAResetInJog) {
+  Rig r = connect(Dialect::kGrbl);
+  ASSERT_TRUE(r.driver);
+  std::string error;
+  ASSERT_TRUE(r.driver->set_laser(0.3, &error));
+  ASSERT_TRUE(r.driver->retarget({90 * mm, 10 * mm}, &error, 600.0));
+  ASSERT_TRUE(eventually([&] { return r.driver->status().state == "Jog"; }));
+  r.emulator->inject(FaultKind::kSoftReset);  // ALARM:3
+  ASSERT_TRUE(eventually([&] { return r.driver->halted(); }));
+  EXPECT_TRUE(eventually([&] { return r.driver->status().state == "Alarm"; }, 3000ms));
+  EXPECT_FALSE(r.driver->retarget({20 * mm, 10 * mm}, &error));
+  ASSERT_TRUE(r.driver->unlock(&error)) << error;
+  ASSERT_TRUE(r.driver->retarget({20 * mm, 10 * mm}, &error)) << error;
+  ASSERT_TRUE(r.driver->set_laser(0.3, &error)) << error;
+  keep(*r.driver, {20 * mm, 10 * mm}, 300ms);
+  EXPECT_GT(r.emulator->laser_watts(), 0.0);
+  EXPECT_EQ(replies(*r.driver, "error:9"), 0);
+  r.driver->laser_off();
+  EXPECT_TRUE(r.driver->verify_laser_off(1000ms).verified);
+}
 
 }  // namespace
 }  // namespace marangoni::hw
@@ -334,9 +597,10 @@ namespace marangoni::hw {
 namespace {
 
 // Ten minutes of targets at 30 ms (20 000 targets) streamed to the GRBL
-// emulator, time accelerated 20x: zero protocol errors, and the retarget
-// latency (retarget() to the $J= line arriving at the controller).
-void stream(Retarget scheme, double minutes, int speedup) {
+// emulator, time accelerated 20x, with the laser on: no protocol errors but
+// the error:8 the firmware gives at the Jog->Idle edge, each absorbed (no
+// fault), and the retarget latency (retarget() to the $J= line arriving).
+void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) {
   EmulatorOptions eo;
   eo.time_scale = speedup;
   std::string error;
@@ -359,16 +623,17 @@ void stream(Retarget scheme, double minutes, int speedup) {
   std::vector<Vec2> where(static_cast<std::size_t>(targets));
   auto next = Clock::now();
   for (int i = 0; i < targets; ++i) {
-    // A 20 mm circle at 4 mm/s (simulated), distinct coordinates for every target.
+    // A 20 mm circle at 4 mm/s (simulated), or short hops of step_mm: distinct coordinates for every target.
     const double phase = 0.2 * 0.030 * i;
-    where[std::size_t(i)] = Vec2(50 * mm + 20 * mm * std::cos(phase), 50 * mm + 20 * mm * std::sin(phase));
+    where[std::size_t(i)] = step_mm > 0.0
+        ? Vec2((20.0 + step_mm * (i % 200)) * mm, (50.0 + 0.001 * (i % 2)) * mm)
+        : Vec2(50 * mm + 20 * mm * std::cos(phase), 50 * mm + 20 * mm * std::sin(phase));
     sent[std::size_t(i)] = Clock::now();
     ASSERT_TRUE(driver->retarget(where[std::size_t(i)], &error)) << error << " at target " << i;
     next += interval;
     std::this_thread::sleep_until(next);
   }
-  std::this_thread::sleep_for(100ms);
-  // Match every $J= line the controller received with the target it carried.
+  std::this_thread::sleep_for(200ms);
   std::vector<double> latency;
   std::size_t k = 0;
   for (const auto& [t, line] : emulator->received_lines()) {
@@ -384,20 +649,27 @@ void stream(Retarget scheme, double minutes, int speedup) {
   ASSERT_GT(latency.size(), std::size_t(targets / 20));
   std::sort(latency.begin(), latency.end());
   const double median = latency[latency.size() / 2], worst = latency.back();
-  std::printf("[ stream   ] %s: %d targets in %.1f simulated min (x%d), %zu jogs sent, protocol errors %d, "
-              "faults %zu; retarget latency median %.2f ms, 99%% %.2f ms, max %.2f ms (wall)\n",
-              scheme == Retarget::kStream ? "stream" : "cancel", targets, minutes, speedup, latency.size(),
-              emulator->protocol_errors(), driver->faults().size(), 1e3 * median,
+  std::printf("[ stream   ] %s%s: %d targets in %.1f simulated min (x%d), %zu jogs sent, protocol errors %d, "
+              "error:8 absorbed %d, error:9 %d, faults %zu; retarget latency median %.2f ms, 99%% %.2f ms, "
+              "max %.2f ms (wall)\n",
+              scheme == Retarget::kStream ? "stream" : "cancel", step_mm > 0 ? " (short hops)" : "", targets, minutes,
+              speedup, latency.size(), emulator->protocol_errors(), replies(*driver, "error:8"),
+              replies(*driver, "error:9"), driver->faults().size(), 1e3 * median,
               1e3 * latency[latency.size() * 99 / 100], 1e3 * worst);
   EXPECT_EQ(emulator->protocol_errors(), 0);
+  EXPECT_EQ(replies(*driver, "error:9"), 0);
+  for (const auto& [reply, n] : driver->error_counts()) EXPECT_EQ(reply, "error:8") << n << " x " << reply;
   EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
-  // The laser followed: the controller ended near the last target.
   const auto p = emulator->position_mm();
   EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 2.0);
-  driver->disconnect();
+  driver->laser_off();
+  EXPECT_TRUE(driver->verify_laser_off(1000ms).verified);
 }
 
 TEST(Streaming, TenMinutesOfTargetsAt30msWithoutProtocolErrors) { stream(Retarget::kStream, 10.0, 20); }
+
+// Short hops that end before the next target: the Jog->Idle edge.
+TEST(Streaming, ShortHopsAtTheJogIdleEdge) { stream(Retarget::kStream, 3.0, 20, 0.05); }
 
 TEST(Streaming, CancelAndRejogForComparison) { stream(Retarget::kCancel, 1.0, 20); }
 

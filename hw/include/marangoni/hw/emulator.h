@@ -1,11 +1,24 @@
 // Protocol emulators of the two controllers on a pseudo-terminal: project
-// code used by the tests and by `marangoni gantry --emulate`. They reproduce
-// the documented byte-level behaviour (GRBL 1.1: welcome, 128-byte RX buffer
-// and character counting, ok/error:N/ALARM:N, real-time bytes, status reports,
-// $$ settings, $J= jogging and 0x85 cancel, laser mode; Marlin 1.0/EvoBot:
-// "start", numbered checksummed lines, Resend, busy keepalives, M110, M114
-// Count, M400, M112, M42/M286 outputs) with simulated motion at a feed and an
-// acceleration, and inject faults on request.
+// code used by the tests and by `marangoni gantry --emulate`. They are as
+// strict as the firmware, read from its source (gnea/grbl 1.1h: protocol.c,
+// system.c, gcode.c, jog.c, spindle_control.c, stepper.c, report.c; Marlin
+// 1.0: Marlin_main.cpp), never more lenient:
+//   GRBL 1.1h: the state machine Idle/Run/Hold:0|1/Jog/Home/Alarm/Check and
+//   what each state accepts (G-code in Jog or Alarm -> error:9; $J= outside
+//   Idle/Jog -> error:8; lines wait unanswered in Hold); laser mode ($32=1:
+//   M4 dark when still, G0 dark, M3 on when still in G1/2/3, jogs carry the
+//   spindle state, the laser off in Hold); spindle changes synchronise with
+//   the planner; feed hold, resume, jog cancel with deceleration; soft reset
+//   (ALARM:3 while moving, the 500 ms alarm report delay, the welcome,
+//   "[MSG:'$H'|'$X' to unlock]"); $X, $H with and without $22; critical
+//   alarms that block every line until a reset; the Jog->Idle race that turns
+//   a late jog into Run (and the next $J= into error:8); 128-byte RX buffer,
+//   15 planner blocks, 80-character lines, "\r" and "\n" each ending a line.
+//   Marlin 1.0/EvoBot: "start", numbered checksummed lines, Resend, busy
+//   keepalives, M110, M114 Count, M400, 4 buffered commands and a 128-byte
+//   RX buffer, M112/kill() that halts for good and leaves M42/M286 outputs as
+//   they were (kill() only disables heaters and steppers).
+// Motion runs at a feed with an acceleration limit; faults are injected on request.
 #pragma once
 
 #include <atomic>
@@ -29,9 +42,11 @@ enum class FaultKind {
   kGarble,      // flip a bit in received bytes with probability `rate`
   kSilent,      // stop answering (and stop moving): a hung controller
   kDelayOk,     // answer every line `delay` late
-  kAlarm,       // a spontaneous ALARM:1 (GRBL) / "Error:Printer halted" (Marlin)
-  kReset,       // the board resets: welcome / "start" again, buffers cleared
+  kAlarm,       // a hard-limit ALARM:1 (GRBL, blocks every line until a reset) / kill() (Marlin)
+  kReset,       // the board reboots (power, reset button): welcome / "start" again, buffers cleared
   kDisconnect,  // the device goes away (the pty is closed)
+  kSoftReset,   // GRBL: a 0x18 from elsewhere (another program, a pendant); Marlin: reboot
+  kFeedHold,    // GRBL: the feed-hold button ('!'); Marlin: no such input (ignored)
 };
 const char* to_string(FaultKind f);
 
@@ -47,6 +62,13 @@ struct EmulatorOptions {
   // Like an Arduino board, the emulator resets when the device side is
   // opened and greets after this boot time (the EvoBot's Marlin: ~2 s).
   std::chrono::milliseconds boot_delay{50};
+  // GRBL's EEPROM settings that differ from its defaults (e.g. {22, 1}: homing
+  // enabled, so it boots in Alarm; {32, 1}: laser mode already on).
+  std::vector<std::pair<int, double>> settings;
+  double homing_seconds = 1.0;  // GRBL $H / Marlin G28: the cycle's duration (simulated s)
+  // GRBL: limit switches that end the homing search (the origin at the
+  // switches); false, as in grbl-sim: the search runs out, ALARM:9.
+  bool homing_switches = true;
 };
 
 struct LaserEvent {
@@ -77,6 +99,7 @@ class Emulator {
   virtual void on_reset() = 0;            // kReset
   virtual void on_alarm() = 0;            // kAlarm
   virtual void greet() = 0;               // the boot message
+  virtual void on_fault(FaultKind) {}     // kSoftReset, kFeedHold
   void reply(const std::string& text);    // write to the host (unless silent)
   void set_laser(double watts);
   void note_line(const std::string& line);
@@ -86,6 +109,8 @@ class Emulator {
     Eigen::Vector3d target = Eigen::Vector3d::Zero();
     double feed = 0.0;
     bool jog = false;
+    int spindle = 5;       // GRBL: the block's spindle condition (3 CW, 4 CCW, 5 off)
+    double spindle_s = 0;  // GRBL: its spindle speed (0 for G0 in laser mode)
   };
   // Advances position_ along the blocks with the acceleration limit; returns
   // true while moving.

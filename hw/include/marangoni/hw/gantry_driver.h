@@ -4,19 +4,26 @@
 // Safety lives here, not in the caller. A driver runs its own service thread
 // that reads every reply, polls the position and enforces, whatever the
 // caller does:
-//   - no new target within `target_deadline` while the laser is on: laser off, hold;
-//   - no reply (ok or status) within `response_timeout`: laser off, hold;
-//   - the laser on for `max_still_on` without the gantry moving: laser off;
-//   - an ALARM, a reset, an error reply, a lost port: laser off (when writable);
+//   - no new target within `target_deadline` while the laser is on: a fault;
+//   - no reply (ok or status) within `response_timeout`: a fault;
+//   - the laser on for `max_still_on` without the gantry moving: a fault;
+//   - an ALARM, a reset, an error reply, a feed hold from outside, a lost port: a fault;
 //   - targets outside the work area are refused (or clamped) before sending.
+// A fault latches. The laser is commanded off once, at once, by a command the
+// controller accepts in whatever state it is in (GRBL: the 0x18 soft reset,
+// the only input that darkens the laser at once in every state; Marlin: the
+// laser-off line ahead of the queue). The driver then refuses targets and
+// laser power until the caller recovers explicitly (unlock(), home(), or a new
+// connection): retarget() never re-arms it. Each cause is recorded once.
 // Every fault is recorded with the time it was seen and the time the laser
-// was commanded off; every line sent and received is logged with a timestamp.
+// was commanded off; every byte sent and received is logged with a timestamp.
 #pragma once
 
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -72,11 +79,12 @@ struct GantryConfig {
 };
 
 struct GantryStatus {
-  std::string state = "Unknown";  // GRBL: Idle, Run, Jog, Hold:0, Alarm, Home, ...; Marlin: Idle/Busy
+  std::string state = "Unknown";  // GRBL: Idle, Run, Jog, Hold:0, Alarm, Home, ...; Marlin: Idle/Busy/Halted
   Vec2 position = Vec2::Zero();   // m, in the driver's frame
   Clock::time_point at{};         // when the position was reported
   bool laser_on = false;          // as last commanded
   double power = 0.0;             // W, as last commanded
+  double reported_spindle = -1;   // GRBL: FS's spindle field (S units), -1 before a report
   int planner_free = -1, rx_free = -1;  // GRBL Bf
   std::string alarm;              // the last ALARM or error text
 };
@@ -84,7 +92,15 @@ struct GantryStatus {
 struct Fault {
   Clock::time_point seen{};
   Clock::time_point laser_off{};  // when the off command was written (or attempted)
+  std::string cause;              // the class: one fault per cause ("error:9", "ALARM:1", "timeout", ...)
   std::string what;
+  bool off_written = false;       // false: nothing could be written (port lost, already halted)
+};
+
+// Whether the laser is off, from the controller's own word.
+struct LaserOffCheck {
+  bool verified = false;
+  std::string evidence;  // GRBL: the status report (FS:...,0 and the state); Marlin: the ok of the off line
 };
 
 struct LogEntry {
@@ -95,22 +111,39 @@ struct LogEntry {
 
 class GantryDriver {
  public:
+  // No virtual call from here: each dialect's destructor calls disconnect().
   virtual ~GantryDriver();
+  // The homing cycle: waits for the controller's own answer (GRBL: the ok of
+  // $H at the end of the cycle, error:5 with $22=0). Clears a latched fault.
   bool home(std::string* error);
+  // Leaves the halted state after a fault or an alarm: GRBL $X (after a
+  // reset if a critical alarm blocks it), then units and M5 again; Marlin
+  // after kill() cannot be recovered without a reboot (false).
+  bool unlock(std::string* error);
   // The laser spot's next target (m) at `feed` mm/min (0: the configuration's);
   // returns false when it is refused.
+  // Refused while halted.
   bool retarget(const Vec2& target, std::string* error, double feed = 0.0);
-  // Laser power (W, 0 = off).
+  // Laser power (W, 0 = off); a power > 0 is refused while halted. The
+  // dialect applies it in a state the controller accepts (GRBL: no G-code
+  // while a jog is in flight; see grbl_driver.cc).
   bool set_laser(double watts, std::string* error);
   void laser_off();  // never fails: best effort on a lost port
-  bool stop(std::string* error);  // hold motion, laser off
-  void emergency_stop();          // GRBL 0x18 soft reset, Marlin M112
-  void disconnect();              // laser off, then close
+  void emergency_stop();          // GRBL 0x18 soft reset; Marlin: laser off, then M112
+  // After laser_off(): waits up to `timeout` for the controller to confirm
+  // the laser is off (GRBL: a status report, requested after the off command
+  // was executed, with FS:...,0; Marlin: the ok of the off line).
+  LaserOffCheck verify_laser_off(Millis timeout);
+  void disconnect();              // laser off (verified where it can be), then close
+  // The protocol errors seen (replies error:N, also those absorbed such as
+  // GRBL's error:8 at the Jog->Idle edge), by reply text.
+  std::vector<std::pair<std::string, int>> error_counts() const;
 
   GantryStatus status() const;
   std::vector<Fault> faults() const;
   std::vector<LogEntry> log() const;
-  bool healthy() const;
+  bool healthy() const;  // not halted and the port not lost
+  bool halted() const;
   Dialect dialect() const { return dialect_; }
   const GantryConfig& config() const { return config_; }
   // Whether target lies in the work area; *clamped gets the nearest point that does.
@@ -128,17 +161,29 @@ class GantryDriver {
   virtual void on_line(const std::string& line) = 0;
   virtual void poll_status() = 0;
   virtual void send_target(const Vec2& controller_mm) = 0;
-  virtual void send_laser(double fraction) = 0;
-  virtual void send_laser_off() = 0;
-  virtual void send_hold() = 0;
+  // The laser power the caller wants (fraction of full output, 0 = off).
+  virtual void request_laser(double fraction) = 0;
+  // A fault's laser-off: at once, by a command the controller accepts in any
+  // state; returns whether it could be written.
+  virtual bool send_fault_stop() = 0;
   virtual void send_emergency() = 0;
   virtual bool send_home(std::unique_lock<std::mutex>& lock, std::string* error) = 0;
-  virtual void service_queue() {}  // send what waits for buffer room
+  virtual bool send_unlock(std::unique_lock<std::mutex>& lock, std::string* error) = 0;
+  virtual LaserOffCheck check_laser_off(std::unique_lock<std::mutex>& lock, Millis timeout) = 0;
+  virtual void service_queue() {}  // send what waits for buffer room or a state
   virtual bool drained() const { return true; }  // everything sent was answered
 
   // Helpers for the dialects (mutex_ held).
   bool write_raw(const std::string& bytes);
-  void record_fault(const std::string& what);  // laser off now, hold, log
+  // Latches a fault of `cause` (recorded once per cause): the first one
+  // commands the laser off by send_fault_stop().
+  void record_fault(const std::string& cause, const std::string& what, bool command_off = true);
+  void count_error(const std::string& reply) { ++error_counts_[reply]; }
+  // Clears the latch after an explicit recovery (the record stays).
+  void clear_halt() {
+    halted_ = false;
+    fault_causes_.clear();
+  }
   // Waits (releasing the lock) until pred() or the timeout; false on timeout.
   template <class Pred>
   bool wait_for(std::unique_lock<std::mutex>& lock, Millis timeout, Pred pred) {
@@ -147,6 +192,9 @@ class GantryDriver {
   Vec2 to_controller(const Vec2& x) const;
   Vec2 from_controller(const Vec2& mm) const;
   void mark_reply() { last_reply_ = Clock::now(); }
+  // Stops the service thread (no virtual calls): the base destructor's part.
+  void stop_service();
+  std::string halt_message() const;
 
   std::unique_ptr<Port> port_;
   GantryConfig config_;
@@ -161,7 +209,8 @@ class GantryDriver {
   double feed_ = 0.0;  // mm/min of the current target
   bool awaiting_reply_ = false;  // something was sent that must be answered
   Clock::time_point awaiting_since_{};
-  bool halted_ = false;          // after a fault: no motion until the next target
+  bool halted_ = false;          // after a fault: nothing but polls until unlock(), home() or reconnect
+  bool long_operation_ = false;  // homing: the controller may be silent (GRBL sends no reports)
 
  private:
   void service_loop();
@@ -170,6 +219,8 @@ class GantryDriver {
   std::thread thread_;
   std::atomic<bool> running_{false};
   std::string partial_;
+  std::vector<std::string> fault_causes_;
+  std::map<std::string, int> error_counts_;
 };
 
 // A driver for the dialect that answers on `port`: the config's, or the one

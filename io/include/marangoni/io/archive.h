@@ -67,6 +67,10 @@ struct Archive {
   std::map<std::string, double> summary;  // stored as attributes of /summary
   // Further datasets under the groups of kDatasetGroups (e.g. every MPC solve).
   std::map<std::string, Dataset> datasets;
+  // Text under the same groups, one string per row (1-D fixed-length UTF-8
+  // strings: h5py reads bytes, MATLAB h5read a char array), e.g. every line
+  // a gantry controller sent.
+  std::map<std::string, std::vector<std::string>> texts;
   bool operator==(const Archive&) const = default;
 };
 
