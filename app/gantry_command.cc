@@ -473,7 +473,7 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   }
   d.laser_off();
   // "Off" from the controller's own word (GRBL: FS:...,0 in a report after M5).
-  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(1500));
+  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(3000));
   const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : off.verified;
   const bool dark = off.verified && emulator_dark;
   const auto faults = d.faults();
@@ -511,11 +511,14 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   ds["hw/errors/count"] = {{error_n.size()}, error_n, "1"};
   archive.texts["hw/errors/reply"] = error_reply;
   archive.texts["hw/laser_off_evidence"] = {off.evidence};
-  const double s_end = path.project(reported.state().droplet.position).s;
+  // Tracking: of the simulated droplet in the loop; on a rig, of the camera's fixes.
+  const std::vector<double>& track_xy = truth ? archive.series.droplet_position : cam_xy;
+  const double s_end = truth || cam_xy.size() < 2
+                           ? path.project(reported.state().droplet.position).s
+                           : path.project({cam_xy[cam_xy.size() - 2], cam_xy.back()}).s;
   double max_n = 0.0, cam_rms = 0.0;
-  for (std::size_t i = 0; i + 1 < archive.series.droplet_position.size(); i += 2)
-    max_n = std::max(max_n, std::abs(path.project({archive.series.droplet_position[i],
-                                                   archive.series.droplet_position[i + 1]}).n));
+  for (std::size_t i = 0; i + 1 < track_xy.size(); i += 2)
+    max_n = std::max(max_n, std::abs(path.project({track_xy[i], track_xy[i + 1]}).n));
   for (double e : cam_err) cam_rms += e * e;
   cam_rms = cam_err.empty() ? 0.0 : std::sqrt(cam_rms / double(cam_err.size()));
   archive.summary = {{"steps", double(steps)},
@@ -657,7 +660,7 @@ int run_gantry(const GantryArgs& a, const std::string& command_line) {
     fmt::print("streamed        {} targets every {:.0f} ms, {} jog lines\n", n, 1e3 * a.period, jogs);
   }
   d.laser_off();
-  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(1500));
+  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(3000));
   if (!ok && !error.empty()) fmt::print(stderr, "marangoni gantry {}: {}\n", a.action, error);
   print_status(d, off);
   const bool faulted = d.faults().size() > faults_before;

@@ -17,34 +17,43 @@ def main():
          f"{b['context']['date']}. Produced by `./run bench`: the drivers against the project's protocol "
          "emulators on pseudo-terminals (`tests/hw_test.cc`), the tracker on synthetic frames "
          "(`tests/tracker_test.cc`, `bench/bench_hw.cc`), this script.", "",
-         "## Fault injection: laser commanded off", "",
+         "## Fault injection: laser commanded off, latched", "",
          "Driver settings of the test: target deadline 150 ms, response timeout 50 ms, status poll every 10 ms. "
          "Latency from the fault's injection (for the host that stops sending targets: from the deadline's "
-         "expiry) to the laser-off command written to the port. After every fault the test also checks that "
-         "nothing the driver sent lies outside the 100 × 100 mm work area (targets outside it were sent on "
-         "purpose: refused), and, where the link still carries bytes intact (stall, delayed ok, alarm, reset), "
-         "that the device's laser is dark.", "",
-         "| dialect | fault | detected as | laser off after |", "|---|---|---|---|"]
+         "expiry) to the laser-off command written to the port (GRBL: the 0x18 soft reset; after an ALARM "
+         "nothing is sent: the alarm's mc_reset() already stopped the laser). After every fault the test also "
+         "checks that the driver stays halted (every later target refused), that each cause is recorded once, "
+         "that nothing but status polls (and the one reset) was sent afterwards, that no error:9 came back, "
+         "that nothing the driver sent lies outside the 100 × 100 mm work area, and, where the link still "
+         "carries bytes intact, that the device's laser is dark (Marlin's kill() keeps its outputs: see the "
+         "test `Marlin.KillLeavesTheOutputsSoTheOffLineGoesFirst`).", "",
+         "| dialect | fault | detected as | laser off after | faults recorded |", "|---|---|---|---|---|"]
     worst = 0.0
     for l in faults:
-        m = re.match(r'\[ fault    \] (\w+) / ([^:]+): "(.*)", laser commanded off after ([\d.]+) ms', l)
-        d, f, what, ms = m.groups()
+        m = re.match(r'\[ fault    \] (\w+) / ([^:]+): "(.*)", laser commanded off after ([\d.]+) ms; (\d+) fault', l)
+        d, f, what, ms, n = m.groups()
         worst = max(worst, float(ms))
-        L.append(f"| {d} | {f} | {what} | {float(ms):.1f} ms |")
-    L += ["", f"{len(faults)} faults tried (8 kinds × 2 dialects), worst latency **{worst:.1f} ms** "
+        L.append(f"| {d} | {f} | {what} | {float(ms):.1f} ms | {n} |")
+    L += ["", f"{len(faults)} faults tried, worst latency **{worst:.1f} ms** "
           "(target: 100 ms).", "", "## Streaming (GRBL, character counting)", "",
-          "Ten minutes of targets at 30 ms intervals (20 000 targets on a 20 mm circle), time accelerated 20× "
-          "(emulator motion 20× faster, targets every 1.5 ms of wall time). Latency: `retarget()` to the `$J=` "
-          "line arriving at the controller, wall time.", "",
-          "| scheme | targets | jogs sent | protocol errors | faults | latency median / 99 % / max |",
-          "|---|---|---|---|---|---|"]
+          "Targets at 30 ms intervals, the laser on, time accelerated 20× (emulator motion 20× faster, targets "
+          "every 1.5 ms of wall time): ten minutes on a 20 mm circle, and three minutes of 0.05 mm hops that end "
+          "before the next target (the Jog→Idle edge, where GRBL answers error:8 or strands a jog; each is "
+          "absorbed by jogging again). Latency: `retarget()` to the `$J=` line arriving at the controller, wall "
+          "time.", "",
+          "| scheme | targets | jogs sent | protocol errors | error:8 absorbed | stranded jogs re-sent | error:9 "
+          "| faults | latency median / 99 % / max |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for l in lines:
-        m = re.search(r"\] (\w+): (\d+) targets.*?(\d+) jogs sent, protocol errors (\d+), faults (\d+); "
+        m = re.search(r"\] (\w+)( \(short hops\))?: (\d+) targets.*?(\d+) jogs sent, protocol errors (\d+), "
+                      r"error:8 absorbed (\d+), stranded jogs re-sent (\d+), error:9 (\d+), faults (\d+); "
                       r"retarget latency median ([\d.]+) ms, 99% ([\d.]+) ms, max ([\d.]+) ms", l)
         if l.startswith("[ stream") and m:
-            s, t, j, pe, fa, a, c, mx = m.groups()
+            s, hops, t, j, pe, e8, st, e9, fa, a, c, mx = m.groups()
             name = "stream (≤ 2 jogs queued, blended)" if s == "stream" else "cancel 0x85, then jog when idle"
-            L.append(f"| {name} | {t} | {j} | {pe} | {fa} | {a} / {c} / {mx} ms |")
+            if hops:
+                name += ", 0.05 mm hops"
+            L.append(f"| {name} | {t} | {j} | {pe} | {e8} | {st} | {e9} | {fa} | {a} / {c} / {mx} ms |")
     tr = [l for l in lines if l.startswith("[ tracker")]
     L += ["", "## Tracker", ""]
     if tr:
@@ -60,6 +69,11 @@ def main():
         if t and r:
             L.append(f"| {w} × {h} | {t['real_time']:.2f} ms | {t['fps']:.0f} | {r['real_time']:.2f} ms |")
     L += ["", "Google Benchmark medians of 5 repetitions (`results/bench/hw.json`).", ""]
+    # The run against the real firmware (by hand, outside CI: results/hw_firmware.md).
+    import os
+    fw = os.path.join(os.path.dirname(out), "hw_firmware.md")
+    if os.path.exists(fw):
+        L += open(fw).read().splitlines() + [""]
     open(out, "w").write("\n".join(L) + "\n")
 
 

@@ -310,14 +310,19 @@ std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const G
   bool asked = false;
   while (Clock::now() < deadline && found == Dialect::kAuto) {
     if (!port->read(&greeting, Millis(20), error)) return nullptr;
-    if (greeting.find("Grbl ") != std::string::npos) found = Dialect::kGrbl;
+    if (greeting.find("Grbl ") != std::string::npos || (asked && greeting.find("<") != std::string::npos &&
+                                                         greeting.find("|MPos:") != std::string::npos))
+      found = Dialect::kGrbl;
     else if (greeting.find("start") != std::string::npos || greeting.find("Marlin") != std::string::npos)
       found = Dialect::kMarlin;
     if (found == Dialect::kAuto && !asked && greeting.empty() &&
         Clock::now() > begin + config.greeting_timeout / 2) {
-      // A board that did not reset on open: ask GRBL for its welcome (soft reset), once.
+      // A board that did not reset on open, or one still booting: ask GRBL for a
+      // status report, once. (Not a soft reset: one that reached a board
+      // still in its boot loader would reset GRBL after its welcome, in the
+      // middle of the handshake, as the firmware did in the conformance run.)
       asked = true;
-      port->write(std::string(1, '\x18'), error);
+      port->write("?", error);
     }
   }
   if (found == Dialect::kAuto) {

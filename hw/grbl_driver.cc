@@ -11,10 +11,11 @@
 //   - The laser: jogs carry the parser's spindle state and speed into their
 //     planner blocks (gc_execute_line, jog_execute), so the laser power is set
 //     by a G-code line between jogs and then rides along with them. The line
-//     is "G1 M3 S<s>" (constant, the default for `gantry run` and `laser`):
-//     G1 without axis words moves nothing, and puts the parser in a motion
+//     is "G1 F<feed> M3 S<s>" (constant, the default for `gantry run` and `laser`):
+//     G1 without axis words moves nothing (but needs a feed rate: error:22
+//     without one, as the real firmware answered), and puts the parser in a motion
 //     mode where laser mode lets M3 light the laser while still (GRBL powers
-//     up in G0, where it stays dark). "G1 M4 S<s>" for dynamic power (dark
+//     up in G0, where it stays dark). "G1 F<feed> M4 S<s>" for dynamic power (dark
 //     while still). "M5" for off. A power change waits until the jog in
 //     flight has ended; the next jog follows at once.
 //   - The normal laser-off in a jog: 0x85 (jog cancel; the laser stays lit
@@ -232,7 +233,13 @@ class GrblDriver final : public GantryDriver {
       status_.alarm = *alarm_;
       status_.state = "Alarm";
       if (expect_reset_ && (line == "ALARM:3" || line == "ALARM:6")) return;  // our own soft reset while moving
-      record_fault(line, "GRBL " + *alarm_);
+      // Every alarm passed through mc_reset(), which stopped the spindle: the
+      // laser is off already and Alarm accepts no M5; nothing is sent. The
+      // homing alarms (6-9) re-initialise GRBL: its welcome follows.
+      const int code = std::atoi(line.c_str() + 6);
+      if (code >= 6 && code <= 9) expect_reset_ = true;
+      desired_s_ = applied_s_ = 0.0;
+      record_fault(line, "GRBL " + *alarm_ + " (the alarm stopped the laser)", /*command_off=*/false);
       return;
     }
     if (line.rfind("Grbl ", 0) == 0) {  // the welcome: the controller was reset
@@ -276,12 +283,16 @@ class GrblDriver final : public GantryDriver {
         else if (s.pins.find('R') != std::string::npos)
           record_fault("reset pin", "GRBL's reset input is active (Pn:" + s.pins + ")");
         else if (s.state == "Idle" && jog_sent_once_ && !jog_pending_ && !own_cancel_ && jogs_unacked_ == 0 &&
-                 (mm - sent_target_).norm() > 0.02)
-          // A feed hold in Jog cancels the jog (protocol_exec_rt_system): GRBL
-          // stops short of the target and reads Idle again, saying nothing else.
-          record_fault("jog cut short", fmt::format("GRBL stopped at ({:.3f}, {:.3f}) mm, short of the jog's target "
-                                                    "({:.3f}, {:.3f}) mm: a feed hold or jog cancel from outside",
-                                                    mm.x(), mm.y(), sent_target_.x(), sent_target_.y()));
+                 (mm - sent_target_).norm() > 0.02) {
+          // Idle short of an acknowledged jog's target, the planner empty: the
+          // Jog->Idle race (a jog prepared into step segments after the stepper
+          // went idle; seen on the real firmware). The segments run first when
+          // the next jog wakes the stepper: jog to the target again.
+          count_error("jog stranded at the Jog->Idle edge");
+          jog_pending_ = true;
+          if (++edge_errors_ >= kMaxEdgeErrors)
+            record_fault("stranded", fmt::format("GRBL stopped short of {} jogs in a row", edge_errors_));
+        }
         else if (s.state == "Alarm" && !expect_reset_) record_fault("alarm state", "GRBL reports Alarm");
         else if (s.state.rfind("Door", 0) == 0) record_fault("door", "GRBL reports " + s.state + " (safety door)");
       }
@@ -327,7 +338,9 @@ class GrblDriver final : public GantryDriver {
     if (desired_s_ != applied_s_) {
       if (!jog_in_flight()) {
         const char* m = config_.laser == LaserCommand::kSpindleConstant ? "M3" : "M4";
-        queue_line(desired_s_ > 0.0 ? fmt::format("G1 {} S{:.0f}", m, desired_s_) : std::string("M5"));
+        // An explicit G1 needs a feed rate even without axis words (error:22).
+        queue_line(desired_s_ > 0.0 ? fmt::format("G1 F{:.0f} {} S{:.0f}", config_.feed, m, desired_s_)
+                                    : std::string("M5"));
         applied_s_ = desired_s_;
         cancel_sent_ = false;
       } else {

@@ -154,6 +154,7 @@ class GrblEmulator final : public Emulator {
   void reinitialise() {
     rx_.clear();
     blocks_.clear();
+    stranded_.clear();
     speed_ = 0.0;
     decelerating_ = jog_cancel_ = hold_complete_ = false;
     critical_ = false;
@@ -316,6 +317,7 @@ class GrblEmulator final : public Emulator {
       // EXEC_CYCLE_STOP with SUSPEND_JOG_CANCEL: plan_reset(), Idle.
       jog_cancel_ = false;
       blocks_.clear();
+      stranded_.clear();  // st_reset()
       state_ = State::kIdle;
     } else {
       hold_complete_ = true;  // Hold:0
@@ -380,9 +382,18 @@ class GrblEmulator final : public Emulator {
       if (state_ == State::kRun || state_ == State::kJog) {
         state_ = State::kIdle;
         // A jog planned after the stepper ran dry but before this cycle stop
-        // is left in the planner; protocol_auto_cycle_start() then runs it as
-        // a cycle: the state reads Run, and the next $J= gets error:8.
-        if (!blocks_.empty()) state_ = State::kRun;
+        // meets one of two fates in the firmware, both reproduced here in turn:
+        //  - still in the planner: protocol_auto_cycle_start() runs it as a
+        //    cycle, the state reads Run, and the next $J= gets error:8;
+        //  - already prepared into step segments (st_prep_buffer() at the end
+        //    of protocol_exec_rt_system, after the ISR went idle): stranded in
+        //    the segment buffer, the planner empty, Idle short of the target,
+        //    until the next motion wakes the stepper and runs it first (seen
+        //    on the real firmware: results/hw.md).
+        if (!blocks_.empty()) {
+          if (edge_events_++ % 2 == 0) state_ = State::kRun;
+          else stranded_.swap(blocks_);
+        }
       }
     }
     step_motion(dt);
@@ -589,7 +600,9 @@ class GrblEmulator final : public Emulator {
     if (words.count('P') && !dwell) return fail(kUnusedWords);
     const double feed = words.count('F') ? words['F'] * scale : feed_;
     const bool motion_now = !jog && axis_words && (motion == 0 || motion == 1);
-    if (motion_now && motion == 1 && feed <= 0.0) return fail(kUndefinedFeedRate);
+    // [20. Motion modes]: an explicit G1, or axis words in G1, needs a feed
+    // rate, with or without motion ("G1 M3 S500" alone: error:22, as recorded).
+    if (!jog && (axis_words || motion_word) && motion == 1 && feed <= 0.0) return fail(kUndefinedFeedRate);
     // The target (mm, machine coordinates: no work offsets here).
     Eigen::Vector3d target = blocks_.empty() ? position_ : blocks_.back().target;
     const Eigen::Vector3d base = target;
@@ -641,6 +654,7 @@ class GrblEmulator final : public Emulator {
     if (jog) {
       // jog_execute(): the block carries the parser's spindle state and speed.
       if ((target - base).norm() > 0.0) {
+        if (state_ == State::kIdle) wake_stranded();
         blocks_.push_back({target, words['F'] * scale, true, spindle_, s_});
         if (state_ == State::kIdle) state_ = State::kJog;
       } else if (laser_mode() && spindle_ == 3 && blocks_.empty()) {
@@ -665,6 +679,7 @@ class GrblEmulator final : public Emulator {
     feed_ = feed;
     if (motion_now) {
       if ((target - base).norm() > 0.0) {
+        if (state_ == State::kIdle) wake_stranded();
         blocks_.push_back({target, motion == 0 ? options_.max_feed : feed, false, spindle_, block_s});
         if (state_ == State::kIdle) state_ = State::kRun;  // protocol_auto_cycle_start()
       } else if (laser_mode() && spindle_ == 3) {
@@ -677,6 +692,12 @@ class GrblEmulator final : public Emulator {
     return true;
   }
 
+  // st_wake_up() runs the stranded segments before the new motion.
+  void wake_stranded() {
+    for (auto it = stranded_.rbegin(); it != stranded_.rend(); ++it) blocks_.push_front(*it);
+    stranded_.clear();
+  }
+
   void on_soft_limit() {
     pwm_ = 0.0;
     blocks_.clear();
@@ -687,7 +708,8 @@ class GrblEmulator final : public Emulator {
   }
 
   std::string rx_;
-  std::deque<Block> blocks_;
+  std::deque<Block> blocks_, stranded_;
+  long edge_events_ = 0;
   std::map<int, double> settings_;
   State state_ = State::kIdle;
   bool hold_complete_ = false, decelerating_ = false, jog_cancel_ = false;

@@ -31,6 +31,15 @@ if [ "$dialect" = grbl ]; then
   expect_rc 2 "$bin" gantry probe --emulate grbl --emulate-setting 22
 fi
 "$bin" gantry move 10 5 --emulate "$dialect" | grep -q "position        (10.000, 5.000) mm"
+# SIGINT in the middle of a stream with the laser on: exit 1, the laser verified off.
+"$bin" gantry stream 0.2 --for 30 --emulate "$dialect" > /tmp/check_gantry_int_$$.out 2>&1 &
+pid=$!
+sleep 1.5
+kill -INT $pid
+set +e; wait $pid; rc=$?; set -e
+[ $rc -eq 1 ] || { echo "SIGINT: expected exit 1, got $rc"; cat /tmp/check_gantry_int_$$.out; exit 1; }
+grep -q "laser           off (verified" /tmp/check_gantry_int_$$.out || { cat /tmp/check_gantry_int_$$.out; exit 1; }
+rm -f /tmp/check_gantry_int_$$.out
 rm -f "$archive" /tmp/check_gantry_$$.out
 "$bin" gantry run "$scenario" --emulate "$dialect" -o "$archive" | tee /dev/stderr | grep -q "laser           off at the end (.*)"
 /usr/bin/python3 - "$archive" "$dialect" <<'PY'

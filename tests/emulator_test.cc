@@ -273,6 +273,8 @@ TEST(GrblFirmware, HomingAnswersAtTheEndOfTheCycle) {
 TEST(GrblFirmware, ParserErrors) {
   Session s;
   EXPECT_EQ(s.send("G1 X1\n"), Lines({"error:22"}));  // no feed rate yet
+  EXPECT_EQ(s.send("G1 M3 S500\n"), Lines({"error:22"}));  // an explicit G1 needs one even without motion
+  EXPECT_EQ(s.send("G1 F600 M3 S500\n"), Lines({"ok"}));
   EXPECT_EQ(s.send("$J=G91 X1\n"), Lines({"error:22"}));
   EXPECT_EQ(s.send("$J=G91 X1 F100 S5\n"), Lines({"error:36"}));
   EXPECT_EQ(s.send("$J=M3 X1 F100\n"), Lines({"error:16"}));

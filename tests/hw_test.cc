@@ -206,7 +206,7 @@ TEST(Grbl, LaserFiresWhileStillAndEndsDarkVerifiedByTheStatusReport) {
   const Vec2 here = r.driver->status().position;
   ASSERT_TRUE(r.driver->set_laser(0.21, &error)) << error;  // half of 0.42 W: S500 of $30 = 1000
   ASSERT_TRUE(eventually([&] { return std::abs(r.emulator->laser_watts() - 0.21) < 1e-9; }));
-  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S500"));
+  EXPECT_TRUE(has_line(*r.emulator, "G1 F6000 M3 S500"));
   keep(*r.driver, here, 400ms);
   EXPECT_DOUBLE_EQ(r.driver->status().reported_spindle, 500.0);  // FS:0,500
   EXPECT_NEAR(r.emulator->laser_watts(), 0.21, 1e-12);
@@ -227,7 +227,7 @@ TEST(Grbl, DynamicLaserStaysDarkWhileStillAndScalesWithSpeedInJogs) {
   ASSERT_TRUE(r.driver);
   std::string error;
   ASSERT_TRUE(r.driver->set_laser(0.42, &error));
-  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "G1 M4 S1000"); }));
+  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "G1 F6000 M4 S1000"); }));
   std::this_thread::sleep_for(100ms);
   EXPECT_EQ(r.emulator->laser_watts(), 0.0);
   ASSERT_TRUE(r.driver->retarget({40 * mm, 0.0}, &error));
@@ -257,8 +257,8 @@ TEST(Grbl, RetargetingWithPowerChangesNeverSendsGcodeDuringAJog) {
   keep(*r.driver, {39.5 * mm, 10 * mm}, 300ms);
   EXPECT_EQ(replies(*r.driver, "error:9"), 0);
   EXPECT_TRUE(r.driver->faults().empty()) << r.driver->faults().front().what;
-  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S119"));  // 0.05 of 0.42 W
-  EXPECT_TRUE(has_line(*r.emulator, "G1 M3 S238"));
+  EXPECT_TRUE(has_line(*r.emulator, "G1 F6000 M3 S119"));  // 0.05 of 0.42 W
+  EXPECT_TRUE(has_line(*r.emulator, "G1 F6000 M3 S238"));
   const auto p = r.emulator->position_mm();
   EXPECT_NEAR(p.x(), 39.5, 1e-9);
   // The laser was lit during the jogs (they carry M3 S), not only between them.
@@ -650,15 +650,17 @@ void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) 
   std::sort(latency.begin(), latency.end());
   const double median = latency[latency.size() / 2], worst = latency.back();
   std::printf("[ stream   ] %s%s: %d targets in %.1f simulated min (x%d), %zu jogs sent, protocol errors %d, "
-              "error:8 absorbed %d, error:9 %d, faults %zu; retarget latency median %.2f ms, 99%% %.2f ms, "
+              "error:8 absorbed %d, stranded jogs re-sent %d, error:9 %d, faults %zu; retarget latency median %.2f ms, 99%% %.2f ms, "
               "max %.2f ms (wall)\n",
               scheme == Retarget::kStream ? "stream" : "cancel", step_mm > 0 ? " (short hops)" : "", targets, minutes,
               speedup, latency.size(), emulator->protocol_errors(), replies(*driver, "error:8"),
+              replies(*driver, "jog stranded at the Jog->Idle edge"),
               replies(*driver, "error:9"), driver->faults().size(), 1e3 * median,
               1e3 * latency[latency.size() * 99 / 100], 1e3 * worst);
   EXPECT_EQ(emulator->protocol_errors(), 0);
   EXPECT_EQ(replies(*driver, "error:9"), 0);
-  for (const auto& [reply, n] : driver->error_counts()) EXPECT_EQ(reply, "error:8") << n << " x " << reply;
+  for (const auto& [reply, n] : driver->error_counts())
+    EXPECT_TRUE(reply == "error:8" || reply == "jog stranded at the Jog->Idle edge") << n << " x " << reply;
   EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
   const auto p = emulator->position_mm();
   EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 2.0);
