@@ -25,6 +25,7 @@ const char* to_string(FaultKind f) {
     case FaultKind::kDisconnect: return "disconnect";
     case FaultKind::kSoftReset: return "soft reset";
     case FaultKind::kFeedHold: return "feed hold";
+    case FaultKind::kForeignHold: return "foreign hold byte";
   }
   return "?";
 }
@@ -57,7 +58,8 @@ void Emulator::inject(FaultKind fault) {
   fault_time_ = Clock::now();
   if (fault == FaultKind::kAlarm) on_alarm();
   if (fault == FaultKind::kReset) on_reset();
-  if (fault == FaultKind::kSoftReset || fault == FaultKind::kFeedHold) on_fault(fault);
+  if (fault == FaultKind::kSoftReset || fault == FaultKind::kFeedHold || fault == FaultKind::kForeignHold)
+    on_fault(fault);
   if (fault == FaultKind::kDisconnect && !closed_) {
     ::close(pty_.master);
     closed_ = true;

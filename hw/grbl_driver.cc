@@ -237,7 +237,7 @@ class GrblDriver final : public GantryDriver {
       // laser is off already and Alarm accepts no M5; nothing is sent. The
       // homing alarms (6-9) re-initialise GRBL: its welcome follows.
       const int code = std::atoi(line.c_str() + 6);
-      if (code >= 6 && code <= 9) expect_reset_ = true;
+      if (code == 3 || (code >= 6 && code <= 9)) expect_reset_ = true;  // one fault for the reset and its welcome
       desired_s_ = applied_s_ = 0.0;
       record_fault(line, "GRBL " + *alarm_ + " (the alarm stopped the laser)", /*command_off=*/false);
       return;
@@ -283,15 +283,29 @@ class GrblDriver final : public GantryDriver {
         else if (s.pins.find('R') != std::string::npos)
           record_fault("reset pin", "GRBL's reset input is active (Pn:" + s.pins + ")");
         else if (s.state == "Idle" && jog_sent_once_ && !jog_pending_ && !own_cancel_ && jogs_unacked_ == 0 &&
-                 (mm - sent_target_).norm() > 0.02) {
-          // Idle short of an acknowledged jog's target, the planner empty: the
-          // Jog->Idle race (a jog prepared into step segments after the stepper
-          // went idle; seen on the real firmware). The segments run first when
-          // the next jog wakes the stepper: jog to the target again.
-          count_error("jog stranded at the Jog->Idle edge");
-          jog_pending_ = true;
-          if (++edge_errors_ >= kMaxEdgeErrors)
-            record_fault("stranded", fmt::format("GRBL stopped short of {} jogs in a row", edge_errors_));
+                 (mm - sent_target_).norm() > step_tolerance()) {
+          bool at_a_target = false;
+          for (const Vec2& t : recent_targets_) at_a_target |= (mm - t).norm() <= step_tolerance();
+          if (at_a_target) {
+            // Idle at the previous jog's end, short of the last acknowledged
+            // one, the planner empty: the Jog->Idle race (the jog prepared into
+            // step segments after the stepper went idle; seen on the real
+            // firmware). Those segments run first when the next jog wakes the
+            // stepper: jog to the target again.
+            count_error("jog stranded at the Jog->Idle edge");
+            jog_pending_ = true;
+            if (++edge_errors_ >= kMaxEdgeErrors)
+              record_fault("stranded", fmt::format("GRBL stopped short of {} jogs in a row", edge_errors_));
+          } else {
+            // Stopped between two targets: a feed hold in Jog cancels the jog
+            // (protocol_exec_rt_system) and GRBL reads Idle again, saying
+            // nothing else (seen on the real firmware with a '!' from a second
+            // program on the port).
+            record_fault("jog cancelled", fmt::format("GRBL stopped at ({:.3f}, {:.3f}) mm between the jog targets "
+                                                      "({:.3f}, {:.3f}) and ({:.3f}, {:.3f}) mm: a feed hold or jog "
+                                                      "cancel from outside", mm.x(), mm.y(), previous_target_.x(),
+                                                      previous_target_.y(), sent_target_.x(), sent_target_.y()));
+          }
         }
         else if (s.state == "Alarm" && !expect_reset_) record_fault("alarm state", "GRBL reports Alarm");
         else if (s.state.rfind("Door", 0) == 0) record_fault("door", "GRBL reports " + s.state + " (safety door)");
@@ -375,6 +389,9 @@ class GrblDriver final : public GantryDriver {
     ++jogs_unacked_;
     report_since_jog_ = false;
     own_cancel_ = false;
+    previous_target_ = jog_sent_once_ ? sent_target_ : to_controller(status_.position);
+    recent_targets_.push_back(previous_target_);
+    if (recent_targets_.size() > 4) recent_targets_.pop_front();
     sent_target_ = target_;
     jog_sent_once_ = true;
     jog_pending_ = false;
@@ -472,6 +489,16 @@ class GrblDriver final : public GantryDriver {
     return c;
   }
 
+  // Half a step more than the coarser axis resolution ($100/$101 steps per mm), at least 0.03 mm.
+  double step_tolerance() const {
+    double tol = 0.03;
+    for (int key : {100, 101, 102}) {
+      const auto it = settings_.find(key);
+      if (it != settings_.end() && it->second > 0.0) tol = std::max(tol, 1.5 / it->second);
+    }
+    return tol;
+  }
+
   static std::string trim(std::string s) {
     while (!s.empty() && (s.back() == '\n' || s.back() == '\r')) s.pop_back();
     return s;
@@ -486,7 +513,8 @@ class GrblDriver final : public GantryDriver {
   std::optional<std::string> alarm_;
   Eigen::Vector3d work_offset_ = Eigen::Vector3d::Zero();
   bool started_ = false, in_handshake_ = true, expect_reset_ = false, critical_ = false;
-  Vec2 target_ = Vec2::Zero(), sent_target_ = Vec2::Zero();
+  Vec2 target_ = Vec2::Zero(), sent_target_ = Vec2::Zero(), previous_target_ = Vec2::Zero();
+  std::deque<Vec2> recent_targets_;  // the ends of the last jogs before sent_target_
   bool have_target_ = false, jog_sent_once_ = false, cancel_sent_ = false, jog_pending_ = false;
   bool report_since_jog_ = true;
   bool own_cancel_ = false;  // the driver sent 0x85 since its last jog

@@ -94,6 +94,7 @@ class GrblEmulator final : public Emulator {
   // report shows Pn:H meanwhile (REPORT_FIELD_PIN_STATE).
   void on_fault(FaultKind f) override {
     if (f == FaultKind::kSoftReset) soft_reset();
+    if (f == FaultKind::kForeignHold) feed_hold();
     if (f == FaultKind::kFeedHold) {
       feed_hold();
       hold_pin_until_ = sim_time_ + 0.2;

@@ -1,6 +1,7 @@
 #include "marangoni/hw/port.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <poll.h>
 #include <pty.h>
 #include <sys/ioctl.h>
@@ -109,6 +110,14 @@ std::unique_ptr<Port> open_serial(const std::string& path, const SerialOptions& 
     *error = path + ": cannot open: " + std::strerror(errno);
     return nullptr;
   }
+  // One program per controller: a second sender's bytes (a '!' is a jog
+  // cancel GRBL does not report) would go unseen. flock() as other senders
+  // (pyserial's exclusive mode) do, and TIOCEXCL against plain opens.
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    *error = path + ": in use by another program (locked)";
+    ::close(fd);
+    return nullptr;
+  }
   termios t{};
   if (::tcgetattr(fd, &t) != 0) {
     *error = path + ": not a serial device: " + std::strerror(errno);
@@ -143,6 +152,7 @@ std::unique_ptr<Port> open_serial(const std::string& path, const SerialOptions& 
     ::ioctl(fd, TIOCMBIS, &bits);
     ::tcflush(fd, TCIOFLUSH);
   }
+  ::ioctl(fd, TIOCEXCL);  // further open()s get EBUSY (root excepted)
   return std::make_unique<FdPort>(fd, path);
 }
 

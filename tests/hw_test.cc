@@ -103,6 +103,16 @@ TEST(Port, PseudoTerminalCarriesBytesAt115200And250000Baud) {
   std::string error;
   EXPECT_FALSE(open_serial("/nonexistent/ttyUSB9", {}, &error));
   EXPECT_NE(error.find("cannot open"), std::string::npos);
+  // One program per controller: a second open of the same device is refused.
+  PseudoTerminal pty;
+  ASSERT_TRUE(open_pseudo_terminal(&pty, &error)) << error;
+  auto first = open_serial(pty.device, {}, &error);
+  ASSERT_TRUE(first) << error;
+  EXPECT_FALSE(open_serial(pty.device, {}, &error));
+  EXPECT_NE(error.find("in use by another program"), std::string::npos) << error;
+  first.reset();
+  EXPECT_TRUE(open_serial(pty.device, {}, &error)) << error;
+  ::close(pty.master);
 }
 
 // ---- Conformance ---------------------------------------------------------------
@@ -527,7 +537,8 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
   // link the off command itself may arrive damaged; Marlin's kill() keeps it).
   const bool intact = c.fault == FaultKind::kNone || c.fault == FaultKind::kDelayOk ||
                       c.fault == FaultKind::kReset || c.fault == FaultKind::kSoftReset ||
-                      c.fault == FaultKind::kFeedHold || (c.fault == FaultKind::kAlarm && c.dialect == Dialect::kGrbl);
+                      c.fault == FaultKind::kFeedHold || c.fault == FaultKind::kForeignHold ||
+                      (c.fault == FaultKind::kAlarm && c.dialect == Dialect::kGrbl);
   if (intact) {
     EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }, 500ms)) << "the device's laser stayed on";
   }
@@ -553,7 +564,10 @@ std::vector<FaultCase> all_faults() {
       out.push_back({d, f});
   for (FaultKind f : {FaultKind::kSoftReset, FaultKind::kFeedHold, FaultKind::kAlarm, FaultKind::kDisconnect})
     out.push_back({Dialect::kGrbl, f, true});
-  out.push_back({Dialect::kGrbl, FaultKind::kFeedHold, false});
+  // A '!' from a second program while GRBL is idle between short jogs (in a
+  // long jog it is a jog cancel that GRBL does not report: the port is locked
+  // against second programs instead, see Port.*).
+  for (FaultKind f : {FaultKind::kFeedHold, FaultKind::kForeignHold}) out.push_back({Dialect::kGrbl, f, false});
   return out;
 }
 

@@ -46,7 +46,8 @@ enum class FaultKind {
   kReset,       // the board reboots (power, reset button): welcome / "start" again, buffers cleared
   kDisconnect,  // the device goes away (the pty is closed)
   kSoftReset,   // GRBL: a 0x18 from elsewhere (another program, a pendant); Marlin: reboot
-  kFeedHold,    // GRBL: the feed-hold button ('!'); Marlin: no such input (ignored)
+  kFeedHold,    // GRBL: the feed-hold button (its pin, Pn:H while pressed); Marlin: no such input (ignored)
+  kForeignHold, // GRBL: a '!' byte from a second program on the port (no pin shows it)
 };
 const char* to_string(FaultKind f);
 
