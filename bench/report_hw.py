@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """Writes results/hw.md from hw_test / tracker_test output (fault, stream and
 tracker lines) and marangoni_bench_hw's JSON (both from one ./run bench)."""
+import datetime
 import json
 import re
 import sys
@@ -13,8 +14,9 @@ def main():
     med = {x["run_name"]: x for x in b["benchmarks"] if x.get("aggregate_name") == "median"}
     faults = [l for l in lines if l.startswith("[ fault")]
     L = ["# Hardware: drivers, safety, streaming and the tracker (measured)", "",
-         f"Machine: AMD EPYC, {b['context'].get('num_cpus')} cores (shared VM), GCC 12.2, OpenCV 4.6; date "
-         f"{b['context']['date']}. Produced by `./run bench`: the drivers against the project's protocol "
+         f"Machine: AMD EPYC, {b['context'].get('num_cpus')} cores (shared VM), GCC 12.2, OpenCV 4.6; benchmark "
+         f"{b['context']['date']}, driver tests {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%dT%H:%M}Z. "
+         "Produced by `./run bench`: the drivers against the project's protocol "
          "emulators on pseudo-terminals (`tests/hw_test.cc`), the tracker on synthetic frames "
          "(`tests/tracker_test.cc`, `bench/bench_hw.cc`), this script.", "",
          "## Fault injection: laser commanded off, latched", "",

@@ -98,6 +98,7 @@ bool GantryDriver::write_raw(const std::string& bytes) {
 }
 
 void GantryDriver::record_fault(const std::string& cause, const std::string& what, bool command_off) {
+  ++fault_events_;  // every event, also those of a cause already recorded
   if (std::find(fault_causes_.begin(), fault_causes_.end(), cause) != fault_causes_.end()) return;
   fault_causes_.push_back(cause);
   Fault f;

@@ -27,9 +27,13 @@
 //     until unlock() ($X) or home().
 //   - $J= is refused with error:8 outside Idle and Jog. A jog planned just
 //     after the stepper ran dry but before GRBL noticed is run as a cycle
-//     (Run), and the next $J= then gets error:8 (gnea/grbl#536). Such an
-//     error:8 is counted and absorbed: the target is jogged again once GRBL
-//     reads Idle or Jog. Only 20 in a row are a fault.
+//     (Run), and the next $J= then gets error:8 (gnea/grbl#536); or it is
+//     stranded in the segment buffer (Idle at the previous target, planner
+//     empty: seen on the real firmware). Both are counted and absorbed: the
+//     target is jogged again once GRBL reads Idle (a held target by a one-step
+//     wake jog). Only 20 in a row are a fault. Idle *between* two targets is a
+//     feed hold or jog cancel from outside: a fault.
+//   - Jogs are in machine coordinates (G53), as MPos is.
 //   - A feed hold from outside (Hold:0/1): a fault (the firmware processes no
 //     line in Hold).
 //   - EEPROM: $32=1 (laser mode) and $10=3 (MPos and buffer state in the
@@ -96,6 +100,7 @@ class GrblDriver final : public GantryDriver {
     if (answers_.size() > 64) answers_.erase(answers_.begin());
     if (l.jog) {
       if (answer == "ok") edge_errors_ = 0;
+      cancel_sent_ = false;  // a jog answered after a cancel runs anew: cancel it too
       --jogs_unacked_;
       last_jog_answer_ = Clock::now();
       report_since_jog_ = false;
@@ -109,16 +114,22 @@ class GrblDriver final : public GantryDriver {
     jogs_unacked_ = 0;
     jog_sent_once_ = false;  // GRBL flushed its planner: no jog target to arrive at
     jog_pending_ = false;
+    strand_ = false;
+  }
+  void forget_jogs() {
+    jog_sent_once_ = jog_pending_ = strand_ = have_target_ = false;
+    recent_targets_.clear();
   }
   // Sends a line and waits for its own answer (settings, homing, unlock).
   bool send_and_wait(std::unique_lock<std::mutex>& lock, const std::string& line, Millis timeout,
                      std::string* error) {
     const long id = queue_line(line, true);
-    const std::size_t faults_before = faults_.size();
-    // A fault (an ALARM during $H: ALARM:9 without switches) clears the stream: no answer will come.
+    const long events_before = fault_events_;
+    // A fault (an ALARM during $H: ALARM:9 without switches, then the $H's
+    // ok) clears the stream: no answer, or not the one that counts.
     const bool fault = !wait_for(lock, timeout, [&] {
-      return answers_.count(id) || port_->lost() || faults_.size() > faults_before;
-    }) ? false : !answers_.count(id) && !port_->lost();
+      return answers_.count(id) || port_->lost() || fault_events_ > events_before;
+    }) ? false : fault_events_ > events_before && !port_->lost();
     if (fault) {
       *error = fmt::format("'{}': {}", line, faults_.back().what);
       return false;
@@ -161,10 +172,15 @@ class GrblDriver final : public GantryDriver {
       return false;
     }
     const std::string state = status_.state;
-    if (state != "Idle" && state != "Alarm" && state != "Check") {
+    if (state == "Check") {
+      *error = "GRBL is in check mode ($C): nothing would move or light; leave it ($C) first";
+      return false;
+    }
+    if (state != "Idle" && state != "Alarm") {
       // A controller that did not reset on open and is still busy: a soft
       // reset gives a known state with the laser off.
       expect_reset_ = true;
+    expect_reset_at_ = Clock::now();
       write_raw("\x18");
       wait_for(lock, Millis(1500), [&] { return !expect_reset_ || port_->lost(); });
       if (!fresh_report(lock, Millis(1000))) {
@@ -188,6 +204,7 @@ class GrblDriver final : public GantryDriver {
     if (settings_[32] != 1.0 && !send_and_wait(lock, "$32=1", Millis(1000), error)) return false;
     if (settings_[10] != 3.0 && !send_and_wait(lock, "$10=3", Millis(1000), error)) return false;
     in_handshake_ = false;
+    started_ = true;  // a later welcome is a reset, also on a board greeted with '?'
     if (status_.state == "Alarm") {
       // Every G-code line would get error:9: connected, but halted until unlock or home.
       record_fault("alarm at connect", fmt::format("GRBL is in Alarm at connect{}: unlock ($X, `marangoni gantry "
@@ -232,20 +249,22 @@ class GrblDriver final : public GantryDriver {
       alarm_ = line + " (" + grbl_alarm_text(std::atoi(line.c_str() + 6)) + ")";
       status_.alarm = *alarm_;
       status_.state = "Alarm";
-      if (expect_reset_ && (line == "ALARM:3" || line == "ALARM:6")) return;  // our own soft reset while moving
+      if (expecting_reset() && (line == "ALARM:3" || line == "ALARM:6")) return;  // our own soft reset while moving
       // Every alarm passed through mc_reset(), which stopped the spindle: the
       // laser is off already and Alarm accepts no M5; nothing is sent. The
       // homing alarms (6-9) re-initialise GRBL: its welcome follows.
       const int code = std::atoi(line.c_str() + 6);
-      if (code == 3 || (code >= 6 && code <= 9)) expect_reset_ = true;  // one fault for the reset and its welcome
+      if (code == 3 || (code >= 6 && code <= 9)) expect_reset_ = true;
+    expect_reset_at_ = Clock::now();  // one fault for the reset and its welcome
       desired_s_ = applied_s_ = 0.0;
+      clear_stream();  // nothing queued may reach GRBL in Alarm
       record_fault(line, "GRBL " + *alarm_ + " (the alarm stopped the laser)", /*command_off=*/false);
       return;
     }
     if (line.rfind("Grbl ", 0) == 0) {  // the welcome: the controller was reset
       clear_stream();
       applied_s_ = 0.0;  // gc_init(): M5, S0, G0
-      if (expect_reset_) expect_reset_ = false;
+      if (expecting_reset()) expect_reset_ = false;
       else if (started_) record_fault("reset", "GRBL reset (welcome message mid-session)");
       started_ = true;
       return;
@@ -267,6 +286,7 @@ class GrblDriver final : public GantryDriver {
       awaiting_reply_ = false;
       ++reports_;
       report_since_jog_ = true;
+      if (s.state == "Jog" || s.state == "Run") strand_ = false;  // woken
       status_.state = s.state;
       status_.position = from_controller(
           {s.machine[axis_index(config_.axes.x)], s.machine[axis_index(config_.axes.y)]});
@@ -294,6 +314,7 @@ class GrblDriver final : public GantryDriver {
             // stepper: jog to the target again.
             count_error("jog stranded at the Jog->Idle edge");
             jog_pending_ = true;
+            strand_ = true;
             if (++edge_errors_ >= kMaxEdgeErrors)
               record_fault("stranded", fmt::format("GRBL stopped short of {} jogs in a row", edge_errors_));
           } else {
@@ -337,6 +358,11 @@ class GrblDriver final : public GantryDriver {
   }
   void request_laser(double fraction) override {
     desired_s_ = std::round(std::clamp(fraction, 0.0, 1.0) * config_.spindle_max);
+    if (desired_s_ == 0.0) {
+      // Jogs not yet written would carry the laser: drop them.
+      const auto n = std::erase_if(queue_, [](const Line& l) { return l.jog; });
+      jogs_unacked_ -= int(n);
+    }
     service_queue();
   }
   void service_queue() override {
@@ -357,8 +383,14 @@ class GrblDriver final : public GantryDriver {
                                     : std::string("M5"));
         applied_s_ = desired_s_;
         cancel_sent_ = false;
+      } else if (desired_s_ == 0.0 && strand_) {
+        // Stranded segments carry the lit PWM and would relight the laser
+        // after an M5 (stepper.c): a soft reset in Idle clears them (st_reset)
+        // and only greets.
+        send_fault_stop();
+        return;
       } else {
-        if (desired_s_ == 0.0 && !cancel_sent_ && status_.state == "Jog") {
+        if (desired_s_ == 0.0 && !cancel_sent_ && status_.state == "Jog" && report_since_jog_) {
           write_raw("\x85");  // jog cancel: stop, then M5 once Idle
           cancel_sent_ = own_cancel_ = true;
         }
@@ -368,6 +400,7 @@ class GrblDriver final : public GantryDriver {
     if (!have_target_) return;
     const bool changed = (target_ - sent_target_).norm() >= 1e-4 || !jog_sent_once_;  // 0.1 um
     if (!changed && !jog_pending_) return;
+    if (jog_pending_ && !report_since_jog_) return;  // retry on a report written after the refusal
     if (status_.state != "Idle" && status_.state != "Jog" && report_since_jog_) return;  // Run (the edge): wait
     const int queued = planner_used_ + jogs_unacked_;
     if (config_.retarget == Retarget::kStream) {
@@ -384,15 +417,25 @@ class GrblDriver final : public GantryDriver {
       }
       cancel_sent_ = false;
     }
-    queue_line(fmt::format("$J=G90 G21 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(), config_.axes.y,
-                           target_.y(), feed_));
+    // G53: machine coordinates, as MPos reports them, whatever G54/G92 offsets the board holds.
+    Vec2 jog = target_;
+    if (jog_pending_ && strand_ && (jog - sent_target_).norm() < 1e-4) {
+      // The stranded jog's end is already the planner's position: the same
+      // target would be an empty block that wakes nothing (planner.c,
+      // jog.c). Wake it with a jog one step inwards; the next service jogs back.
+      const Vec2 centre = 0.5 * (to_controller(config_.work_area.lower) + to_controller(config_.work_area.upper));
+      const Vec2 in = centre - jog;
+      jog += in.norm() > 0.0 ? step_tolerance() * in / in.norm() : Vec2(step_tolerance(), 0.0);
+    }
+    queue_line(fmt::format("$J=G53 G90 G21 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, jog.x(), config_.axes.y,
+                           jog.y(), feed_));
     ++jogs_unacked_;
     report_since_jog_ = false;
     own_cancel_ = false;
     previous_target_ = jog_sent_once_ ? sent_target_ : to_controller(status_.position);
     recent_targets_.push_back(previous_target_);
     if (recent_targets_.size() > 4) recent_targets_.pop_front();
-    sent_target_ = target_;
+    sent_target_ = jog;
     jog_sent_once_ = true;
     jog_pending_ = false;
   }
@@ -400,6 +443,7 @@ class GrblDriver final : public GantryDriver {
   bool send_fault_stop() override {
     // 0x18: mc_reset() -> spindle_stop() at once, in every state.
     expect_reset_ = true;
+    expect_reset_at_ = Clock::now();
     const bool ok = write_raw("\x18");
     clear_stream();
     desired_s_ = applied_s_ = 0.0;  // gc_init() after the reset: M5
@@ -424,10 +468,12 @@ class GrblDriver final : public GantryDriver {
     // $H answers when the cycle has ended (mc_homing_cycle runs inside
     // system_execute_line); error:5 when $22=0.
     if (!send_and_wait(lock, "$H", Millis(120000), error)) return false;
-    clear_halt();
+    forget_jogs();  // the machine is at its home now
     critical_ = false;
+    if (!modal_setup(lock, error)) return false;
     alarm_.reset();
-    return modal_setup(lock, error);
+    clear_halt();
+    return true;
   }
   bool send_unlock(std::unique_lock<std::mutex>& lock, std::string* error) override {
     if (critical_ && !reset_for_recovery(lock, error)) return false;
@@ -445,14 +491,16 @@ class GrblDriver final : public GantryDriver {
       *error = fmt::format("GRBL is in {} after $X", status_.state);
       return false;
     }
-    clear_halt();
+    forget_jogs();
+    if (!modal_setup(lock, error)) return false;
     alarm_.reset();
-    have_target_ = false;
-    return modal_setup(lock, error);
+    clear_halt();
+    return true;
   }
   // A critical alarm blocks every line until a reset.
   bool reset_for_recovery(std::unique_lock<std::mutex>& lock, std::string* error) {
     expect_reset_ = true;
+    expect_reset_at_ = Clock::now();
     write_raw("\x18");
     clear_stream();
     if (!wait_for(lock, Millis(2000), [&] { return !expect_reset_ || port_->lost(); })) {
@@ -517,6 +565,11 @@ class GrblDriver final : public GantryDriver {
   std::deque<Vec2> recent_targets_;  // the ends of the last jogs before sent_target_
   bool have_target_ = false, jog_sent_once_ = false, cancel_sent_ = false, jog_pending_ = false;
   bool report_since_jog_ = true;
+  bool strand_ = false;  // a stranded jog's segments wait in GRBL's segment buffer
+  Clock::time_point expect_reset_at_{};
+  // A reset's answers (ALARM:3, the welcome) come within ~0.6 s; a lost
+  // welcome must not hide a later, real one.
+  bool expecting_reset() const { return expect_reset_ && Clock::now() - expect_reset_at_ < Millis(3000); }
   bool own_cancel_ = false;  // the driver sent 0x85 since its last jog
   int jogs_unacked_ = 0, planner_used_ = 0, edge_errors_ = 0;
   double desired_s_ = 0.0, applied_s_ = 0.0;  // S of the laser wanted and last commanded

@@ -70,6 +70,9 @@ class GrblEmulator final : public Emulator {
 
   // ---- the serial ISR (serial.c: serial_rx ISR) -------------------------------
   void on_byte(char c) override {
+    // Inside the reset's alarm delay: main()'s re-initialisation clears the
+    // real-time flags and the RX buffer (main.c), so these bytes are lost.
+    if (sim_time_ < busy_until_) return;
     const auto u = static_cast<unsigned char>(c);
     switch (u) {
       case '?': status_requested_ = true; return;  // EXEC_STATUS_REPORT, answered by the main loop
@@ -372,7 +375,8 @@ class GrblEmulator final : public Emulator {
     }
     // Homing runs without real-time reports (limits_go_home(): "No time to
     // run protocol_execute_realtime() in this loop"): '?' waits for its end.
-    if (status_requested_ && state_ != State::kHome) {
+    // Nor in a critical alarm's loop (protocol_exec_rt_system: empty until a reset).
+    if (status_requested_ && state_ != State::kHome && !critical_) {
       status_requested_ = false;
       report();
     }
@@ -605,7 +609,9 @@ class GrblEmulator final : public Emulator {
     // rate, with or without motion ("G1 M3 S500" alone: error:22, as recorded).
     if (!jog && (axis_words || motion_word) && motion == 1 && feed <= 0.0) return fail(kUndefinedFeedRate);
     // The target (mm, machine coordinates: no work offsets here).
-    Eigen::Vector3d target = blocks_.empty() ? position_ : blocks_.back().target;
+    // The parser's position: the end of the last planned block, stranded or not.
+    Eigen::Vector3d target = !blocks_.empty() ? blocks_.back().target
+                             : !stranded_.empty() ? stranded_.back().target : position_;
     const Eigen::Vector3d base = target;
     const char axes[3] = {'X', 'Y', 'Z'};
     for (int a = 0; a < 3; ++a)

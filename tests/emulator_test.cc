@@ -294,7 +294,7 @@ TEST(GrblFirmware, CriticalAlarmBlocksLinesUntilReset) {
   s.emulator().inject(FaultKind::kAlarm);
   EXPECT_EQ(s.lines(), Lines({"ALARM:1", "[MSG:Reset to continue]"}));
   EXPECT_EQ(s.send("$X\n", 200ms), Lines({}));
-  EXPECT_EQ(s.status().state, "Alarm");
+  EXPECT_EQ(s.send("?", 200ms), Lines({}));  // not even a status report
   const auto after = s.send("\x18", 300ms);
   ASSERT_FALSE(after.empty());
   EXPECT_EQ(after.back(), "[MSG:'$H'|'$X' to unlock]");

@@ -284,7 +284,7 @@ TEST(Grbl, TargetsOutsideTheWorkAreaAreRefusedBeforeSending) {
   ASSERT_TRUE(r.driver);
   std::string error;
   ASSERT_TRUE(r.driver->retarget({25 * mm, 10 * mm}, &error, 1200.0)) << error;
-  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "$J=G90 G21 X25.000 Y10.000 F1200"); }));
+  EXPECT_TRUE(eventually([&] { return has_line(*r.emulator, "$J=G53 G90 G21 X25.000 Y10.000 F1200"); }));
   EXPECT_FALSE(r.driver->retarget({25 * mm, 10 * mm}, &error, -5.0));
   EXPECT_FALSE(r.driver->retarget({0.2, 0.0}, &error));
   EXPECT_NE(error.find("outside the work area"), std::string::npos);
@@ -371,8 +371,7 @@ TEST(Grbl, AnExceptionMidJogLeavesTheLaserOff) {
   } catch (const std::runtime_error&) {
   }
   ASSERT_TRUE(emulator);
-  EXPECT_EQ(emulator->laser_watts(), 0.0);
-  EXPECT_TRUE(has_line(*emulator, "M5") || !emulator->laser_events().empty());
+  EXPECT_EQ(emulator->laser_watts(), 0.0);  // lit in the jog, and M3 stays lit after one: the driver darkened it
 }
 
 TEST(Marlin, HandshakeLineNumbersResendAndAxisMap) {
@@ -531,7 +530,7 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
     std::printf("  sent after the fault: %s\n", e.text.c_str());
   }
   EXPECT_EQ(after, resets) << "lines sent after the fault";
-  EXPECT_EQ(replies(*r.driver, "error:9"), 0);
+  EXPECT_LE(resets, 1) << "a reset storm";
   // Where the link still carries bytes intact, the device's laser must be
   // dark (a silent or unplugged device cannot be checked; on a corrupting
   // link the off command itself may arrive damaged; Marlin's kill() keeps it).
@@ -541,6 +540,8 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
                       (c.fault == FaultKind::kAlarm && c.dialect == Dialect::kGrbl);
   if (intact) {
     EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }, 500ms)) << "the device's laser stayed on";
+    // (A dropped '$' turns "$J=..." into G-code: error:9 is the link's doing there.)
+    EXPECT_EQ(replies(*r.driver, "error:9"), 0);
   }
   // Nothing the driver sent lies outside the 100 x 100 mm work area.
   for (const auto& entry : r.driver->log()) {
@@ -652,10 +653,12 @@ void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) 
   std::size_t k = 0;
   for (const auto& [t, line] : emulator->received_lines()) {
     if (line.rfind("$J=", 0) != 0) continue;
-    for (; k < where.size(); ++k) {
-      const std::string expect = fmt::format("X{:.3f} Y{:.3f}", 1e3 * where[k].x(), 1e3 * where[k].y());
+    // (A line that carries no target, such as a one-step wake jog, is skipped.)
+    for (std::size_t j = k; j < where.size(); ++j) {
+      const std::string expect = fmt::format("X{:.3f} Y{:.3f}", 1e3 * where[j].x(), 1e3 * where[j].y());
       if (line.find(expect) != std::string::npos) {
-        latency.push_back(std::chrono::duration<double>(t - sent[k]).count());
+        latency.push_back(std::chrono::duration<double>(t - sent[j]).count());
+        k = j;
         break;
       }
     }
@@ -676,8 +679,13 @@ void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) 
   for (const auto& [reply, n] : driver->error_counts())
     EXPECT_TRUE(reply == "error:8" || reply == "jog stranded at the Jog->Idle edge") << n << " x " << reply;
   EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
-  const auto p = emulator->position_mm();
+  auto p = emulator->position_mm();
   EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 2.0);
+  // A held last target is reached exactly, a stranded jog woken if need be.
+  keep(*driver, where.back(), 300ms);
+  p = emulator->position_mm();
+  EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 1e-3);  // the jog line carries 3 decimals (mm)
+  EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
   driver->laser_off();
   EXPECT_TRUE(driver->verify_laser_off(1000ms).verified);
 }

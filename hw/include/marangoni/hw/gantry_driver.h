@@ -211,6 +211,7 @@ class GantryDriver {
   Clock::time_point awaiting_since_{};
   bool halted_ = false;          // after a fault: nothing but polls until unlock(), home() or reconnect
   bool long_operation_ = false;  // homing: the controller may be silent (GRBL sends no reports)
+  long fault_events_ = 0;        // record_fault() calls, de-duplicated or not
 
  private:
   void service_loop();
