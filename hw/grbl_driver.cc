@@ -100,7 +100,6 @@ class GrblDriver final : public GantryDriver {
     if (answers_.size() > 64) answers_.erase(answers_.begin());
     if (l.jog) {
       if (answer == "ok") edge_errors_ = 0;
-      cancel_sent_ = false;  // a jog answered after a cancel runs anew: cancel it too
       --jogs_unacked_;
       last_jog_answer_ = Clock::now();
       report_since_jog_ = false;
@@ -287,6 +286,9 @@ class GrblDriver final : public GantryDriver {
       ++reports_;
       report_since_jog_ = true;
       if (s.state == "Jog" || s.state == "Run") strand_ = false;  // woken
+      // One 0x85 per jog: a second one during the cancel's deceleration left
+      // the real firmware suspended in Idle, answering no line (results/hw.md).
+      if (s.state == "Idle") cancel_sent_ = false;
       status_.state = s.state;
       status_.position = from_controller(
           {s.machine[axis_index(config_.axes.x)], s.machine[axis_index(config_.axes.y)]});
@@ -374,6 +376,16 @@ class GrblDriver final : public GantryDriver {
       return;
     }
     if (long_operation_) return;
+    // A line unanswered while GRBL reads Idle with bytes in its RX buffer: the
+    // main loop is suspended (a jog cancel processed in Idle). '~' releases
+    // it and does nothing else in Idle with an empty planner.
+    if (!in_flight_.empty() && status_.state == "Idle" && status_.rx_free >= 0 &&
+        status_.rx_free < int(kRxBuffer) && Clock::now() - oldest_sent_ > Millis(100) &&
+        Clock::now() - last_release_ > Millis(200)) {
+      write_raw("~");
+      last_release_ = Clock::now();
+      count_error("suspended in Idle: released with ~");
+    }
     // The laser: set between jogs (no G-code while one is in flight).
     if (desired_s_ != applied_s_) {
       if (!jog_in_flight()) {
@@ -390,7 +402,7 @@ class GrblDriver final : public GantryDriver {
         send_fault_stop();
         return;
       } else {
-        if (desired_s_ == 0.0 && !cancel_sent_ && status_.state == "Jog" && report_since_jog_) {
+        if (desired_s_ == 0.0 && !cancel_sent_ && status_.state == "Jog") {
           write_raw("\x85");  // jog cancel: stop, then M5 once Idle
           cancel_sent_ = own_cancel_ = true;
         }
@@ -566,7 +578,7 @@ class GrblDriver final : public GantryDriver {
   bool have_target_ = false, jog_sent_once_ = false, cancel_sent_ = false, jog_pending_ = false;
   bool report_since_jog_ = true;
   bool strand_ = false;  // a stranded jog's segments wait in GRBL's segment buffer
-  Clock::time_point expect_reset_at_{};
+  Clock::time_point expect_reset_at_{}, last_release_{};
   // A reset's answers (ALARM:3, the welcome) come within ~0.6 s; a lost
   // welcome must not hide a later, real one.
   bool expecting_reset() const { return expect_reset_ && Clock::now() - expect_reset_at_ < Millis(3000); }

@@ -80,6 +80,11 @@ class GrblEmulator final : public Emulator {
       case '~': cycle_start(); return;
       case 0x18: soft_reset(); return;
       case 0x85:  // CMD_JOG_CANCEL: only in Jog
+        // A second one during the cancel's deceleration can be processed once
+        // the state is Idle (protocol_exec_rt_system: "if (sys.state ==
+        // STATE_IDLE) sys.suspend = SUSPEND_HOLD_COMPLETE"): the main loop then
+        // stays suspended in Idle, no line answered, until '~' (as recorded).
+        if (state_ == State::kJog && jog_cancel_) stale_cancel_ = true;
         if (state_ == State::kJog) begin_hold(/*jog_cancel=*/true);
         return;
       default: break;
@@ -125,6 +130,7 @@ class GrblEmulator final : public Emulator {
     hold_complete_ = false;
   }
   void cycle_start() {
+    if (state_ == State::kIdle) suspended_idle_ = false;  // EXEC_CYCLE_START in Idle: SUSPEND_DISABLE
     if (state_ == State::kHold && hold_complete_) {
       hold_complete_ = false;
       // Laser mode restores the laser with the next motion (STEP_CONTROL_UPDATE_SPINDLE_PWM).
@@ -161,6 +167,7 @@ class GrblEmulator final : public Emulator {
     stranded_.clear();
     speed_ = 0.0;
     decelerating_ = jog_cancel_ = hold_complete_ = false;
+    stale_cancel_ = suspended_idle_ = false;
     critical_ = false;
     homing_left_ = 0.0;
     cycle_stop_pending_ = false;
@@ -323,6 +330,8 @@ class GrblEmulator final : public Emulator {
       blocks_.clear();
       stranded_.clear();  // st_reset()
       state_ = State::kIdle;
+      if (stale_cancel_) suspended_idle_ = true;
+      stale_cancel_ = false;
     } else {
       hold_complete_ = true;  // Hold:0
       if (laser_mode()) pwm_ = 0.0;  // DISABLE_LASER_DURING_HOLD
@@ -364,7 +373,7 @@ class GrblEmulator final : public Emulator {
     // Lines, one at a time, while the main loop is not suspended (Hold,
     // jog cancel: protocol_exec_rt_suspend() loops) nor blocked (critical
     // alarm, homing, a line waiting for the planner).
-    while (!critical_ && state_ != State::kHome && !(state_ == State::kHold) && !jog_cancel_) {
+    while (!critical_ && state_ != State::kHome && !(state_ == State::kHold) && !jog_cancel_ && !suspended_idle_) {
       const auto at = rx_.find_first_of("\r\n");
       if (at == std::string::npos) break;
       const std::string raw = rx_.substr(0, at);
@@ -721,6 +730,7 @@ class GrblEmulator final : public Emulator {
   State state_ = State::kIdle;
   bool hold_complete_ = false, decelerating_ = false, jog_cancel_ = false;
   bool critical_ = false, cycle_stop_pending_ = false, status_requested_ = false;
+  bool stale_cancel_ = false, suspended_idle_ = false;
   bool block_started_ = false, rate_adjusted_ = false;
   Eigen::Vector3d started_target_ = Eigen::Vector3d::Zero();
   double homing_left_ = 0.0, sim_time_ = 0.0, busy_until_ = 0.0, hold_pin_until_ = -1.0;

@@ -234,6 +234,15 @@ TEST(GrblFirmware, JogCancelActsInJogOnly) {
   s.send("\x85", 10ms);
   // A jog sent at once is answered after the cancel completes (no error:8).
   EXPECT_EQ(s.send("$J=G91 X1 F100\n", 600ms), Lines({"ok"}));
+  // A second cancel during the deceleration (recorded on the real firmware in
+  // a gantry run): GRBL ends suspended in Idle and answers no line until '~'.
+  ASSERT_TRUE(s.wait_state("Jog"));
+  s.send("\x85", 10ms);
+  s.send("\x85", 10ms);
+  ASSERT_TRUE(s.wait_state("Idle"));
+  EXPECT_EQ(s.send("M5\n", 300ms), Lines({}));
+  EXPECT_EQ(s.status().state, "Idle");
+  EXPECT_EQ(s.send("~", 200ms), Lines({"ok"}));
 }
 
 // "j. settings writes": refused with error:8 in Run and Jog, allowed in Alarm.
