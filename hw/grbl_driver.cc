@@ -41,6 +41,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <functional>
 #include <cstdlib>
 #include <algorithm>
 #include <map>
@@ -127,8 +128,12 @@ class GrblDriver final : public GantryDriver {
     // A fault (an ALARM during $H: ALARM:9 without switches, then the $H's
     // ok) clears the stream: no answer, or not the one that counts.
     const bool fault = !wait_for(lock, timeout, [&] {
-      return answers_.count(id) || port_->lost() || fault_events_ > events_before;
+      return answers_.count(id) || port_->lost() || fault_events_ > events_before || !pending(id);
     }) ? false : fault_events_ > events_before && !port_->lost();
+    if (!fault && !answers_.count(id) && !port_->lost() && !pending(id)) {
+      *error = fmt::format("'{}': GRBL was reset before it answered", line);  // e.g. an emergency stop in $H
+      return false;
+    }
     if (fault) {
       *error = fmt::format("'{}': {}", line, faults_.back().what);
       return false;
@@ -147,6 +152,13 @@ class GrblDriver final : public GantryDriver {
       return false;
     }
     return true;
+  }
+  // Whether line `id` still waits for its answer (a reset clears the stream).
+  bool pending(long id) const {
+    for (const auto& q : {std::cref(queue_), std::cref(in_flight_)})
+      for (const Line& l : q.get())
+        if (l.id == id) return true;
+    return false;
   }
   static std::string describe(const std::string& answer) {
     if (answer.rfind("error:", 0) == 0) return answer + " (" + grbl_error_text(std::atoi(answer.c_str() + 6)) + ")";
