@@ -22,7 +22,8 @@ def main():
          "## Fault injection: laser commanded off, latched", "",
          "Driver settings of the test: target deadline 150 ms, response timeout 50 ms, status poll every 10 ms. "
          "Latency from the fault's injection (for the host that stops sending targets: from the deadline's "
-         "expiry) to the laser-off command written to the port (GRBL: the 0x18 soft reset; after an ALARM "
+         "expiry; for dropped or garbled bytes, which turn into a fault at a random later moment, from the "
+         "fault's detection, which must come within 500 ms) to the laser-off command written to the port (GRBL: the 0x18 soft reset; after an ALARM "
          "nothing is sent: the alarm's mc_reset() already stopped the laser). After every fault the test also "
          "checks that the driver stays halted (every later target refused), that each cause is recorded once, "
          "that nothing but status polls (and the one reset) was sent afterwards, that no error:9 came back, "

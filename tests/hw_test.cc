@@ -500,7 +500,16 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
   if (c.fault == FaultKind::kNone) std::this_thread::sleep_for(400ms);
   const auto faults = r.driver->faults();
   ASSERT_FALSE(faults.empty()) << "no fault recorded for " << to_string(c.fault);
-  const auto reference = c.fault == FaultKind::kNone ? last_target + r.driver->config().target_deadline : injected;
+  // A corrupting link turns some byte into a fault at a random moment after
+  // the injection: there the latency counts from the fault's detection, and
+  // the detection itself must come within 500 ms.
+  const bool corrupting = c.fault == FaultKind::kDropBytes || c.fault == FaultKind::kGarble;
+  if (corrupting) {
+    EXPECT_LT(std::chrono::duration<double>(faults.front().seen - injected).count(), 0.5);
+  }
+  const auto reference = c.fault == FaultKind::kNone ? last_target + r.driver->config().target_deadline
+                         : corrupting                ? faults.front().seen
+                                                     : injected;
   const double latency = std::chrono::duration<double>(faults.front().laser_off - reference).count();
   std::printf("[ fault    ] %s / %s%s: \"%s\", laser commanded off after %.1f ms; %zu fault(s)\n",
               to_string(c.dialect), c.fault == FaultKind::kNone ? "host stall" : to_string(c.fault),
@@ -648,7 +657,14 @@ void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) 
     next += interval;
     std::this_thread::sleep_until(next);
   }
-  std::this_thread::sleep_for(200ms);
+  // A held last target is reached exactly, a stranded jog woken if need be;
+  // then the laser off, before the (slow, under sanitizers) analysis below
+  // leaves the driver without targets past its deadline.
+  keep(*driver, where.back(), 300ms);
+  const auto p = emulator->position_mm();
+  EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 1e-3);  // the jog line carries 3 decimals (mm)
+  driver->laser_off();
+  EXPECT_TRUE(driver->verify_laser_off(1000ms).verified);
   std::vector<double> latency;
   std::size_t k = 0;
   for (const auto& [t, line] : emulator->received_lines()) {
@@ -679,15 +695,6 @@ void stream(Retarget scheme, double minutes, int speedup, double step_mm = 0.0) 
   for (const auto& [reply, n] : driver->error_counts())
     EXPECT_TRUE(reply == "error:8" || reply == "jog stranded at the Jog->Idle edge") << n << " x " << reply;
   EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
-  auto p = emulator->position_mm();
-  EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 2.0);
-  // A held last target is reached exactly, a stranded jog woken if need be.
-  keep(*driver, where.back(), 300ms);
-  p = emulator->position_mm();
-  EXPECT_LT((Vec2(p.x(), p.y()) - 1e3 * where.back()).norm(), 1e-3);  // the jog line carries 3 decimals (mm)
-  EXPECT_TRUE(driver->faults().empty()) << driver->faults().front().what;
-  driver->laser_off();
-  EXPECT_TRUE(driver->verify_laser_off(1000ms).verified);
 }
 
 TEST(Streaming, TenMinutesOfTargetsAt30msWithoutProtocolErrors) { stream(Retarget::kStream, 10.0, 20); }
