@@ -102,7 +102,6 @@ class GrblDriver final : public GantryDriver {
     if (l.jog) {
       if (answer == "ok") edge_errors_ = 0;
       --jogs_unacked_;
-      last_jog_answer_ = Clock::now();
       report_since_jog_ = false;
     }
     return l;
@@ -580,7 +579,7 @@ class GrblDriver final : public GantryDriver {
   std::map<long, std::string> answers_;
   long next_id_ = 0, reports_ = 0;
   std::size_t in_flight_bytes_ = 0;
-  Clock::time_point oldest_sent_{}, last_jog_answer_{};
+  Clock::time_point oldest_sent_{};
   std::map<int, double> settings_;
   std::optional<std::string> alarm_;
   Eigen::Vector3d work_offset_ = Eigen::Vector3d::Zero();

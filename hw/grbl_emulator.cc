@@ -540,7 +540,7 @@ class GrblEmulator final : public Emulator {
     };
     std::map<char, double> words;
     int motion = motion_, spindle = spindle_;
-    bool relative = relative_, inches = inches_, dwell = false, motion_word = false, spindle_word = false;
+    bool relative = relative_, inches = inches_, dwell = false, motion_word = false;
     bool program_end = false;
     int motion_group = 0, distance_group = 0, units_group = 0, spindle_group = 0, nonmodal = 0;
     for (std::size_t i = 0; i < line.size();) {
@@ -582,7 +582,6 @@ class GrblEmulator final : public Emulator {
         if (iv == 3 || iv == 4 || iv == 5) {
           if (spindle_group++) return fail(kModalGroupViolation);
           spindle = iv;
-          spindle_word = true;
         } else if (iv == 2 || iv == 30) {
           // Program end: M5, G1, G90 (gc_execute_line's [21. Program flow]).
           if (spindle_group++) return fail(kModalGroupViolation);
@@ -602,7 +601,6 @@ class GrblEmulator final : public Emulator {
         return fail(kUnsupportedCommand);
       }
     }
-    (void)spindle_word;
     const double scale = inches ? 25.4 : 1.0;
     const bool axis_words = words.count('X') || words.count('Y') || words.count('Z');
     if (words.count('F') && words['F'] < 0.0) return fail(kNegativeValue);
@@ -702,7 +700,6 @@ class GrblEmulator final : public Emulator {
         spindle_set_state(3, block_s);  // mc_line(): a zero-length M3 move syncs the laser
       }
     }
-    (void)motion_word;
     if (program_end) reply("[MSG:Pgm End]\r\n");
     status(kOk);
     return true;
