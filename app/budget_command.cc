@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "marangoni/io/resources.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/mpc/simulation.h"
 #include "marangoni/mpc/tracking_mpc.h"
@@ -70,6 +71,15 @@ int run_budget(const BudgetArgs& args) {
   if (!scenario.has_mpc) {
     fmt::print(stderr, "marangoni budget: {}: has no [mpc] section: nothing to budget\n", args.scenario);
     return kExitBadInput;
+  }
+  {
+    io::Scenario warmup = scenario;  // what is run: the warm-up, then single solves
+    warmup.duration = std::max(warmup.step, std::min(args.warmup, scenario.duration));
+    warmup.snapshot_interval = 0.0;
+    if (!io::check_resources(warmup, args.scenario, io::default_resource_limits(), nullptr, &error)) {
+      fmt::print(stderr, "marangoni budget: {}\n", error.what());
+      return kExitBadInput;
+    }
   }
   solvers::Plant plant = io::make_plant(scenario);
   const mpc::ReferencePath path = io::make_path(scenario);

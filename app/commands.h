@@ -20,6 +20,7 @@ struct SimulateArgs {
   bool quiet = false;
   bool no_progress = false;
   bool closed_loop = false;  // marangoni mpc: the scenario's [mpc] controller
+  bool force = false;        // run even when the resource estimate exceeds the limits
 };
 // `simulate` (open loop, [program]) and `mpc` (closed loop, [mpc]).
 int run_simulate(const SimulateArgs& args, const std::string& command_line);

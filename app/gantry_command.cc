@@ -354,6 +354,16 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
     return kExitBadInput;
   }
   if (a.duration > 0.0) scenario.duration = a.duration;
+  const std::string output =
+      a.output.empty() ? std::filesystem::path(a.scenario).stem().string() + "_gantry.h5" : a.output;
+  {
+    std::vector<std::string> inputs = io::scenario_inputs(scenario, a.scenario);
+    inputs.push_back(a.calibration);
+    if (!io::check_output_path(output, inputs, &error)) {
+      fmt::print(stderr, "marangoni gantry run: --output {}\n", error);
+      return kExitBadInput;
+    }
+  }
   if (!simulated) {
     if (a.camera.empty() || a.calibration.empty()) {
       fmt::print(stderr,
@@ -533,7 +543,6 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
                      {"laser_off_at_end", emulator_dark ? 1.0 : 0.0},
                      {"error9_replies", error9},
                      {"error8_replies", error8}};
-  const std::string output = a.output.empty() ? std::filesystem::path(a.scenario).stem().string() + "_gantry.h5" : a.output;
   if (!io::write_archive(output, archive, &error)) {
     fmt::print(stderr, "marangoni gantry run: {}\n", error);
     return kExitFailure;

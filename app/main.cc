@@ -4,8 +4,38 @@
 
 #include <malloc.h>
 
+#include <algorithm>
+#include <cmath>
+#include <string>
+
 #include "commands.h"
 #include "marangoni/config.h"
+
+namespace {
+
+// CLI::Range lets NaN through (every comparison with NaN is false): this one
+// parses the value itself and wants a finite number in [lo, hi].
+CLI::Validator finite_range(double lo, double hi) {
+  return CLI::Validator(
+      [lo, hi](std::string& text) -> std::string {
+        double v = 0.0;
+        std::size_t used = 0;
+        try {
+          v = std::stod(text, &used);
+        } catch (...) {
+          return "'" + text + "' is not a number";
+        }
+        if (used != text.size()) return "'" + text + "' is not a number";
+        if (!std::isfinite(v)) return "'" + text + "' is not a finite number";
+        if (v < lo || v > hi) return fmt::format("{} is out of range: must be in [{}, {}]", text, lo, hi);
+        return "";
+      },
+      fmt::format("FINITE in [{} - {}]", lo, hi));
+}
+
+const char* const kCommands[] = {"simulate", "mpc", "budget", "gantry", "plot", "verify"};
+
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace marangoni::app;
@@ -29,6 +59,8 @@ int main(int argc, char** argv) {
     sub->add_option("-o,--output", args->output, "Archive to write (default: <scenario>.h5)");
     sub->add_flag("-q,--quiet", args->quiet, "Print nothing but errors");
     sub->add_flag("--no-progress", args->no_progress, "No progress bar");
+    sub->add_flag("--force", args->force,
+                  "Run even when the resource estimate exceeds the limits (half the memory, one hour)");
     return sub;
   };
   SimulateArgs simulate, closed;
@@ -42,7 +74,7 @@ int main(int argc, char** argv) {
   auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");
   bud->add_option("scenario", budget.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
   bud->add_option("--warmup", budget.warmup, "Seconds of closed loop before measuring (a realistic history)")
-      ->check(CLI::Range(0.0, 1e4))
+      ->check(finite_range(0.0, 1e4))
       ->capture_default_str();
   bud->add_option("--repeats", budget.repeats, "Timed repetitions per measurement (the median is reported)")
       ->check(CLI::Range(1, 100000))
@@ -63,18 +95,18 @@ int main(int argc, char** argv) {
   auto* g_home = gan->add_subcommand("home", "Run the homing cycle ($H / G28) and wait for its end");
   auto* g_unlock = gan->add_subcommand("unlock", "Clear an alarm or a latched fault (GRBL $X)");
   auto* g_move = gan->add_subcommand("move", "Move the laser spot to X Y (mm)");
-  g_move->add_option("x", gantry.x, "mm")->required();
-  g_move->add_option("y", gantry.y, "mm")->required();
-  g_move->add_option("--feed", gantry.feed, "mm/min (default: 30000)")->check(CLI::Range(0.0, 1e6));
+  g_move->add_option("x", gantry.x, "mm")->required()->check(finite_range(-1e6, 1e6));
+  g_move->add_option("y", gantry.y, "mm")->required()->check(finite_range(-1e6, 1e6));
+  g_move->add_option("--feed", gantry.feed, "mm/min (default: 30000)")->check(finite_range(0.0, 1e6));
   auto* g_laser = gan->add_subcommand("laser", "Switch the laser on at P watts for S seconds, then off");
-  g_laser->add_option("power", gantry.power, "W")->required()->check(CLI::Range(0.0, 100.0));
-  g_laser->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 3600.0))->capture_default_str();
+  g_laser->add_option("power", gantry.power, "W")->required()->check(finite_range(0.0, 100.0));
+  g_laser->add_option("--for", gantry.seconds, "seconds")->check(finite_range(0.0, 3600.0))->capture_default_str();
   auto* g_stream = gan->add_subcommand("stream", "Soak test: retarget along a circle every --period s for --for s, laser at P W");
-  g_stream->add_option("power", gantry.power, "W (0: dark)")->check(CLI::Range(0.0, 100.0));
-  g_stream->add_option("--for", gantry.seconds, "seconds")->check(CLI::Range(0.0, 86400.0))->capture_default_str();
-  g_stream->add_option("--period", gantry.period, "s between targets")->check(CLI::Range(0.001, 10.0))->capture_default_str();
+  g_stream->add_option("power", gantry.power, "W (0: dark)")->check(finite_range(0.0, 100.0));
+  g_stream->add_option("--for", gantry.seconds, "seconds")->check(finite_range(0.0, 86400.0))->capture_default_str();
+  g_stream->add_option("--period", gantry.period, "s between targets")->check(finite_range(0.001, 10.0))->capture_default_str();
   g_stream->add_option("--radius", gantry.radius, "mm, the circle's radius about the work area's centre")
-      ->check(CLI::Range(0.0, 1e4))->capture_default_str();
+      ->check(finite_range(0.0, 1e4))->capture_default_str();
   auto* g_run = gan->add_subcommand("run", "Close the loop camera -> MPC -> gantry every T_MPC on a scenario");
   g_run->add_option("scenario", gantry.scenario, "Scenario file (TOML) with [mpc] and [path]")->required();
   g_run->add_option("-o,--output", gantry.output, "Archive to write (default: <scenario>_gantry.h5)");
@@ -83,10 +115,13 @@ int main(int argc, char** argv) {
   g_run->add_flag("--simulated-camera", gantry.simulated_camera,
                   "Film the simulated droplet instead of a camera (with a real controller: software in the loop)");
   g_run->add_option("--duration", gantry.duration, "s: run this long instead of the scenario's [time] duration")
-      ->check(CLI::Range(0.0, 86400.0));
+      ->check(finite_range(0.0, 86400.0));
   for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run}) common(sub);
   for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream})
-    sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")->expected(4)->capture_default_str();
+    sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")
+        ->expected(4)
+        ->check(finite_range(-1e6, 1e6))
+        ->capture_default_str();
 
   PlotArgs plot;
   auto* plt = app.add_subcommand("plot", "Write PNG figures of an archive (matplotlib)");
@@ -100,6 +135,15 @@ int main(int argc, char** argv) {
   ver->add_flag("-q,--quiet", verify.quiet, "No progress bar");
   ver->add_flag("--no-plots", verify.no_plots, "Tables only");
 
+  // CLI11 answers an unknown first word with "A subcommand is required": name it.
+  if (argc > 1 && argv[1][0] != '-' &&
+      std::none_of(std::begin(kCommands), std::end(kCommands),
+                   [&](const char* c) { return std::string(argv[1]) == c; })) {
+    fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, budget, "
+               "gantry, plot, verify\nRun 'marangoni --help' for the commands and their options.\n",
+               argv[1]);
+    return kExitBadInput;
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -166,6 +166,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("archive")
     p.add_argument("--output-dir", required=True)
+    p.add_argument("--final-dir", help="where the figures end up (printed); default: --output-dir")
     a = p.parse_args()
     ts, snaps, name, mpc = load(a.archive)
     os.makedirs(a.output_dir, exist_ok=True)
@@ -232,7 +233,7 @@ def main():
         fig.suptitle(f"marangoni MPC: {os.path.basename(a.archive)} ({name})")
         save(fig, "mpc_overview")
     for w in written:
-        print(w)
+        print(os.path.join(a.final_dir, os.path.basename(w)) if a.final_dir else w)
 
 
 if __name__ == "__main__":

@@ -72,12 +72,43 @@ int run_plot(const PlotArgs& args) {
     fmt::print(stderr, "marangoni plot: {}\n", error);
     return kExitBadInput;
   }
+  if (!io::validate_archive(archive, &error)) {
+    fmt::print(stderr, "marangoni plot: {}: not a valid marangoni archive: {}\n", args.archive, error);
+    return kExitBadInput;
+  }
   std::string out = args.output_dir;
   if (out.empty()) {
     const fs::path a(args.archive);
     out = (a.parent_path() / (a.stem().string() + "_plots")).string();
   }
-  return run_python_script("plot_archive.py", {args.archive, "--output-dir", out});
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec)) {
+    fmt::print(stderr, "marangoni plot: --output-dir {}: exists and is not a folder\n", out);
+    return kExitBadInput;
+  }
+  // The figures go into a fresh folder beside `out` and move in only when all
+  // are written: a failure leaves nothing half written.
+  const fs::path staging = fs::path(out).string() + fmt::format(".partial-{}", getpid());
+  fs::remove_all(staging, ec);
+  if (!fs::create_directories(staging, ec)) {
+    fmt::print(stderr, "marangoni plot: --output-dir {}: cannot create {}: {}\n", out, staging.string(),
+               ec.message());
+    return kExitBadInput;
+  }
+  const int rc = run_python_script("plot_archive.py", {args.archive, "--output-dir", staging.string(), "--final-dir", out});
+  if (rc != kExitOk) {
+    fs::remove_all(staging, ec);
+    return rc;
+  }
+  fs::create_directories(out, ec);
+  for (const auto& entry : fs::directory_iterator(staging, ec))
+    fs::rename(entry.path(), fs::path(out) / entry.path().filename(), ec);
+  fs::remove_all(staging, ec);
+  if (ec) {
+    fmt::print(stderr, "marangoni plot: --output-dir {}: {}\n", out, ec.message());
+    return kExitFailure;
+  }
+  return kExitOk;
 }
 
 }  // namespace marangoni::app

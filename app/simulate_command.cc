@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 
 #include "commands.h"
 #include "marangoni/io/archive.h"
+#include "marangoni/io/resources.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/mpc/simulation.h"
 #include "marangoni/mpc/tracking_mpc.h"
@@ -184,12 +186,21 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   }
   const std::string output =
       args.output.empty() ? std::filesystem::path(args.scenario).stem().string() + ".h5" : args.output;
-  const auto parent = std::filesystem::path(output).parent_path();
-  if (!parent.empty() && !std::filesystem::is_directory(parent)) {
-    fmt::print(stderr, "{}: --output {}: the folder {} does not exist\n", who, output,
-               parent.string());
+  // Everything that can refuse the run does so before any work.
+  std::string output_error;
+  if (!io::check_output_path(output, io::scenario_inputs(scenario, args.scenario), &output_error)) {
+    fmt::print(stderr, "{}: --output {}\n", who, output_error);
     return kExitBadInput;
   }
+  io::ResourceEstimate estimate;
+  if (!io::check_resources(scenario, args.scenario,
+                           args.force ? io::ResourceLimits{INFINITY, INFINITY} : io::default_resource_limits(),
+                           &estimate, &error)) {
+    fmt::print(stderr, "{}: {}\n", who, error.what());
+    return kExitBadInput;
+  }
+  if (!args.quiet && estimate.seconds > 30.0)
+    fmt::print(stderr, "{}: estimate: {}\n", who, estimate.text());
 
   std::string warning;
   solvers::Plant plant = io::make_plant(scenario, &warning);
@@ -232,7 +243,18 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                summary.final_time);
     return kExitFailure;
   }
+  if (summary.termination == mpc::SimulationSummary::Termination::kNonFinite) {
+    fmt::print(stderr, "{}: {}: {}; no archive written\n", who, args.scenario, summary.message);
+    return kExitFailure;
+  }
   recorder.finish(plant);
+  for (double w : recorder.archive.snapshots.temperature) {
+    if (!std::isfinite(w)) {
+      fmt::print(stderr, "{}: {}: a field snapshot holds a non-finite temperature; no archive written\n",
+                 who, args.scenario);
+      return kExitFailure;
+    }
+  }
 
   io::Archive& archive = recorder.archive;
   archive.provenance = io::current_provenance(args.scenario, text, command_line);

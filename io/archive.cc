@@ -3,7 +3,17 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <hdf5.h>
+#include <dirent.h>
+#include <signal.h>
+#include <sys/stat.h>
 #include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <tuple>
+#include <cerrno>
+#include <filesystem>
 
 #include <cstdio>
 #include <cstring>
@@ -310,8 +320,117 @@ void TimeSeries::append(const solvers::PlantState& s) {
   push2(gradient, s.gradient);
 }
 
+namespace {
+
+// While an archive is written: a signal that would kill the process is noted
+// and re-raised after the rename, so neither a half file nor an orphan
+// .partial is left (kill -9 cannot be caught: remove_stale_partials).
+std::atomic<int> g_held_signal{0};
+extern "C" void hold_signal(int signal) { g_held_signal = signal; }
+
+class SignalsHeld {
+ public:
+  SignalsHeld() {
+    g_held_signal = 0;
+    struct sigaction hold {};
+    hold.sa_handler = hold_signal;
+    sigemptyset(&hold.sa_mask);
+    for (int i = 0; i < 3; ++i) sigaction(kSignals[i], &hold, &previous_[i]);
+  }
+  ~SignalsHeld() {
+    for (int i = 0; i < 3; ++i) sigaction(kSignals[i], &previous_[i], nullptr);
+    if (const int s = g_held_signal.exchange(0)) raise(s);  // as it would have been
+  }
+
+ private:
+  static constexpr int kSignals[3] = {SIGINT, SIGTERM, SIGHUP};
+  struct sigaction previous_[3] {};
+};
+
+}  // namespace
+
+int remove_stale_partials(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path folder = target.parent_path().empty() ? fs::path(".") : target.parent_path();
+  const std::string prefix = target.filename().string() + ".partial-";
+  int removed = 0;
+  DIR* dir = opendir(folder.c_str());
+  if (!dir) return 0;
+  while (const dirent* e = readdir(dir)) {
+    const std::string name = e->d_name;
+    if (name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const pid_t pid = pid_t(std::stol(digits));
+    if (pid == getpid() || (kill(pid, 0) == 0 || errno == EPERM)) continue;  // alive
+    if (::unlink((folder / name).c_str()) == 0) ++removed;
+  }
+  closedir(dir);
+  return removed;
+}
+
+bool check_output_path(const std::string& path, const std::vector<std::string>& inputs,
+                       std::string* error) {
+  namespace fs = std::filesystem;
+  auto refuse = [&](const std::string& why) {
+    *error = fmt::format("{}: {}", path, why);
+    return false;
+  };
+  if (path.empty()) return refuse("the output path is empty");
+  struct stat st {};
+  if (::lstat(path.c_str(), &st) == 0) {
+    if (S_ISLNK(st.st_mode)) {
+      std::error_code ec;
+      const fs::path to = fs::read_symlink(path, ec);
+      return refuse(fmt::format("is a symbolic link (to {}); name the file itself, an archive "
+                                "replaces what it writes to", ec ? "?" : to.string()));
+    }
+    if (S_ISDIR(st.st_mode)) return refuse("is a directory; name a file in it, e.g. " +
+                                           (fs::path(path) / "run.h5").string());
+    if (S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode))
+      return refuse("is a device, not a regular file; an archive is written to a file");
+    if (S_ISFIFO(st.st_mode)) return refuse("is a FIFO (named pipe), not a regular file");
+    if (!S_ISREG(st.st_mode)) return refuse("is not a regular file");
+    for (const std::string& input : inputs) {
+      struct stat in {};
+      if (!input.empty() && ::stat(input.c_str(), &in) == 0 && in.st_dev == st.st_dev &&
+          in.st_ino == st.st_ino)
+        return refuse(fmt::format("is the input {} itself; choose another output name", input));
+    }
+    if (::access(path.c_str(), W_OK) != 0) return refuse("exists and is not writable");
+  } else if (errno != ENOENT) {
+    return refuse(fmt::format("cannot be examined: {}", std::strerror(errno)));
+  }
+  const fs::path parent = fs::path(path).parent_path();
+  const std::string folder = parent.empty() ? "." : parent.string();
+  struct stat ps {};
+  if (::stat(folder.c_str(), &ps) != 0 || !S_ISDIR(ps.st_mode))
+    return refuse(fmt::format("the folder {} does not exist", folder));
+  // The archive goes in by rename: the folder itself must take a new file.
+  if (::access(folder.c_str(), W_OK | X_OK) != 0)
+    return refuse(fmt::format("the folder {} is not writable", folder));
+  // access() says yes to root and knows nothing of read-only mounts: try it.
+  const std::string probe = fmt::format("{}.partial-{}", path, getpid());
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0 && errno != EEXIST)
+    return refuse(fmt::format("cannot create a file in {}: {}", folder, std::strerror(errno)));
+  if (fd >= 0) {
+    ::close(fd);
+    ::unlink(probe.c_str());
+  }
+  return true;
+}
+
 bool write_archive(const std::string& path, const Archive& archive, std::string* error) {
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  if (!check_output_path(path, {}, error)) {
+    *error = "cannot write the archive: " + *error;
+    return false;
+  }
+  remove_stale_partials(path);
+  const SignalsHeld held;
   const std::string temporary = fmt::format("{}.partial-{}", path, getpid());
   try {
     write_file(temporary, archive);
@@ -388,6 +507,81 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
   } catch (const H5Failure& e) {
     *error = fmt::format("{}: cannot read the archive: {}", path, e.what());
     return false;
+  }
+  return true;
+}
+
+bool validate_archive(const Archive& a, std::string* error) {
+  auto fail = [error](const std::string& what) {
+    *error = what;
+    return false;
+  };
+  auto finite = [](const std::vector<double>& v) {
+    for (double x : v)
+      if (!std::isfinite(x)) return false;
+    return true;
+  };
+  const TimeSeries& s = a.series;
+  const std::size_t n = s.time.size();
+  if (n == 0) return fail("/timeseries/t is empty");
+  const std::pair<const char*, const std::vector<double>*> series[] = {
+      {"t", &s.time},
+      {"laser_power", &s.laser_power},
+      {"temperature", &s.temperature},
+      {"laser_position", &s.laser_position},
+      {"laser_target", &s.laser_target},
+      {"gantry_velocity", &s.gantry_velocity},
+      {"gantry_current", &s.gantry_current},
+      {"droplet_position", &s.droplet_position},
+      {"droplet_velocity", &s.droplet_velocity},
+      {"gradient", &s.gradient}};
+  for (std::size_t i = 0; i < std::size(series); ++i) {
+    const auto& [name, v] = series[i];
+    const std::size_t want = i < 3 ? n : 2 * n;
+    if (v->size() != want)
+      return fail(fmt::format("/timeseries/{} has {} values; /timeseries/t has {} rows, so {} are "
+                              "expected", name, v->size(), n, want));
+    if (!finite(*v)) return fail(fmt::format("/timeseries/{} holds NaN or infinite values", name));
+  }
+  for (std::size_t i = 1; i < n; ++i)
+    if (s.time[i] < s.time[i - 1]) return fail(fmt::format("/timeseries/t decreases at row {}", i + 1));
+  const Snapshots& f = a.snapshots;
+  if (f.temperature.size() != f.time.size() * f.x.size() * f.y.size())
+    return fail(fmt::format("/snapshots/temperature has {} values, not M x ny x nx = {} x {} x {}",
+                            f.temperature.size(), f.time.size(), f.y.size(), f.x.size()));
+  if (!f.time.empty() && (f.x.size() < 2 || f.y.size() < 2))
+    return fail("/snapshots/x and /snapshots/y need at least two points each");
+  for (const auto* v : {&f.x, &f.y, &f.time, &f.temperature})
+    if (!finite(*v)) return fail("/snapshots holds NaN or infinite values");
+  for (const auto& [name, d] : a.datasets) {
+    std::size_t count = 1;
+    for (std::size_t k : d.shape) count *= k;
+    if (d.shape.empty() || count != d.values.size())
+      return fail(fmt::format("/{} has {} values for its shape", name, d.values.size()));
+    if (!finite(d.values)) return fail(fmt::format("/{} holds NaN or infinite values", name));
+  }
+  const bool mpc = std::any_of(a.datasets.begin(), a.datasets.end(),
+                               [](const auto& d) { return d.first.rfind("mpc/", 0) == 0; });
+  if (mpc) {
+    auto need = [&](const std::string& name, std::size_t rows, std::size_t cols) -> const char* {
+      const auto it = a.datasets.find(name);
+      if (it == a.datasets.end()) return "is missing";
+      const auto& shape = it->second.shape;
+      if (shape[0] != rows && rows != std::size_t(-1)) return "has the wrong number of rows";
+      if ((cols == 0) != (shape.size() == 1) || (cols > 0 && shape.size() == 2 && shape[1] != cols))
+        return "has the wrong number of columns";
+      return nullptr;
+    };
+    const std::size_t k = a.datasets.count("mpc/solves/t") ? a.datasets.at("mpc/solves/t").shape[0] : 0;
+    const std::tuple<const char*, std::size_t, std::size_t> required[] = {
+        {"mpc/path", std::size_t(-1), 2}, {"mpc/s", n, 0}, {"mpc/n", n, 0},
+        {"mpc/solves/t", k, 0}, {"mpc/solves/laser", k, 2}, {"mpc/solves/lower", k, 2},
+        {"mpc/solves/upper", k, 2}, {"mpc/solves/wall_time", k, 0}, {"mpc/solves/evaluations", k, 0},
+        {"mpc/solves/fitted", k, 0}};
+    for (const auto& [name, rows, cols] : required)
+      if (const char* why = need(name, rows, cols))
+        return fail(fmt::format("/{} {} (an /mpc archive needs it, {} rows)", name, why,
+                                rows == std::size_t(-1) ? std::string("any") : std::to_string(rows)));
   }
   return true;
 }

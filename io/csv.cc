@@ -2,9 +2,13 @@
 
 #include <fmt/format.h>
 
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <charconv>
 #include <cmath>
-#include <fstream>
+#include <cstring>
 
 namespace marangoni::io {
 namespace {
@@ -29,6 +33,48 @@ std::vector<std::string> split(const std::string& line) {
 
 }  // namespace
 
+bool read_input_file(const std::string& path, std::size_t max_bytes, std::string* text,
+                     std::string* error) {
+  // O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then refuses it.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    *error = fmt::format("cannot open: {}", std::strerror(errno));
+    return false;
+  }
+  struct stat st {};
+  std::string out;
+  bool ok = ::fstat(fd, &st) == 0;
+  if (!ok) {
+    *error = fmt::format("cannot stat: {}", std::strerror(errno));
+  } else if (!S_ISREG(st.st_mode)) {
+    ok = false;
+    *error = S_ISDIR(st.st_mode)    ? "is a directory, not a file"
+             : S_ISFIFO(st.st_mode) ? "is a FIFO (named pipe), not a regular file"
+             : S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode) ? "is a device, not a regular file"
+                                                         : "is not a regular file";
+  } else if (std::size_t(st.st_size) > max_bytes) {
+    ok = false;
+    *error = fmt::format("has {} bytes; at most {} are read", st.st_size, max_bytes);
+  } else {
+    out.resize(std::size_t(st.st_size));
+    std::size_t got = 0;
+    while (ok && got < out.size()) {
+      const ssize_t r = ::read(fd, out.data() + got, out.size() - got);
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0) {
+        ok = false;
+        *error = r < 0 ? fmt::format("cannot read: {}", std::strerror(errno))
+                       : std::string("changed size while being read");
+      } else {
+        got += std::size_t(r);
+      }
+    }
+  }
+  ::close(fd);
+  if (ok) *text = std::move(out);
+  return ok;
+}
+
 std::string CsvError::what() const {
   std::string out = file;
   if (line > 0) out += fmt::format(":{}", line);
@@ -39,9 +85,9 @@ std::string CsvError::what() const {
 bool read_numeric_csv(const std::string& path, const std::vector<std::string>& columns,
                       const std::vector<std::string>& units, std::vector<std::vector<double>>* rows,
                       CsvError* error, std::vector<int>* lines) {
-  std::ifstream in(path);
-  if (!in) {
-    *error = {path, 0, "", "cannot open the CSV file"};
+  std::string text, why;
+  if (!read_input_file(path, kMaxCsvBytes, &text, &why)) {
+    *error = {path, 0, "", "the CSV file " + why};
     return false;
   }
   std::string header, with_units;
@@ -50,11 +96,21 @@ bool read_numeric_csv(const std::string& path, const std::vector<std::string>& c
     with_units += (c ? ", " : "") + units[c];
   }
   std::vector<std::vector<double>> out;
-  std::string raw;
   int line_no = 0;
   bool header_seen = false;
-  while (std::getline(in, raw)) {
+  for (std::size_t at = 0; at < text.size();) {
+    const std::size_t line_end = std::min(text.find('\n', at), text.size());
+    const std::string raw = text.substr(at, std::min(line_end - at, kMaxCsvLine + 1));
+    at = line_end + 1;
     ++line_no;
+    if (raw.size() > kMaxCsvLine) {
+      *error = {path, line_no, "", fmt::format("the line is longer than {} characters", kMaxCsvLine)};
+      return false;
+    }
+    if (raw.find('\0') != std::string::npos) {
+      *error = {path, line_no, "", "the line holds a NUL byte: not a text CSV file"};
+      return false;
+    }
     const std::string line = trim(raw);
     if (line.empty() || line[0] == '#') continue;
     const auto cells = split(line);

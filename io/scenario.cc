@@ -43,6 +43,81 @@ struct Range {
 const Range kAny{};
 const Range kPositive{0.0, kInf, true, false};
 const Range kNonNegative{0.0, kInf, false, false};
+constexpr double kMaxSteps = 1e9;  // plant steps of one run
+
+// Checked before toml++ sees the text: its parser and the tables it builds
+// recurse once per level, so a few kB of `[a.a.a...]`, of dotted key parts or
+// of nested arrays overflow the stack. A scenario needs depth 3 and a handful
+// of key parts; the limits leave room for anything a person writes.
+constexpr std::size_t kMaxScenarioBytes = 4u << 20;  // 4 MiB
+constexpr int kMaxNesting = 32;                      // [ and { open at once
+constexpr int kMaxKeyParts = 16;                     // a.b.c of one key or header
+
+bool check_structure(const std::string& text, int* line, std::string* message) {
+  if (text.size() > kMaxScenarioBytes) {
+    *line = 0;
+    *message = fmt::format("the file has {} bytes; a scenario may have at most {} (4 MiB)",
+                           text.size(), kMaxScenarioBytes);
+    return false;
+  }
+  std::string open;       // the containers open now: '[' or '{'
+  bool in_key = true;     // reading a key or a table header (dots separate parts)
+  int parts = 1;
+  int ln = 1;
+  const std::size_t n = text.size();
+  auto fail = [&](const std::string& m) {
+    *line = ln;
+    *message = m;
+    return false;
+  };
+  auto start_key = [&] {
+    in_key = true;
+    parts = 1;
+  };
+  for (std::size_t i = 0; i < n; ++i) {
+    const char c = text[i];
+    if (c == '\n') {
+      ++ln;
+      if (open.empty() || open.back() == '{') start_key();  // a new key-value pair or header
+      if (!open.empty() && open.back() == '[' && in_key) open.pop_back();  // an unclosed header
+      continue;
+    }
+    if (c == '#') {  // comment to the end of the line
+      while (i + 1 < n && text[i + 1] != '\n') ++i;
+      continue;
+    }
+    if (c == '"' || c == '\'') {  // strings: skip, counting lines
+      const bool multi = i + 2 < n && text[i + 1] == c && text[i + 2] == c;
+      const std::string close = multi ? std::string(3, c) : std::string(1, c);
+      std::size_t j = i + close.size();
+      while (j < n) {
+        if (c == '"' && text[j] == '\\') { j += 2; continue; }
+        if (text.compare(j, close.size(), close) == 0) break;
+        if (text[j] == '\n') {
+          if (!multi) break;  // toml++ reports it
+          ++ln;
+        }
+        ++j;
+      }
+      i = std::min(n, j + close.size()) - 1;
+      continue;
+    }
+    if (c == '.' && in_key && ++parts > kMaxKeyParts)
+      return fail(fmt::format("a key or table header has more than {} dotted parts", kMaxKeyParts));
+    if (c == '=' && in_key) in_key = false;
+    if (c == '[' || c == '{') {
+      if (int(open.size()) >= kMaxNesting)
+        return fail(fmt::format("arrays, inline tables and headers nest more than {} deep", kMaxNesting));
+      open.push_back(c);
+      if (c == '{') start_key();
+    } else if ((c == ']' || c == '}') && !open.empty()) {
+      open.pop_back();
+    } else if (c == ',' && !open.empty() && open.back() == '{') {
+      start_key();
+    }
+  }
+  return true;
+}
 
 int line_of(const toml::node& n) { return static_cast<int>(n.source().begin.line); }
 
@@ -71,7 +146,9 @@ class Section {
       if (table_) {
         for (auto&& [k, v] : *table_) {
           const std::string other(k.str());
-          if (!used_.count(other) && edit_distance(other, key) <= 2) {
+          // Close in spelling and not a short key of its own ('y' is not a typo of 'x').
+          const std::size_t d = edit_distance(other, key);
+          if (!used_.count(other) && d <= 2 && 2 * d < std::max(other.size(), key.size())) {
             throw Invalid{line_of(v), key_path(other),
                           fmt::format("unknown key (did you mean '{}'?)", key)};
           }
@@ -156,7 +233,7 @@ class Section {
       fail(key, fmt::format("must be an array of at least {} points [[x, y], ...] ({})", min, unit));
     }
     std::vector<Vec2> out;
-    for (const toml::node& p : *a) out.push_back(check_vec2(key, p, kAny, unit));
+    for (const toml::node& p : *a) out.push_back(check_vec2(key, p, Range{-100.0, 100.0}, unit));
     return out;
   }
 
@@ -279,6 +356,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
   g.type = enum_of(p.choice("type", names_of(kPrograms, "fixed")), kPrograms);
   g.power = p.number("power", Range{0.0, s.max_power}, "W, at most laser.max_power", s.max_power);
   g.on = p.number("on", kNonNegative, "s", 0.0);
+  // [on, off) is compared with t_k = k dt (an exact product, no accumulated sum).
   g.off = p.number("off", kPositive, "s", kInf);
   if (g.off <= g.on) p.fail("off", fmt::format("= {} must be later than program.on = {} (s)", g.off, g.on));
   auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
@@ -295,7 +373,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
       break;
     case ProgramType::kLine: {
       g.start = p.vec2("start", kAny, "m");
-      g.velocity = p.vec2("velocity", kAny, "m/s");
+      g.velocity = p.vec2("velocity", Range{-100.0, 100.0}, "m/s");
       g.stop = p.number("stop", kNonNegative, "s", kInf);
       inside("start", g.start, "the laser spot");
       // The domain is convex: both ends inside keep the whole segment inside.
@@ -306,7 +384,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
     }
     case ProgramType::kWaypoints: {
       g.points = p.vec2_list("points", "m", 2);
-      g.speed = p.number("speed", kPositive, "m/s");
+      g.speed = p.number("speed", Range{0.0, 100.0, true, false}, "m/s");
       g.start_time = p.number("start", kNonNegative, "s", 0.0);
       for (std::size_t i = 0; i < g.points.size(); ++i)
         inside("points", g.points[i], fmt::format("waypoint {}", i + 1));
@@ -359,11 +437,27 @@ void read_path(Section& root, const std::string& file, Scenario& s) {
     if (!s.domain.contains(g.points[i]))
       p.fail(g.file.empty() ? "points" : "file",
              fmt::format("point {} {} m lies outside the domain", i + 1, fmt_vec(g.points[i])));
-  g.fillet_radius = p.number("fillet_radius", kNonNegative, "m, 0 = sharp corners", 0.0);
+  g.fillet_radius = p.number("fillet_radius", Range{0.0, 100.0}, "m, 0 = sharp corners", 0.0);
+  // The points' own faults (a repeated point, a turn back on itself) are the
+  // points' to report; only a path that is fine sharp blames the fillet.
+  const std::string points_key = g.file.empty() ? "points" : "file";
+  for (std::size_t i = 0; i + 1 < g.points.size(); ++i) {
+    if ((g.points[i + 1] - g.points[i]).norm() < 1e-9)
+      p.fail(points_key, fmt::format("points {} and {} are the same point {} m: consecutive points "
+                                     "must differ", i + 1, i + 2, fmt_vec(g.points[i])));
+    if (i + 2 < g.points.size()) {
+      const Vec2 a = (g.points[i + 1] - g.points[i]).normalized();
+      const Vec2 b = (g.points[i + 2] - g.points[i + 1]).normalized();
+      if (a.dot(b) < -1.0 + 1e-9)
+        p.fail(points_key, fmt::format("the path turns back on itself (180 degrees) at point {} {} m",
+                                       i + 2, fmt_vec(g.points[i + 1])));
+    }
+  }
   mpc::ReferencePath path;
   std::string error;
+  if (!mpc::ReferencePath::Create(g.points, 0.0, &path, &error)) p.fail(points_key, error);
   if (!mpc::ReferencePath::Create(g.points, g.fillet_radius, &path, &error))
-    p.fail(p.has("fillet_radius") ? "fillet_radius" : (g.file.empty() ? "points" : "file"), error);
+    p.fail(p.has("fillet_radius") ? "fillet_radius" : points_key, error);
   p.finish();
 }
 
@@ -384,14 +478,15 @@ void read_mpc(Section& root, Scenario& s) {
   g.power = m.number("power", Range{0.0, s.max_power}, "W, at most laser.max_power", s.max_power);
   g.optimize_power = m.boolean("optimize_power", false);
   g.objective = enum_of(m.choice("objective", names_of(kObjectives, "progress"), "progress"), kObjectives);
-  g.lateral_weight = m.number("lateral_weight", kNonNegative, "1/(m s) (omega_n)", 3.33e4);
-  g.target = m.number("target", kNonNegative, "m along the path (default: its end)", -1.0);
-  g.target_scale = m.number("target_scale", kPositive, "m", 1e-3);
-  g.temperature_limit = m.number("temperature_limit", kPositive, "K above the boundary", kInf);
-  g.temperature_weight = m.number("temperature_weight", kNonNegative, "m/(K^2 s)", std::isfinite(g.temperature_limit) ? 1.0 : 0.0);
-  g.domain_weight = m.number("domain_weight", kNonNegative, "1/(m s)", 0.0);
+  const Range weight{0.0, 1e12};
+  g.lateral_weight = m.number("lateral_weight", weight, "1/(m s) (omega_n)", 3.33e4);
+  g.target = m.number("target", Range{0.0, 1e3}, "m along the path (default: its end)", -1.0);
+  g.target_scale = m.number("target_scale", Range{0.0, 1e3, true, false}, "m", 1e-3);
+  g.temperature_limit = m.number("temperature_limit", Range{0.0, 1e6, true, false}, "K above the boundary", kInf);
+  g.temperature_weight = m.number("temperature_weight", weight, "m/(K^2 s)", std::isfinite(g.temperature_limit) ? 1.0 : 0.0);
+  g.domain_weight = m.number("domain_weight", weight, "1/(m s)", 0.0);
   g.bounds = enum_of(m.choice("bounds", names_of(kBounds, "path_box"), "path_box"), kBounds);
-  g.bounds_margin = m.number("bounds_margin", kNonNegative, "m", 2e-3);
+  g.bounds_margin = m.number("bounds_margin", Range{0.0, 100.0}, "m", 2e-3);
   g.warm_start = m.boolean("warm_start", true);
   g.integrator = enum_of(m.choice("integrator", names_of(kIntegrators, name_of(s.integrator, kIntegrators)),
                                   name_of(s.integrator, kIntegrators)), kIntegrators);
@@ -407,10 +502,10 @@ void read_mpc(Section& root, Scenario& s) {
   g.search = enum_of(q.choice("search", names_of(kSearches, "none"), "none"), kSearches);
   g.complete_search = q.boolean("complete_search", true);
   g.search_points = int(q.integer("search_points", 0, 100000, 0));
-  g.initial_mesh_size = q.number("initial_mesh_size", kPositive, "m", 0.5e-3);
-  g.tol_mesh = q.number("tol_mesh", kNonNegative, "m", 1e-7);
-  g.tol_x = q.number("tol_x", kNonNegative, "m", 0.05e-3);
-  g.tol_fun = q.number("tol_fun", kNonNegative, "m (the cost's unit)", 0.0);
+  g.initial_mesh_size = q.number("initial_mesh_size", Range{0.0, 1.0, true, false}, "m", 0.5e-3);
+  g.tol_mesh = q.number("tol_mesh", Range{0.0, 1.0}, "m", 1e-7);
+  g.tol_x = q.number("tol_x", Range{0.0, 1.0}, "m", 0.05e-3);
+  g.tol_fun = q.number("tol_fun", Range{0.0, 1e3}, "m (the cost's unit)", 0.0);
   g.max_iterations = int(q.integer("max_iterations", 1, 1000000, 200));
   g.max_function_evaluations = int(q.integer("max_function_evaluations", 1, 100000000, 200));
   g.cache = q.boolean("cache", false);
@@ -427,66 +522,74 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   meta.finish();
 
   Section liquid = root.table("liquid", true);
-  s.liquid.density = liquid.number("density", kPositive, "kg/m^3");
-  s.liquid.specific_heat = liquid.number("specific_heat", kPositive, "J/(kg K)");
-  s.liquid.conductivity = liquid.number("conductivity", kPositive, "W/(m K)");
-  s.liquid.thickness = liquid.number("thickness", kPositive, "m");
-  s.liquid.absorption = liquid.number("absorption", kPositive, "1/m");
+  // Physical ranges, orders of magnitude beyond any liquid layer, so that
+  // every product the models form stays finite (README "Scenario format").
+  s.liquid.density = liquid.number("density", Range{1e-2, 1e5}, "kg/m^3");
+  s.liquid.specific_heat = liquid.number("specific_heat", Range{1.0, 1e6}, "J/(kg K)");
+  s.liquid.conductivity = liquid.number("conductivity", Range{1e-6, 1e4}, "W/(m K)");
+  s.liquid.thickness = liquid.number("thickness", Range{1e-7, 1.0}, "m");
+  s.liquid.absorption = liquid.number("absorption", Range{1e-6, 1e9}, "1/m");
   liquid.finish();
 
   Section domain = root.table("domain", true);
-  const Vec2 dx = domain.vec2("x", kAny, "m");
-  const Vec2 dy = domain.vec2("y", kAny, "m");
-  if (!(dx.x() < dx.y())) domain.fail("x", "must be [min, max] with min < max (m)");
-  if (!(dy.x() < dy.y())) domain.fail("y", "must be [min, max] with min < max (m)");
+  const Range coordinate{-100.0, 100.0};
+  const Vec2 dx = domain.vec2("x", coordinate, "m");
+  const Vec2 dy = domain.vec2("y", coordinate, "m");
+  if (!(dx.x() + 1e-6 <= dx.y())) domain.fail("x", "must be [min, max] with min + 1e-6 <= max (m)");
+  if (!(dy.x() + 1e-6 <= dy.y())) domain.fail("y", "must be [min, max] with min + 1e-6 <= max (m)");
   s.domain = {{dx.x(), dy.x()}, {dx.y(), dy.y()}};
   s.stop_at_boundary = domain.boolean("stop_at_boundary", true);
   domain.finish();
 
   Section time = root.table("time", true);
-  s.duration = time.number("duration", kPositive, "s");
+  s.duration = time.number("duration", Range{0.0, 1e7, true, false}, "s");
   s.step = time.number("step", Range{0.0, s.duration, true, false}, "s, at most time.duration");
+  // The run is a whole number of steps, t_k = k dt (5.3); it must be one or more
+  // and countable in a long.
+  if (!(s.duration / s.step <= kMaxSteps))
+    time.fail("step", fmt::format("= {} s gives {:.3g} steps over time.duration = {} s; at most {:.0e} "
+                                  "steps are allowed", s.step, s.duration / s.step, s.duration, kMaxSteps));
   time.finish();
 
   Section droplet = root.table("droplet", true);
-  s.droplet.mass = droplet.number("mass", kPositive, "kg");
-  s.droplet.thermal_gain = droplet.number("thermal_gain", kAny, "N m/K");
+  s.droplet.mass = droplet.number("mass", Range{1e-15, 1e3}, "kg");
+  s.droplet.thermal_gain = droplet.number("thermal_gain", Range{-1.0, 1.0}, "N m/K");
   s.droplet.drag_law =
       enum_of(droplet.choice("drag_law", names_of(kDragLaws, "quadratic"), "quadratic"), kDragLaws);
   s.droplet.drag = droplet.number(
-      "drag", kPositive,
+      "drag", Range{1e-15, 1e3},
       s.droplet.drag_law == solvers::DragLaw::kQuadratic ? "kg/m (quadratic)" : "kg/s (linear)");
   s.droplet_position = droplet.vec2("position", kAny, "m");
   if (!s.domain.contains(s.droplet_position)) {
     droplet.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.droplet_position)));
   }
   const Vec2 at_rest = Vec2::Zero();
-  s.droplet_velocity = droplet.vec2("velocity", kAny, "m/s", &at_rest);
+  s.droplet_velocity = droplet.vec2("velocity", Range{-10.0, 10.0}, "m/s", &at_rest);
   s.integrator = enum_of(droplet.choice("integrator", names_of(kIntegrators, "heun"), "heun"),
                          kIntegrators);
   droplet.finish();
 
   Section laser = root.table("laser", true);
-  s.max_power = laser.number("max_power", kPositive, "W");
+  s.max_power = laser.number("max_power", Range{0.0, 1e4, true, false}, "W");
   s.point_source = laser.choice("profile", {"gaussian", "point"}, "gaussian") == "point";
   if (s.point_source) {
     if (laser.has("radius")) laser.fail("radius", "applies to profile = \"gaussian\" only");
     laser.node("radius", false);
     s.beam.radius = 0.0;
   } else {
-    s.beam.radius = laser.number("radius", kPositive, "m");
+    s.beam.radius = laser.number("radius", Range{1e-7, 1.0}, "m");
   }
   laser.finish();
 
   Section gantry = root.table("gantry", false);
   s.gantry_dynamics = gantry.boolean("dynamics", false);
   if (s.gantry_dynamics) {
-    s.gantry.mass = gantry.number("mass", kPositive, "kg");
-    s.gantry.friction = gantry.number("friction", kNonNegative, "N s/m");
-    s.gantry.gain = gantry.number("gain", kPositive, "N/A");
-    s.gantry.max_current = gantry.number("max_current", kPositive, "A");
-    s.gantry.max_speed = gantry.number("max_speed", kPositive, "m/s");
-    s.position_gain = gantry.number("position_gain", kNonNegative, "1/s, 0 = 1/time.step", 0.0);
+    s.gantry.mass = gantry.number("mass", Range{1e-6, 1e4}, "kg");
+    s.gantry.friction = gantry.number("friction", Range{0.0, 1e6}, "N s/m");
+    s.gantry.gain = gantry.number("gain", Range{1e-6, 1e6}, "N/A");
+    s.gantry.max_current = gantry.number("max_current", Range{1e-6, 1e4}, "A");
+    s.gantry.max_speed = gantry.number("max_speed", Range{1e-6, 100.0}, "m/s");
+    s.position_gain = gantry.number("position_gain", Range{0.0, 1e9}, "1/s, 0 = 1/time.step", 0.0);
     s.gantry_position_given = gantry.has("position");
     if (s.gantry_position_given) {
       s.gantry_position = gantry.vec2("position", kAny, "m");
@@ -524,7 +627,7 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     for (const char* k : {"element_size", "load", "gradient", "modes", "time_step"})
       if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\" or \"spectral\"");
   } else {
-    s.fe.element_size = thermal.number("element_size", kPositive, "m");
+    s.fe.element_size = thermal.number("element_size", Range{1e-7, 1.0}, "m");
     solvers::RectMesh probe;
     std::string mesh_error;
     if (!solvers::RectMesh::Create(s.domain, s.fe.element_size, &probe, &mesh_error))
@@ -588,12 +691,13 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
                             g.axes[0] == g.axes[1]))
       h.fail("axes", "must be two different controller axes, e.g. \"XY\" (GRBL) or \"XZ\" (the EvoBot)");
     const Vec2 unit(1e3, 1e3), zero = Vec2::Zero();
-    g.axis_scale = h.vec2("axis_scale", kAny, "controller units per m, e.g. [1000, -1000]", &unit);
-    if (g.axis_scale.x() == 0.0 || g.axis_scale.y() == 0.0) h.fail("axis_scale", "must not be 0");
-    g.axis_offset = h.vec2("axis_offset", kAny, "controller units at x = y = 0", &zero);
+    g.axis_scale = h.vec2("axis_scale", Range{-1e9, 1e9}, "controller units per m, e.g. [1000, -1000]", &unit);
+    if (std::abs(g.axis_scale.x()) < 1e-6 || std::abs(g.axis_scale.y()) < 1e-6)
+      h.fail("axis_scale", "must not be 0 (|scale| >= 1e-6 controller units per m)");
+    g.axis_offset = h.vec2("axis_offset", Range{-1e9, 1e9}, "controller units at x = y = 0", &zero);
     g.laser = h.has("laser") ? h.choice("laser", {"m3", "m4", "m42", "m286"}) : (h.node("laser", false), std::string());
     g.laser_pin = int(h.integer("laser_pin", 0, 255, 9));
-    g.feed = h.number("feed", kPositive, "mm/min", 30000.0);
+    g.feed = h.number("feed", Range{0.0, 1e6, true, false}, "mm/min", 30000.0);
     g.target_deadline = h.number("target_deadline", Range{0.0, 10.0, true, true}, "s", 0.15);
     g.response_timeout = h.number("response_timeout", Range{0.0, 10.0, true, true}, "s", 0.08);
     g.max_still_on = h.number("max_still_on", Range{0.0, 3600.0, true, true}, "s", 5.0);
@@ -602,6 +706,9 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
 
   Section output = root.table("output", false);
   s.snapshot_interval = output.number("snapshot_interval", kNonNegative, "s, 0 = none", 0.0);
+  if (s.snapshot_interval > 0.0 && s.snapshot_interval < s.step * (1 - 1e-9))
+    output.fail("snapshot_interval", fmt::format("= {} s is shorter than time.step = {} s: at most one "
+                                                 "snapshot per step (0 = none)", s.snapshot_interval, s.step));
   s.record_every = output.integer("record_every", 1, 1000000, 1);
   if (output.has("snapshot_grid")) {
     const Vec2 g = output.vec2("snapshot_grid", Range{2.0, 2000.0}, "points along x and y");
@@ -665,6 +772,14 @@ std::string ScenarioError::what() const {
 bool parse_scenario(const std::string& text, const std::string& file, Scenario* scenario,
                     ScenarioError* error) {
   Scenario s;
+  {
+    int line = 0;
+    std::string message;
+    if (!check_structure(text, &line, &message)) {
+      *error = {file, line, "", "refused before parsing: " + message};
+      return false;
+    }
+  }
   try {
     toml::table doc = toml::parse(text, file);
     read(doc, file, s);
@@ -682,15 +797,13 @@ bool parse_scenario(const std::string& text, const std::string& file, Scenario* 
 
 bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* error,
                    std::string* text) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    *error = {path, 0, "", "cannot open the scenario file"};
+  std::string content, why;
+  if (!read_input_file(path, kMaxScenarioBytes, &content, &why)) {
+    *error = {path, 0, "", "the scenario file " + why};
     return false;
   }
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  if (text) *text = buffer.str();
-  return parse_scenario(buffer.str(), path, scenario, error);
+  if (text) *text = content;
+  return parse_scenario(content, path, scenario, error);
 }
 
 template <class Line, class Num, class Vec, class Str>
@@ -743,6 +856,14 @@ static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str 
   line(fmt::format("max_iterations = {}", m.max_iterations));
   line(fmt::format("max_function_evaluations = {}", m.max_function_evaluations));
   line(std::string("cache = ") + (m.cache ? "true" : "false"));
+}
+
+std::vector<std::string> scenario_inputs(const Scenario& s, const std::string& file) {
+  std::vector<std::string> out{file};
+  const auto base = std::filesystem::path(file).parent_path();
+  if (!s.has_mpc && s.program.type == ProgramType::kCsv) out.push_back((base / s.program.file).string());
+  if (s.has_mpc && !s.path.file.empty()) out.push_back((base / s.path.file).string());
+  return out;
 }
 
 std::string to_toml(const Scenario& s) {

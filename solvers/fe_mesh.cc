@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 namespace marangoni::solvers {
@@ -59,7 +60,23 @@ bool RectMesh::Create(const Box& domain, double element_size, RectMesh* mesh, st
     *error = "the domain must have positive extent";
     return false;
   }
-  const auto nx = std::size_t(std::lround(lx / element_size)), ny = std::size_t(std::lround(ly / element_size));
+  if (!std::isfinite(lx) || !std::isfinite(ly)) {
+    *error = "the domain's extent is not a finite number (m)";
+    return false;
+  }
+  // The counts are formed in double and checked before any integer conversion:
+  // lround of 1e21 is undefined behaviour. 1e7 elements per axis is far beyond
+  // any mesh that fits in memory (the resource estimate refuses much less).
+  constexpr double kMaxPerAxis = 1e7;
+  const double rx = std::round(lx / element_size), ry = std::round(ly / element_size);
+  if (!(rx <= kMaxPerAxis && ry <= kMaxPerAxis)) {
+    char text[160];
+    std::snprintf(text, sizeof text, "the element size gives %.3g x %.3g elements; at most %.0e per axis",
+                  rx, ry, kMaxPerAxis);
+    *error = text;
+    return false;
+  }
+  const auto nx = std::size_t(rx), ny = std::size_t(ry);
   if (nx < 2 || ny < 2) {
     *error = "the element size is larger than half the domain: no interior node is left";
     return false;
@@ -192,8 +209,10 @@ std::vector<double> RectMesh::axis_quadrature_load(double c, double lower, doubl
   static const double wq[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731,
                                0.1739274225687269};
   const double reach = 4.0 * rl, peak = std::sqrt(2.0 / std::numbers::pi) / rl;
-  const auto e0 = std::size_t(std::max(0.0, std::floor((c - reach - lower) / h)));
-  const auto e1 = std::min(n, std::size_t(std::max(0.0, std::ceil((c + reach - lower) / h))));
+  // Clamped in double before the conversion (a far spot must not overflow it).
+  const double nd = double(n);
+  const auto e0 = std::size_t(std::clamp(std::floor((c - reach - lower) / h), 0.0, nd));
+  const auto e1 = std::size_t(std::clamp(std::ceil((c + reach - lower) / h), 0.0, nd));
   std::vector<double> f(e1 > e0 ? e1 - e0 + 1 : 0, 0.0);
   for (std::size_t e = e0; e < e1; ++e)
     for (int q = 0; q < 4; ++q) {

@@ -65,7 +65,8 @@ void PulseSumModel::step(double dt, const Vec2& from, const Vec2& to, double p0,
       add_pulse(0.5 * (from + to), 0.5 * (p0 + p1) * dt, time_ + 0.5 * dt);
       break;
   }
-  time_ += dt;
+  clock_.advance(dt);
+  time_ = clock_.now();
   if (options_.compression_tolerance > 0.0 &&
       ++steps_since_compression_ >= std::max(1, options_.compress_every)) {
     compress();

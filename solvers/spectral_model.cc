@@ -158,7 +158,8 @@ void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, dou
     a_[m] = decay_[m] * a_[m] + gain_[m] * (load_from_[m] * p0 + load_to[m] * p1);
   load_from_ = std::move(load_to);
   cached_from_ = to;
-  time_ += dt;
+  clock_.advance(dt);
+  time_ = clock_.now();
 }
 
 double SpectralThermalModel::node_value(std::span<const double> a, std::size_t i, std::size_t j) const {

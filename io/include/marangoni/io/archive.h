@@ -75,8 +75,31 @@ struct Archive {
 };
 
 // Returns false with a message naming the file on failure; `path` is then untouched.
+// Writes FILE.partial-<pid>, fsyncs it and renames it over FILE; SIGINT, SIGTERM
+// and SIGHUP that arrive meanwhile are held until the rename is done (then
+// delivered as before), and stale FILE.partial-<pid> of processes that are gone
+// are removed first.
 bool write_archive(const std::string& path, const Archive& archive, std::string* error);
+
+// Whether an archive may be written to `path`, asked before any work: a new
+// name in an existing folder we may write to, or an existing regular file we
+// may write that is none of `inputs` (the scenario, its CSV files). Refused: a
+// symbolic link, a device (e.g. /dev/null), a FIFO, a socket, a directory, an
+// unwritable file or folder. *error says which, naming the path.
+bool check_output_path(const std::string& path, const std::vector<std::string>& inputs,
+                       std::string* error);
+
+// Removes FILE.partial-<pid> files beside `path` whose process has exited
+// (left by a kill -9); returns how many.
+int remove_stale_partials(const std::string& path);
 bool read_archive(const std::string& path, Archive* archive, std::string* error);
+
+// The schema of README "Archive schema" beyond what read_archive needs to read:
+// every time series has N rows (N >= 1, t non-decreasing), vectors N x 2,
+// snapshots M x ny x nx, every dataset prod(shape) values, every value finite,
+// and an /mpc group the series and solves that `plot` draws, of matching
+// lengths. False with *error naming the first dataset that breaks it.
+bool validate_archive(const Archive& archive, std::string* error);
 
 // Provenance for this process: version, commit, UTC time, host.
 Provenance current_provenance(const std::string& scenario_path, const std::string& scenario_text,

@@ -10,6 +10,16 @@
 
 namespace marangoni::io {
 
+// Reads an input file whole: refused unless it is a regular file (after
+// symlinks) of at most max_bytes, so that /dev/zero, a FIFO or a directory
+// can neither hang nor exhaust memory. On failure *error says why.
+bool read_input_file(const std::string& path, std::size_t max_bytes, std::string* text,
+                     std::string* error);
+
+// Limits of a CSV input (README "Scenario format").
+inline constexpr std::size_t kMaxCsvBytes = 256u << 20;  // 256 MiB
+inline constexpr std::size_t kMaxCsvLine = 4096;         // characters per line
+
 struct CsvError {
   std::string file;
   int line = 0;

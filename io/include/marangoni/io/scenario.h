@@ -165,6 +165,10 @@ bool parse_scenario(const std::string& text, const std::string& file, Scenario* 
 bool load_scenario(const std::string& path, Scenario* scenario, ScenarioError* error,
                    std::string* text = nullptr);
 
+// The files a run reads: the scenario and its CSV program or path (an output
+// must be none of them).
+std::vector<std::string> scenario_inputs(const Scenario& scenario, const std::string& file);
+
 // The scenario as TOML that parse_scenario reads back to an equal Scenario.
 std::string to_toml(const Scenario& scenario);
 

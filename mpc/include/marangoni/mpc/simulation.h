@@ -24,7 +24,9 @@ struct SimulationOptions {
 };
 
 struct SimulationSummary {
-  enum class Termination { kCompleted, kStopped, kLeftDomain, kFinished };
+  // kNonFinite: a NaN or an infinity appeared in the state (message says where);
+  // the run stops at that step.
+  enum class Termination { kCompleted, kStopped, kLeftDomain, kFinished, kNonFinite };
   Termination termination = Termination::kCompleted;
   long steps = 0;
   double final_time = 0.0;                       // s

@@ -48,6 +48,8 @@ class Plant {
   void step(const LaserCommand& command);
 
   const PlantState& state() const { return state_; }
+  // t_{k+1} = (k + 1) dt exactly: the time the next step() ends at.
+  double next_time() const { return thermal_->time_after(options_.step); }
   const ThermalModel& thermal() const { return *thermal_; }
   const PlantOptions& options() const { return options_; }
   const GantryParameters& gantry_parameters() const { return gantry_; }

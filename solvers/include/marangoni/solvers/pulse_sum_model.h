@@ -53,6 +53,7 @@ class PulseSumModel final : public ThermalModel {
 
   void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
   double time() const override { return time_; }
+  double time_after(double dt) const override { return clock_.after(dt); }
   double temperature_at(const Vec2& x) const override;
   Vec2 gradient_at(const Vec2& x) const override;
   void probe(const Vec2& x, double* temperature, Vec2* gradient) const override;
@@ -96,7 +97,8 @@ class PulseSumModel final : public ThermalModel {
 
   kernels::PulseConstants constants_;
   PulseSumOptions options_;
-  double time_ = 0.0;
+  double time_ = 0.0;  // = clock_.now()
+  StepClock clock_;
   std::size_t emitted_ = 0;
   int steps_since_compression_ = 0;
   // Structure of arrays; entries are pulses or merged groups, oldest first.

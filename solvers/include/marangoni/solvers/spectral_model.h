@@ -45,6 +45,7 @@ class SpectralThermalModel final : public ThermalModel {
 
   void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
   double time() const override { return time_; }
+  double time_after(double dt) const override { return clock_.after(dt); }
   double temperature_at(const Vec2& x) const override;
   Vec2 gradient_at(const Vec2& x) const override;
   void sample(const Grid& grid, std::span<double> out) const override;
@@ -97,7 +98,8 @@ class SpectralThermalModel final : public ThermalModel {
   std::vector<double> lambda_x_, lambda_y_;  // 1-D generalised eigenvalues, 1/m^2
   std::vector<double> phi_x_, phi_y_;      // [p * (n-1) + (i-1)]: Mbar-normalised DST vectors
   std::vector<double> a_;                  // modal state [q * px + p], K m
-  double time_ = 0.0;
+  double time_ = 0.0;  // = clock_.now()
+  StepClock clock_;
   // Per-step caches (a workspace, not state).
   double cached_dt_ = -1.0;
   std::vector<double> decay_, gain_, load_from_;

@@ -48,6 +48,32 @@ class Forecast {
   virtual bool concurrent_batches() const { return true; }
 };
 
+// Model time as a whole number of steps, t = t0 + k dt: one rounded product
+// instead of a sum of k rounded terms, which drifts (500 steps of 0.01 s sum to
+// 4.999999999999938 s, so a schedule at 5 s would fire one step late). A new dt
+// starts a new count at the current time.
+class StepClock {
+ public:
+  double now() const { return time_; }
+  // The time after one more step of dt, exactly as advance(dt) will set it.
+  double after(double dt) const {
+    return dt == dt_ ? base_ + double(count_ + 1) * dt : time_ + dt;
+  }
+  void advance(double dt) {
+    if (dt != dt_) {
+      base_ = time_;
+      dt_ = dt;
+      count_ = 0;
+    }
+    ++count_;
+    time_ = base_ + double(count_) * dt_;
+  }
+
+ private:
+  double base_ = 0.0, dt_ = 0.0, time_ = 0.0;
+  long count_ = 0;
+};
+
 class ThermalModel {
  public:
   virtual ~ThermalModel() = default;
@@ -55,6 +81,8 @@ class ThermalModel {
   // (W). Implementations state how they discretise the load.
   virtual void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) = 0;
   virtual double time() const = 0;
+  // time() after one more step(dt): what a schedule compares with (StepClock).
+  virtual double time_after(double dt) const { return time() + dt; }
   virtual double temperature_at(const Vec2& x) const = 0;  // K above the boundary
   virtual Vec2 gradient_at(const Vec2& x) const = 0;       // K/m
   // Both at once (one pass where the model can).
