@@ -21,6 +21,7 @@
 #include "marangoni/hw/tracker.h"
 #include "marangoni/io/csv.h"
 #include "marangoni/io/archive.h"
+#include "marangoni/io/resources.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/mpc/tracking_mpc.h"
 
@@ -361,6 +362,13 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
     inputs.push_back(a.calibration);
     if (!io::check_output_path(output, inputs, &error)) {
       fmt::print(stderr, "marangoni gantry run: --output {}\n", error);
+      return kExitBadInput;
+    }
+    // Real time: the run takes its duration whatever the estimate; memory still counts.
+    io::ResourceLimits limits = io::default_resource_limits();
+    limits.seconds = INFINITY;
+    if (!io::check_resources(scenario, a.scenario, limits, nullptr, &serror)) {
+      fmt::print(stderr, "marangoni gantry run: {}\n", serror.what());
       return kExitBadInput;
     }
   }

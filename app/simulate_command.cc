@@ -268,6 +268,8 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                      {"peak_temperature_at_droplet", summary.peak_temperature},
                      {"peak_temperature_in_snapshots", peak_field},
                      {"wall_time", summary.wall_time},
+                     {"estimated_seconds", estimate.seconds},
+                     {"estimated_memory", estimate.memory_bytes},
                      {"left_domain", summary.termination ==
                                          mpc::SimulationSummary::Termination::kLeftDomain ? 1.0 : 0.0}};
   MpcStats mpc_stats;

@@ -84,6 +84,7 @@ ResourceEstimate estimate_resources(const Scenario& s) {
   double step_seconds = 0.0;  // mean cost of one plant step
   double model_bytes = 0.0;
   double mpc_step_seconds = 0.0;  // one candidate, one forecast step
+  double setup_seconds = 0.0;     // building the model
   const Vec2 extent = s.domain.upper - s.domain.lower;
   std::string model_key = "time.step";
   switch (s.thermal_model) {
@@ -109,6 +110,8 @@ ResourceEstimate estimate_resources(const Scenario& s) {
         const double nnz = 4.0 * e.unknowns * std::max(1.0, std::log2(e.unknowns));
         model_bytes = 16.0 * nnz + 40 * 8.0 * e.unknowns;
         step_seconds = kFactorNonzeroSeconds * nnz;
+        // Assembly, and the factorisation: ~nnz^1.5 (37.9 s at 6.55e7, results/fe.md).
+        setup_seconds = 1e-6 * e.unknowns + 7e-11 * std::pow(nnz, 1.5);
         mpc_step_seconds = 30e-6 * e.unknowns / 2028.0;  // results/mpc.md, Tab. 4.5 mesh
       } else {
         double modes = e.unknowns;
@@ -118,6 +121,8 @@ ResourceEstimate estimate_resources(const Scenario& s) {
         model_bytes = 8.0 * (2 * (nx * nx + ny * ny) + 12 * e.unknowns);
         step_seconds = kModeSeconds * modes + kModeSeconds * (nx + ny) * kProbesPerStep * 4;
         mpc_step_seconds = 4 * kModeSeconds * std::sqrt(modes) * kProbesPerStep;
+        // Mode shapes and the load and gradient tables (measured: 1.1 s at 2.5e6 nodes).
+        setup_seconds = 400e-9 * e.unknowns + 8e-9 * (nx * nx + ny * ny);
       }
       break;
     }
@@ -144,7 +149,7 @@ ResourceEstimate estimate_resources(const Scenario& s) {
                                        ? kPulseTermSeconds * e.history_terms
                                        : 20e-9);
   e.memory_bytes = kBaseBytes + model_bytes + records * kRecordBytes + snapshot_bytes + mpc_bytes;
-  e.seconds = e.steps * step_seconds + mpc_seconds + snapshot_seconds + e.steps * 50e-9;
+  e.seconds = setup_seconds + e.steps * step_seconds + mpc_seconds + snapshot_seconds + e.steps * 50e-9;
 
   // Which key to blame: the largest term.
   const double terms_memory[] = {model_bytes, records * kRecordBytes, snapshot_bytes, mpc_bytes};
@@ -155,7 +160,7 @@ ResourceEstimate estimate_resources(const Scenario& s) {
   if (e.memory_key == std::string("output.snapshot_interval") &&
       double(s.snapshot_nx) * double(s.snapshot_ny) > 1e5)
     e.memory_key = "output.snapshot_grid";
-  const double terms_time[] = {e.steps * step_seconds, mpc_seconds, snapshot_seconds};
+  const double terms_time[] = {e.steps * step_seconds + setup_seconds, mpc_seconds, snapshot_seconds};
   const char* keys_time[] = {model_key == "time.step" ? "time.step" : "thermal.element_size",
                              "mpc.search.max_function_evaluations", "output.snapshot_interval"};
   e.time_key = keys_time[std::max_element(std::begin(terms_time), std::end(terms_time)) -

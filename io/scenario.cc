@@ -358,6 +358,8 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
   g.on = p.number("on", kNonNegative, "s", 0.0);
   // [on, off) is compared with t_k = k dt (an exact product, no accumulated sum).
   g.off = p.number("off", kPositive, "s", kInf);
+  if (g.on >= s.duration)
+    p.fail("on", fmt::format("= {} s is not before time.duration = {} s: the laser would never fire", g.on, s.duration));
   if (g.off <= g.on) p.fail("off", fmt::format("= {} must be later than program.on = {} (s)", g.off, g.on));
   auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
     if (!s.domain.contains(x)) {
@@ -567,6 +569,19 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
   s.droplet_velocity = droplet.vec2("velocity", Range{-10.0, 10.0}, "m/s", &at_rest);
   s.integrator = enum_of(droplet.choice("integrator", names_of(kIntegrators, "heun"), "heun"),
                          kIntegrators);
+  // Explicit drag (Euler 3.31, Heun): the velocity row decays by 1 - z + z^2/2
+  // per step with z = dt c / m_D (c = c_D, or c_D |v| for quadratic drag), which
+  // grows without bound once z > 2: the run would end in infinities.
+  if (s.integrator == solvers::DropletIntegrator::kEuler || s.integrator == solvers::DropletIntegrator::kHeun) {
+    const bool linear = s.droplet.drag_law == solvers::DragLaw::kLinear;
+    const double rate = s.droplet.drag * (linear ? 1.0 : s.droplet_velocity.norm()) / s.droplet.mass;
+    if (s.step * rate > 2.0) {
+      droplet.fail(linear ? "drag" : "velocity",
+                   fmt::format("the drag time m_D / c_D{} = {:.3g} s is shorter than time.step / 2 = {:.3g} s: "
+                               "the explicit {} step is unstable; shorten time.step or check droplet.mass and droplet.drag",
+                               linear ? "" : " |v|", 1.0 / rate, 0.5 * s.step, name_of(s.integrator, kIntegrators)));
+    }
+  }
   droplet.finish();
 
   Section laser = root.table("laser", true);

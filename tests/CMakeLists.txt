@@ -36,6 +36,8 @@ set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROP
 add_test(NAME h5py_archive_check
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_archive.py
           ${E2E_DIR}/appA.h5 ${E2E_DIR}/exp1.h5 ${E2E_DIR}/gantry.h5)
+add_test(NAME hostile_cli
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_hostile_cli.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}/scenarios)
 add_test(NAME plot_archive
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni> ${E2E_DIR}/appA.h5 ${E2E_DIR}/appA_plots)
 set_tests_properties(h5py_archive_check plot_archive PROPERTIES FIXTURES_REQUIRED "e2e_archives;e2e_dir")
