@@ -10,7 +10,7 @@ set_source_files_properties(pulse_simd_sse42.cc PROPERTIES COMPILE_OPTIONS "-mss
 set_source_files_properties(pulse_simd_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 # GCC 12 warns about _mm512_undefined_pd inside its own intrinsics headers.
 set_source_files_properties(pulse_simd_avx512.cc PROPERTIES COMPILE_OPTIONS
-  "-mavx512f;-mfma;-Wno-uninitialized;-Wno-maybe-uninitialized")
+  "-mavx512f;-mfma;-Wno-uninitialized;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>")
 target_include_directories(marangoni_kernels PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${MARANGONI_GENERATED_DIR}>
