@@ -24,10 +24,26 @@ option(MARANGONI_WERROR "Treat compiler warnings as errors (the CI build sets th
 option(MARANGONI_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(MARANGONI_BUILD_BENCH "Build the Google Benchmark binaries" ON)
 option(MARANGONI_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# The libFuzzer harnesses of tests/fuzz (clang only; ./run fuzz). Our targets get
+# ASan + UBSan + coverage, and toml++ is compiled into them from its headers
+# (not Debian's prebuilt libtomlplusplus.so), so the TOML parser is fuzzed too.
+option(MARANGONI_FUZZ "Build the libFuzzer harnesses (clang; implies the sanitizers)" OFF)
+if(MARANGONI_FUZZ AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "MARANGONI_FUZZ needs clang (libFuzzer): configure with "
+                      "-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++")
+endif()
 
 # ---- Dependencies (Debian packages; ./run installs them) ---------------------
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
+if(MARANGONI_FUZZ)
+  # Defined before find_package so that its config keeps this target.
+  find_path(TOMLPLUSPLUS_INCLUDE_DIR toml++/toml.h REQUIRED)
+  add_library(tomlplusplus::tomlplusplus INTERFACE IMPORTED)
+  set_target_properties(tomlplusplus::tomlplusplus PROPERTIES
+    INTERFACE_INCLUDE_DIRECTORIES ${TOMLPLUSPLUS_INCLUDE_DIR}
+    INTERFACE_COMPILE_DEFINITIONS TOML_HEADER_ONLY=1)
+endif()
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
@@ -44,9 +60,13 @@ add_library(marangoni_warnings INTERFACE)
 target_compile_options(marangoni_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
   $<$<BOOL:${MARANGONI_WERROR}>:-Werror>)
-if(MARANGONI_SANITIZE)
+if(MARANGONI_SANITIZE OR MARANGONI_FUZZ)
   target_compile_options(marangoni_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   target_link_options(marangoni_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(MARANGONI_FUZZ)
+  # Coverage feedback for libFuzzer; the harnesses link -fsanitize=fuzzer.
+  target_compile_options(marangoni_warnings INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 install(TARGETS marangoni_warnings EXPORT marangoniTargets)
 
@@ -75,6 +95,9 @@ if(MARANGONI_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(MARANGONI_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # ---- Install rules and the exported package ----------------------------------

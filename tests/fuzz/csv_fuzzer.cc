@@ -1,0 +1,44 @@
+// libFuzzer harness: the CSV readers (laser programs "t,x,y,power" and
+// reference paths "x,y") on arbitrary bytes, given to them as a file.
+// Checked beyond "no crash, no sanitizer report, no exception": what they
+// accept satisfies what csv.h promises (finite numbers, >= 2 rows, laser
+// times strictly increasing, powers >= 0); a rejection says why.
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "input_file.h"
+#include "marangoni/io/csv.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  using namespace marangoni::io;
+  static marangoni::fuzz::InputFile file(marangoni::fuzz::InputFile::kMemory);
+  const std::string& path = file.write(data, size);
+
+  std::vector<marangoni::mpc::LaserSample> samples;
+  CsvError error;
+  if (read_laser_csv(path, &samples, &error)) {
+    if (samples.size() < 2) __builtin_trap();
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      const auto& s = samples[i];
+      if (!std::isfinite(s.time) || !s.position.allFinite() || !std::isfinite(s.power) ||
+          s.power < 0.0)
+        __builtin_trap();
+      if (i > 0 && !(s.time > samples[i - 1].time)) __builtin_trap();
+    }
+  } else if (error.message.empty()) {
+    __builtin_trap();
+  }
+
+  std::vector<std::vector<double>> rows;
+  CsvError path_error;
+  if (read_numeric_csv(path, {"x", "y"}, {"m", "m"}, &rows, &path_error)) {
+    if (rows.size() < 2) __builtin_trap();
+    for (const auto& r : rows)
+      if (r.size() != 2 || !std::isfinite(r[0]) || !std::isfinite(r[1])) __builtin_trap();
+  } else if (path_error.message.empty()) {
+    __builtin_trap();
+  }
+  return 0;
+}
