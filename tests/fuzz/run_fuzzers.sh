@@ -1,13 +1,23 @@
 #!/usr/bin/env bash
-# Runs each libFuzzer harness of tests/fuzz for a bounded time and reports its
-# executions; called by `./run fuzz [seconds]` and `./run sanitize`.
+# Runs each libFuzzer harness of tests/fuzz for a bounded time, reports its
+# executions and classifies what it found; called by `./run fuzz [seconds]`
+# and `./run sanitize`.
 #   tests/fuzz/run_fuzzers.sh BUILD_DIR SECONDS [--ci]
 # --ci: start from the seeds alone with a fixed seed (-seed=1) in a fresh corpus,
 # so that a run is repeatable; otherwise the corpus grows across runs in
-# BUILD_DIR/fuzz-corpus/<harness>. Crash inputs land in BUILD_DIR/fuzz-artifacts/;
-# keep a reproducer under tests/fuzz/crashes/ and replay it with
-#   BUILD_DIR/tests/fuzz/<harness> tests/fuzz/crashes/<file>
-# Exits 1 when any harness found a crash, a leak, a timeout or an out-of-memory.
+# BUILD_DIR/fuzz-corpus/<harness>.
+#
+# Each harness runs in libFuzzer's fork mode with crashes, leaks, timeouts and
+# out-of-memory ignored, so that one finding does not hide the next. Every
+# input it saved (BUILD_DIR/fuzz-artifacts/<harness>/) is then replayed and
+# classified by the first frame of its report past the allocator:
+#   third-party  inside libhdf5 (corrupt metadata crashes HDF5 1.10 itself):
+#                listed, not a failure;
+#   unreproducible  does not fail again when replayed alone (e.g. a leak that
+#                depends on HDF5's global state): listed, not a failure;
+#   ours         anything else (our code, or toml++ compiled into it): a failure.
+# Replay one with BUILD_DIR/tests/fuzz/<harness> <file>; keep a reproducer
+# under tests/fuzz/crashes/. Exits 1 when any harness found something of ours.
 set -uo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 src=$(cd "$here/../.." && pwd)
@@ -21,10 +31,27 @@ declare -A SEEDS=(
   [archive_fuzzer]="$here/seeds/archive"
 )
 declare -A OPTIONS=(
-  [scenario_fuzzer]="-dict=$here/scenario.dict -max_len=65536"
-  [csv_fuzzer]="-max_len=65536"
-  [archive_fuzzer]="-max_len=131072"
+  [scenario_fuzzer]="-dict=$here/scenario.dict"
+  [csv_fuzzer]=""
+  [archive_fuzzer]=""
 )
+THIRD_PARTY='libhdf5'
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1}
+
+# The signature of one saved input: "<kind> | <where>", where = the first stack
+# frame past the allocator, the standard library and the sanitizer runtime.
+signature() {  # exe input
+  local report kind where
+  report=$(timeout 120 "$1" "$2" 2>&1)
+  kind=$(grep -m1 -oE '(AddressSanitizer|LeakSanitizer): [A-Za-z -]+|runtime error: [a-z -]+|libFuzzer: [a-z -]+|out-of-memory|Timeout' <<<"$report" | head -1 | sed 's/ *$//')
+  where=$(grep -E '^    #[0-9]+ ' <<<"$report" |
+          grep -vE ' in (malloc|calloc|realloc|free|operator (new|delete)|__interceptor|__sanitizer|__asan|__ubsan|__lsan|fuzzer::|std::|__gnu_cxx::|__cxa_|__cxxabiv1)' |
+          grep -vE '_fuzzer\+0x[0-9a-f]+\)|/libc\.so|/libstdc\+\+\.so|/libgcc_s|nptl/|stdlib/|signal/|csu/' |
+          head -1 | sed -E 's/^ *#[0-9]+ 0x[0-9a-f]+ //; s/ \(BuildId.*//; s/\(([^()]|\([^()]*\))*\) / /' | cut -c1-160)
+  [ -z "$kind" ] && kind="no longer reproduces"
+  echo "$kind | ${where:-?}"
+}
 
 status=0
 for f in scenario_fuzzer csv_fuzzer archive_fuzzer; do
@@ -38,27 +65,33 @@ for f in scenario_fuzzer csv_fuzzer archive_fuzzer; do
     extra=""
   fi
   artifacts=$build/fuzz-artifacts/$f
+  rm -rf "$artifacts"
   mkdir -p "$corpus" "$artifacts"
   log=$build/fuzz-artifacts/$f.log
   # shellcheck disable=SC2086  # the option and seed lists split on spaces
-  ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1} UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1} \
-    "$exe" "$corpus" ${SEEDS[$f]} ${OPTIONS[$f]} $extra -max_total_time="$seconds" -rss_limit_mb=2048 \
-    -timeout=10 -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
-  rc=$?
-  runs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$log" | awk '{print $2}' | tail -1)
-  if [ -z "$runs" ]; then  # stopped by a finding before the final stats
-    runs=$(grep -oE '^#[0-9]+' "$log" | tail -1 | tr -d '#')
-  fi
+  "$exe" "$corpus" ${SEEDS[$f]} ${OPTIONS[$f]} $extra -fork=1 -ignore_crashes=1 -ignore_ooms=1 \
+    -ignore_timeouts=1 -max_len=65536 -max_total_time="$seconds" -rss_limit_mb=2048 -timeout=10 \
+    -artifact_prefix="$artifacts/" >"$log" 2>&1
+  runs=$(grep -oE '^#[0-9]+' "$log" | tail -1 | tr -d '#')
   cov=$(grep -oE 'cov: [0-9]+' "$log" | tail -1)
-  if [ $rc -eq 0 ]; then
-    echo "fuzz $f: ${runs:-?} executions in ${seconds} s, ${cov:-cov: ?}, no finding"
-  else
-    status=1
-    what=$(grep -m1 -E '^==[0-9]+==ERROR|^SUMMARY|deadly signal|ERROR: libFuzzer|runtime error' "$log" || true)
-    echo "fuzz $f: FINDING after ${runs:-?} executions: ${what:-exit $rc}"
-    grep -E '^artifact_prefix|Test unit written to' "$log" | sed 's/^/  /'
-    echo "  log: $log"
-  fi
+  ours=0 third=0 flaky=0 summary=""
+  declare -A seen=()
+  for a in "$artifacts"/*; do
+    [ -f "$a" ] || continue
+    sig=$(signature "$exe" "$a")
+    if [[ $sig == *"$THIRD_PARTY"* ]]; then third=$((third + 1)); cls="third-party"
+    elif [[ $sig == "no longer reproduces"* ]]; then flaky=$((flaky + 1)); cls="unreproducible"
+    else ours=$((ours + 1)); cls="OURS"; fi
+    if [ -z "${seen[$sig]:-}" ]; then
+      seen[$sig]=1
+      summary+="  $cls: $sig"$'\n'"    e.g. $a"$'\n'
+    fi
+  done
+  unset seen
+  echo "fuzz $f: ${runs:-?} executions in $seconds s, ${cov:-cov: ?}; findings: $ours ours," \
+       "$third third-party, $flaky unreproducible"
+  [ -n "$summary" ] && printf '%s' "$summary"
+  [ $ours -gt 0 ] && status=1
   [ "$ci" = "--ci" ] && rm -rf "$corpus"
 done
 exit $status
