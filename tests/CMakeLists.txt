@@ -78,3 +78,11 @@ foreach(dialect grbl marlin)
   set_tests_properties(e2e_gantry_run_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir RUN_SERIAL TRUE
                        LABELS no_sanitize)
 endforeach()
+
+# ---- Hostile inputs: ~850 malformed or extreme scenarios through the CLI ---------
+# tests/hostile_corpus.py (README "Scenario format" is its contract). Each case
+# runs under 10 s and a 2 GB address-space limit, which ASan cannot live with:
+# not in the sanitizer run. Alone, so that a busy suite cannot push a case past 10 s.
+add_test(NAME hostile_corpus
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/hostile_corpus.py $<TARGET_FILE:marangoni> --jobs 2)
+set_tests_properties(hostile_corpus PROPERTIES LABELS "no_sanitize;hostile" TIMEOUT 600 RUN_SERIAL TRUE)
