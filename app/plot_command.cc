@@ -65,15 +65,56 @@ int run_python_script(const std::string& name, const std::vector<std::string>& a
   return kExitOk;
 }
 
-int run_plot(const PlotArgs& args) {
-  io::Archive archive;
-  std::string error;
-  if (!io::read_archive(args.archive, &archive, &error)) {
-    fmt::print(stderr, "marangoni plot: {}\n", error);
-    return kExitBadInput;
+// Reads and validates the archive in a child process: libhdf5 1.10 itself
+// crashes on some corrupt files (tests/fuzz/crashes/), and a crash there must
+// be a refusal here. True when the archive is valid; else *error says why.
+bool check_archive(const std::string& path, std::string* error) {
+  int fds[2];
+  if (pipe(fds) != 0) {
+    *error = "cannot create a pipe";
+    return false;
   }
-  if (!io::validate_archive(archive, &error)) {
-    fmt::print(stderr, "marangoni plot: {}: not a valid marangoni archive: {}\n", args.archive, error);
+  const pid_t pid = fork();
+  if (pid < 0) {
+    *error = "cannot fork";
+    return false;
+  }
+  if (pid == 0) {
+    close(fds[0]);
+    io::Archive archive;
+    std::string why;
+    bool ok = io::read_archive(path, &archive, &why);
+    if (ok && !io::validate_archive(archive, &why)) {
+      ok = false;
+      why = path + ": not a valid marangoni archive: " + why;
+    }
+    if (!ok && write(fds[1], why.data(), why.size()) < 0) _exit(3);
+    _exit(ok ? 0 : 2);
+  }
+  close(fds[1]);
+  std::string why;
+  char buffer[4096];
+  ssize_t got;
+  while ((got = read(fds[0], buffer, sizeof buffer)) > 0) why.append(buffer, std::size_t(got));
+  close(fds[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (WIFSIGNALED(status)) {
+    *error = fmt::format("{}: the HDF5 library crashed reading it (signal {}): the file is corrupt",
+                         path, WTERMSIG(status));
+    return false;
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    *error = why.empty() ? path + ": cannot read the archive" : why;
+    return false;
+  }
+  return true;
+}
+
+int run_plot(const PlotArgs& args) {
+  std::string error;
+  if (!check_archive(args.archive, &error)) {
+    fmt::print(stderr, "marangoni plot: {}\n", error);
     return kExitBadInput;
   }
   std::string out = args.output_dir;

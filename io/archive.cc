@@ -155,6 +155,16 @@ void write_texts_at(hid_t file, const std::string& path, const std::vector<std::
   if (n > 0) check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), "dataset " + path);
 }
 
+// The most bytes one dataset may unpack to: what the file can hold at
+// deflate's best ratio (1032:1), at most 2 GiB. A corrupt header that declares
+// 1e18 values is refused before anything is allocated.
+thread_local std::size_t t_max_bytes = std::size_t(1) << 31;
+
+void check_size(double bytes, const std::string& name) {
+  if (!(bytes <= double(t_max_bytes)))
+    throw H5Failure(fmt::format("{} declares {:.3g} bytes, more than the file can hold", name, bytes));
+}
+
 std::string read_string(hid_t object, bool attribute, const std::string& name) {
   hid_t id = attribute ? H5Aopen(object, name.c_str(), H5P_DEFAULT)
                        : H5Dopen2(object, name.c_str(), H5P_DEFAULT);
@@ -162,6 +172,11 @@ std::string read_string(hid_t object, bool attribute, const std::string& name) {
   Handle type(attribute ? H5Aget_type(h) : H5Dget_type(h), H5Tclose, "type of " + name);
   if (H5Tget_class(type) != H5T_STRING || H5Tis_variable_str(type) > 0)
     throw H5Failure(name + " is not a fixed-length string");
+  check_size(double(H5Tget_size(type)), name);
+  {  // one string: a longer dataspace would be read past the buffer
+    Handle space(attribute ? H5Aget_space(h) : H5Dget_space(h), H5Sclose, "space of " + name);
+    if (H5Sget_simple_extent_npoints(space) != 1) throw H5Failure(name + " is not a single string");
+  }
   std::string buffer(H5Tget_size(type), '\0');
   Handle mem = string_type(buffer.size());
   check(attribute ? H5Aread(h, mem, buffer.data())
@@ -174,6 +189,8 @@ std::vector<double> read_doubles(hid_t group, const std::string& name) {
   Handle ds(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose, "cannot open dataset " + name);
   Handle space(H5Dget_space(ds), H5Sclose, "space of " + name);
   const hssize_t n = H5Sget_simple_extent_npoints(space);
+  if (n < 0) throw H5Failure("space of " + name);
+  check_size(8.0 * double(n), name);
   std::vector<double> out(static_cast<std::size_t>(n));
   if (n > 0) check(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "read " + name);
   return out;
@@ -194,6 +211,7 @@ std::vector<std::string> read_texts(hid_t ds, const std::string& name) {
   if (H5Sget_simple_extent_ndims(space) != 1) throw H5Failure(name + ": a text dataset must be 1-D");
   hsize_t n = 0;
   H5Sget_simple_extent_dims(space, &n, nullptr);
+  check_size(double(width) * double(n), name);
   std::vector<char> buffer(std::max<std::size_t>(width * n, 1));
   Handle type = string_type(width);
   if (n > 0) check(H5Dread(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), name);
@@ -227,7 +245,7 @@ herr_t collect_dataset(hid_t group, const char* name, const H5L_info_t*, void* d
     d.values = read_doubles(group, name);
     d.units = read_string(ds, true, "units");
     (*visit->out)[visit->prefix + "/" + name] = std::move(d);
-  } catch (const H5Failure& e) {
+  } catch (const std::exception& e) {  // none may cross H5Lvisit's C frames
     visit->error = e.what();
     return -1;
   }
@@ -235,12 +253,23 @@ herr_t collect_dataset(hid_t group, const char* name, const H5L_info_t*, void* d
 }
 
 herr_t collect_attribute(hid_t object, const char* name, const H5A_info_t*, void* data) {
-  auto* out = static_cast<std::map<std::string, double>*>(data);
-  Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose, name);
-  double v = 0.0;
-  if (H5Aread(attr, H5T_NATIVE_DOUBLE, &v) < 0) return -1;
-  (*out)[name] = v;
-  return 0;
+  // No exception may cross H5Aiterate2's C frames.
+  try {
+    auto* out = static_cast<std::map<std::string, double>*>(data);
+    Handle attr(H5Aopen(object, name, H5P_DEFAULT), H5Aclose, name);
+    double v = 0.0;
+    {  // one number: H5Aread would fill as many as the dataspace declares
+      Handle space(H5Aget_space(attr), H5Sclose, name);
+      Handle type(H5Aget_type(attr), H5Tclose, name);
+      const H5T_class_t c = H5Tget_class(type);
+      if (H5Sget_simple_extent_npoints(space) != 1 || (c != H5T_FLOAT && c != H5T_INTEGER)) return -1;
+    }
+    if (H5Aread(attr, H5T_NATIVE_DOUBLE, &v) < 0) return -1;
+    (*out)[name] = v;
+    return 0;
+  } catch (const std::exception&) {
+    return -1;
+  }
 }
 
 void write_file(const std::string& path, const Archive& a) {
@@ -454,6 +483,12 @@ bool write_archive(const std::string& path, const Archive& archive, std::string*
 bool read_archive(const std::string& path, Archive* archive, std::string* error) {
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   try {
+    {
+      struct stat st {};
+      if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
+        throw H5Failure("not a regular file (or missing)");
+      t_max_bytes = std::size_t(std::min(double(std::size_t(1) << 31), 1032.0 * double(st.st_size) + 4096.0));
+    }
     if (H5Fis_hdf5(path.c_str()) <= 0) throw H5Failure("not an HDF5 file (or missing)");
     Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
     if (read_string(file, true, "format") != kFormat) throw H5Failure("not a marangoni archive");
@@ -505,6 +540,9 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
     }
     *archive = std::move(a);
   } catch (const H5Failure& e) {
+    *error = fmt::format("{}: cannot read the archive: {}", path, e.what());
+    return false;
+  } catch (const std::exception& e) {  // bad_alloc, length_error: a corrupt size
     *error = fmt::format("{}: cannot read the archive: {}", path, e.what());
     return false;
   }

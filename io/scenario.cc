@@ -74,8 +74,14 @@ bool check_structure(const std::string& text, int* line, std::string* message) {
     in_key = true;
     parts = 1;
   };
+  auto non_ascii = [&](std::size_t at) {
+    return fail(fmt::format("a non-ASCII byte (0x{:02x}) outside a one-line string or a comment: "
+                            "keys and values are ASCII (toml++ 3.3 mis-parses such text, upstream "
+                            "issues #190 and #295)", static_cast<unsigned char>(text[at])));
+  };
   for (std::size_t i = 0; i < n; ++i) {
     const char c = text[i];
+    if (static_cast<unsigned char>(c) >= 0x80) return non_ascii(i);
     if (c == '\n') {
       ++ln;
       if (open.empty() || open.back() == '{') start_key();  // a new key-value pair or header
@@ -91,6 +97,9 @@ bool check_structure(const std::string& text, int* line, std::string* message) {
       const std::string close = multi ? std::string(3, c) : std::string(1, c);
       std::size_t j = i + close.size();
       while (j < n) {
+        if (multi && static_cast<unsigned char>(text[j]) >= 0x80) {
+          return non_ascii(j);
+        }
         if (c == '"' && text[j] == '\\') { j += 2; continue; }
         if (text.compare(j, close.size(), close) == 0) break;
         if (text[j] == '\n') {
@@ -891,6 +900,11 @@ std::string to_toml(const Scenario& s) {
     for (char c : v) {
       if (c == '"' || c == '\\') q += '\\';
       if (c == '\n') { q += "\\n"; continue; }
+      // TOML forbids raw control characters in a basic string: escape them.
+      if ((static_cast<unsigned char>(c) < 0x20 && c != '\t') || c == 0x7f) {
+        q += fmt::format("\\u{:04X}", static_cast<unsigned char>(c));
+        continue;
+      }
       q += c;
     }
     return q + "\"";
