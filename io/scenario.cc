@@ -364,12 +364,15 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
   ProgramSpec& g = s.program;
   g.type = enum_of(p.choice("type", names_of(kPrograms, "fixed")), kPrograms);
   g.power = p.number("power", Range{0.0, s.max_power}, "W, at most laser.max_power", s.max_power);
-  g.on = p.number("on", kNonNegative, "s", 0.0);
+  const Range times{0.0, 1e7};  // s: a schedule within the longest run
+  g.on = p.number("on", times, "s", 0.0);
   // [on, off) is compared with t_k = k dt (an exact product, no accumulated sum).
-  g.off = p.number("off", kPositive, "s", kInf);
+  g.off = p.number("off", times, "s (absent: never)", kInf);
   if (g.on >= s.duration)
     p.fail("on", fmt::format("= {} s is not before time.duration = {} s: the laser would never fire", g.on, s.duration));
-  if (g.off <= g.on) p.fail("off", fmt::format("= {} must be later than program.on = {} (s)", g.off, g.on));
+  if (g.off < g.on + s.step * (1 - 1e-9))
+    p.fail("off", fmt::format("= {} s must be at least one time.step = {} s after program.on = {} s", g.off,
+                              s.step, g.on));
   auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
     if (!s.domain.contains(x)) {
       p.fail(key, fmt::format("{} {} m lies outside the domain x in [{}, {}], y in [{}, {}] m",
@@ -385,7 +388,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
     case ProgramType::kLine: {
       g.start = p.vec2("start", kAny, "m");
       g.velocity = p.vec2("velocity", Range{-100.0, 100.0}, "m/s");
-      g.stop = p.number("stop", kNonNegative, "s", kInf);
+      g.stop = p.number("stop", times, "s", kInf);
       inside("start", g.start, "the laser spot");
       // The domain is convex: both ends inside keep the whole segment inside.
       const double t_end = std::min(g.stop, s.duration);
@@ -395,8 +398,8 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
     }
     case ProgramType::kWaypoints: {
       g.points = p.vec2_list("points", "m", 2);
-      g.speed = p.number("speed", Range{0.0, 100.0, true, false}, "m/s");
-      g.start_time = p.number("start", kNonNegative, "s", 0.0);
+      g.speed = p.number("speed", Range{1e-9, 100.0}, "m/s");
+      g.start_time = p.number("start", times, "s", 0.0);
       for (std::size_t i = 0; i < g.points.size(); ++i)
         inside("points", g.points[i], fmt::format("waypoint {}", i + 1));
       break;
@@ -449,6 +452,8 @@ void read_path(Section& root, const std::string& file, Scenario& s) {
       p.fail(g.file.empty() ? "points" : "file",
              fmt::format("point {} {} m lies outside the domain", i + 1, fmt_vec(g.points[i])));
   g.fillet_radius = p.number("fillet_radius", Range{0.0, 100.0}, "m, 0 = sharp corners", 0.0);
+  if (g.fillet_radius > 0.0 && g.fillet_radius < 1e-6)
+    p.fail("fillet_radius", fmt::format("= {} m: must be 0 (sharp corners) or at least 1e-06 m", g.fillet_radius));
   // The points' own faults (a repeated point, a turn back on itself) are the
   // points' to report; only a path that is fine sharp blames the fillet.
   const std::string points_key = g.file.empty() ? "points" : "file";
@@ -492,8 +497,8 @@ void read_mpc(Section& root, Scenario& s) {
   const Range weight{0.0, 1e12};
   g.lateral_weight = m.number("lateral_weight", weight, "1/(m s) (omega_n)", 3.33e4);
   g.target = m.number("target", Range{0.0, 1e3}, "m along the path (default: its end)", -1.0);
-  g.target_scale = m.number("target_scale", Range{0.0, 1e3, true, false}, "m", 1e-3);
-  g.temperature_limit = m.number("temperature_limit", Range{0.0, 1e6, true, false}, "K above the boundary", kInf);
+  g.target_scale = m.number("target_scale", Range{1e-9, 1e3}, "m", 1e-3);
+  g.temperature_limit = m.number("temperature_limit", Range{1e-6, 1e6}, "K above the boundary", kInf);
   g.temperature_weight = m.number("temperature_weight", weight, "m/(K^2 s)", std::isfinite(g.temperature_limit) ? 1.0 : 0.0);
   g.domain_weight = m.number("domain_weight", weight, "1/(m s)", 0.0);
   g.bounds = enum_of(m.choice("bounds", names_of(kBounds, "path_box"), "path_box"), kBounds);
@@ -513,7 +518,7 @@ void read_mpc(Section& root, Scenario& s) {
   g.search = enum_of(q.choice("search", names_of(kSearches, "none"), "none"), kSearches);
   g.complete_search = q.boolean("complete_search", true);
   g.search_points = int(q.integer("search_points", 0, 100000, 0));
-  g.initial_mesh_size = q.number("initial_mesh_size", Range{0.0, 1.0, true, false}, "m", 0.5e-3);
+  g.initial_mesh_size = q.number("initial_mesh_size", Range{1e-9, 1.0}, "m", 0.5e-3);
   g.tol_mesh = q.number("tol_mesh", Range{0.0, 1.0}, "m", 1e-7);
   g.tol_x = q.number("tol_x", Range{0.0, 1.0}, "m", 0.05e-3);
   g.tol_fun = q.number("tol_fun", Range{0.0, 1e3}, "m (the cost's unit)", 0.0);
@@ -721,15 +726,15 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     g.axis_offset = h.vec2("axis_offset", Range{-1e9, 1e9}, "controller units at x = y = 0", &zero);
     g.laser = h.has("laser") ? h.choice("laser", {"m3", "m4", "m42", "m286"}) : (h.node("laser", false), std::string());
     g.laser_pin = int(h.integer("laser_pin", 0, 255, 9));
-    g.feed = h.number("feed", Range{0.0, 1e6, true, false}, "mm/min", 30000.0);
-    g.target_deadline = h.number("target_deadline", Range{0.0, 10.0, true, true}, "s", 0.15);
-    g.response_timeout = h.number("response_timeout", Range{0.0, 10.0, true, true}, "s", 0.08);
-    g.max_still_on = h.number("max_still_on", Range{0.0, 3600.0, true, true}, "s", 5.0);
+    g.feed = h.number("feed", Range{1e-3, 1e6}, "mm/min", 30000.0);
+    g.target_deadline = h.number("target_deadline", Range{1e-3, 10.0, false, true}, "s", 0.15);
+    g.response_timeout = h.number("response_timeout", Range{1e-3, 10.0, false, true}, "s", 0.08);
+    g.max_still_on = h.number("max_still_on", Range{1e-3, 3600.0, false, true}, "s", 5.0);
     h.finish();
   }
 
   Section output = root.table("output", false);
-  s.snapshot_interval = output.number("snapshot_interval", kNonNegative, "s, 0 = none", 0.0);
+  s.snapshot_interval = output.number("snapshot_interval", Range{0.0, 1e7}, "s, 0 = none", 0.0);
   if (s.snapshot_interval > 0.0 && s.snapshot_interval < s.step * (1 - 1e-9))
     output.fail("snapshot_interval", fmt::format("= {} s is shorter than time.step = {} s: at most one "
                                                  "snapshot per step (0 = none)", s.snapshot_interval, s.step));

@@ -665,7 +665,8 @@ def limit_child():
 
 DOCUMENTED = re.compile(r"not valid TOML|cannot open the scenario file|has no \[mpc\] section|"
                         r"has an \[mpc\] section|too large|too big|too long|too deep|nest|depth|"
-                        r"size|limit", re.IGNORECASE)
+                        r"size|limit|refused before parsing|bytes; at most|dotted parts|non-ASCII|"
+                        r"is a directory|is a FIFO|is a device|not a regular file", re.IGNORECASE)
 KEY = re.compile(r"^([A-Za-z0-9_-]+(?:\.[A-Za-z0-9_-]+)*): (.*)$", re.DOTALL)
 
 
