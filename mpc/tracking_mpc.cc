@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "marangoni/kernels/float_env.h"
 #include "marangoni/kernels/parallel_for.h"
 #include "marangoni/solvers/gantry.h"
 
@@ -33,7 +34,12 @@ double TrackingPredictor::target() const {
   return options_.cost.target >= 0.0 ? options_.cost.target : path_.length();
 }
 
+// prepare, costs and trajectory run the forecasts with subnormals flushed
+// (FTZ/DAZ, kernels/float_env.h; ParallelFor hands the mode to its workers):
+// free responses decaying over the horizon and far candidates' loads must not
+// take the slow path.
 void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start& start) {
+  const kernels::ScopedDenormalMode flush_denormals;
   forecast_ = model.forecast(horizon_);
   start_ = start;
 }
@@ -57,6 +63,7 @@ double TrackingPredictor::terminal_cost(double s) const {
 
 void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const double> fraction,
                               std::span<double> cost) const {
+  const kernels::ScopedDenormalMode flush_denormals;
   // Candidates are independent: any split between threads gives the same values.
   const int threads = forecast_->concurrent_batches() ? options_.threads : 1;
   kernels::ParallelFor(laser.size(), 1, threads,
@@ -68,6 +75,7 @@ void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const doubl
 }
 
 TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser, double power_fraction) const {
+  const kernels::ScopedDenormalMode flush_denormals;
   Trajectory t;
   double cost = 0.0;
   evaluate({&laser, 1}, {&power_fraction, 1}, {&cost, 1}, &t);

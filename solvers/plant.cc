@@ -1,5 +1,7 @@
 #include "marangoni/solvers/plant.h"
 
+#include "marangoni/kernels/float_env.h"
+
 namespace marangoni::solvers {
 
 Plant::Plant(const PlantOptions& options, const GantryParameters& gantry,
@@ -16,6 +18,10 @@ void Plant::probe_droplet() {
 }
 
 void Plant::step(const LaserCommand& command) {
+  // The whole step runs with subnormals flushed (FTZ/DAZ, float_env.h): the
+  // thermal model's decayed values, CHOLMOD's solves and libm's far-pulse exp
+  // never take the slow microcode path; values below 2^-1022 become 0.
+  const kernels::ScopedDenormalMode flush_denormals;
   const double dt = options_.step;
   const GantryState before = state_.gantry;
   GantryState after;

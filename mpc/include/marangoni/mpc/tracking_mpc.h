@@ -109,7 +109,9 @@ class TrackingPredictor {
 
   TrackingPredictor(const ReferencePath& path, const solvers::DropletParameters& droplet,
                     const solvers::Box& domain, const TrackingMpcOptions& options);
-  // The forecast of `model`'s current state (one per solve).
+  // The forecast of `model`'s current state (one per solve). prepare, costs
+  // and trajectory run with subnormals flushed (FTZ/DAZ, kernels/float_env.h)
+  // and restore the caller's mode.
   void prepare(const solvers::ThermalModel& model, const Start& start);
   // J of every candidate (the pattern search's objective), over options.threads;
   // power_fraction[c] scales p_L for candidate c (empty: all 1).

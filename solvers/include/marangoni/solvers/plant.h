@@ -44,7 +44,9 @@ class Plant {
         const DropletParameters& droplet, std::unique_ptr<ThermalModel> thermal,
         const PlantState& initial);
 
-  // t_k -> t_k + dt with the laser commanded to `command` at t_k + dt.
+  // t_k -> t_k + dt with the laser commanded to `command` at t_k + dt. Runs
+  // with flush-to-zero and denormals-are-zero set (kernels/float_env.h) and
+  // restores the caller's mode on return.
   void step(const LaserCommand& command);
 
   const PlantState& state() const { return state_; }
