@@ -7,6 +7,8 @@ set_target_properties(marangoni_solvers PROPERTIES EXPORT_NAME solvers OUTPUT_NA
 target_include_directories(marangoni_solvers PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# `omp simd` loops (the spectral step's max reduction) vectorise with or without OpenMP threads.
+target_compile_options(marangoni_solvers PRIVATE -fopenmp-simd)
 target_link_libraries(marangoni_solvers PUBLIC marangoni::kernels Eigen3::Eigen
   PRIVATE cholmod ${FFTW3_LIBRARY} $<BUILD_INTERFACE:marangoni_warnings>)
 install(TARGETS marangoni_solvers EXPORT marangoniTargets

@@ -2,11 +2,18 @@
 
 #include <fftw3.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
 namespace marangoni::solvers {
 namespace {
+
+// SpectralOptions::coefficient_cutoff's absolute floor, K m (2^-960 = 2^62 DBL_MIN).
+constexpr double kCoefficientFloor = 0x1p-960;
+
+// v, or 0 where |v| < cutoff (the same blend in every loop that updates modes).
+inline double cut(double v, double cutoff) { return std::abs(v) < cutoff ? 0.0 : v; }
 
 // M-normalised DST-I vectors and eigenvalues of one axis with n elements of size h.
 void axis_modes(std::size_t n, double h, std::size_t keep, std::vector<double>* phi,
@@ -143,7 +150,15 @@ void SpectralThermalModel::step_factors(double dt, std::vector<double>* decay,
         (*decay)[m] = std::exp(-rate * dt);
         (*gain)[m] = 0.5 * -std::expm1(-rate * dt) / rate;
       }
+      // A factor below the floor (e^{-r dt} for 708 < r dt < 745 is
+      // subnormal) ends the mode within the step anyway.
+      if (options_.coefficient_cutoff > 0.0) (*decay)[m] = cut((*decay)[m], kCoefficientFloor);
     }
+}
+
+double SpectralThermalModel::cutoff_below(double largest) const {
+  if (!(options_.coefficient_cutoff > 0.0)) return 0.0;
+  return std::max(options_.coefficient_cutoff * largest, kCoefficientFloor);
 }
 
 void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
@@ -154,8 +169,20 @@ void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, dou
   }
   if (!(from == cached_from_) || load_from_.empty()) load_from_ = modal_load(from);
   std::vector<double> load_to = to == from ? load_from_ : modal_load(to);
-  for (std::size_t m = 0; m < a_.size(); ++m)
-    a_[m] = decay_[m] * a_[m] + gain_[m] * (load_from_[m] * p0 + load_to[m] * p1);
+  // (2.71) per mode, the cut-off of SpectralOptions::coefficient_cutoff, and
+  // the largest |a| (the next step's scale) in one vectorised pass.
+  const double cutoff = cutoff_below(largest_);
+  double* a = a_.data();
+  const double *decay = decay_.data(), *gain = gain_.data();
+  const double *f0 = load_from_.data(), *f1 = load_to.data();
+  double largest = 0.0;
+#pragma omp simd reduction(max : largest)
+  for (std::size_t m = 0; m < a_.size(); ++m) {
+    const double next = cut(decay[m] * a[m] + gain[m] * (f0[m] * p0 + f1[m] * p1), cutoff);
+    a[m] = next;
+    largest = std::max(largest, std::abs(next));
+  }
+  largest_ = largest;
   load_from_ = std::move(load_to);
   cached_from_ = to;
   time_ += dt;
@@ -283,6 +310,10 @@ void SpectralThermalModel::set_nodal_state(std::span<const double> w) {
       const double norm_x = phi_x_[p * (nx - 1)] / sx, norm_y = phi_y_[q * (ny - 1)] / sy;
       a_[q * px_ + p] = 0.25 * norm_x * norm_y * out[q * (nx - 1) + p];
     }
+  largest_ = 0.0;
+  for (double c : a_) largest_ = std::max(largest_, std::abs(c));
+  const double cutoff = cutoff_below(largest_);
+  for (double& c : a_) c = cut(c, cutoff);
 }
 
 void SpectralThermalModel::sample(const Grid& grid, std::span<double> out) const {
@@ -427,13 +458,19 @@ std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon)
   // the probe as [p * stride + q] (q innermost, rows padded).
   const std::size_t stride = padded(py_), size = px_ * stride;
   std::vector<double> free_t((steps + 1) * size, 0.0), beta_t((steps + 1) * size, 0.0);
+  // Both parts get the step's cut-off: the free part relative to the state's
+  // largest mode, beta relative to its own largest so far.
   std::vector<double> free(a_.begin(), a_.end()), beta(modes, 0.0);
+  const double free_cutoff = cutoff_below(largest_);
+  double beta_largest = 0.0;
   for (std::size_t k = 0; k <= steps; ++k) {
     if (k > 0) {
       const double p = k - 1 < horizon.power.size() ? horizon.power[k - 1] : 0.0;
+      const double beta_cutoff = cutoff_below(beta_largest);
       for (std::size_t m = 0; m < modes; ++m) {
-        free[m] *= decay[m];
-        beta[m] = decay[m] * beta[m] + gain[m] * 2.0 * p;
+        free[m] = cut(free[m] * decay[m], free_cutoff);
+        beta[m] = cut(decay[m] * beta[m] + gain[m] * 2.0 * p, beta_cutoff);
+        beta_largest = std::max(beta_largest, std::abs(beta[m]));
       }
     }
     for (std::size_t q = 0; q < py_; ++q)

@@ -34,6 +34,21 @@ struct SpectralOptions {
   ModalStep time_step = ModalStep::kCrankNicolson;
   // Keep the lowest modes_x x modes_y modes (0: all (nx-1) x (ny-1)).
   std::size_t modes_x = 0, modes_y = 0;
+  // Decayed modes are set to zero before they turn subnormal (issue 11; with
+  // the laser off, a mode decays by its factor each step and on the Tab. 4.5
+  // mesh the first reach 2^-1022 after ~20 s, most after ~60 s). After every
+  // step, and at every step of a forecast's free and forced parts,
+  //   a_pq := 0  where  |a_pq| < max(coefficient_cutoff * |a|_max, 2^-960 K m),
+  // |a|_max the largest |a_pq| before the step. A mode that small moves the
+  // field by less than coefficient_cutoff times the largest mode does
+  // (Mbar-orthonormal modes): 2^-600 ~ 2.4e-181 is far below any measurable
+  // effect and far above 2^-1022. The floor 2^-960 ~ 1.0e-289 K m, for a state
+  // that has decayed as a whole, keeps |decay * a| >= 2^-1022 for decay
+  // factors >= 2^-62. The test is one compare and blend per mode in the
+  // step's vectorised loop, so the result does not depend on the MXCSR.
+  // 0 keeps every coefficient (the old behaviour: the state turns subnormal,
+  // and only FTZ/DAZ keeps the step fast on Intel cores).
+  double coefficient_cutoff = 0x1p-600;
 };
 
 class SpectralThermalModel final : public ThermalModel {
@@ -88,6 +103,8 @@ class SpectralThermalModel final : public ThermalModel {
   double value(std::span<const double> a, const Vec2& x) const;
   Vec2 gradient(std::span<const double> a, const Vec2& x) const;
   void step_factors(double dt, std::vector<double>* decay, std::vector<double>* gain) const;
+  // |a_pq| below this is set to zero (SpectralOptions::coefficient_cutoff), K m.
+  double cutoff_below(double largest) const;
 
   LiquidProperties liquid_;
   LaserBeam beam_;
@@ -97,6 +114,7 @@ class SpectralThermalModel final : public ThermalModel {
   std::vector<double> lambda_x_, lambda_y_;  // 1-D generalised eigenvalues, 1/m^2
   std::vector<double> phi_x_, phi_y_;      // [p * (n-1) + (i-1)]: Mbar-normalised DST vectors
   std::vector<double> a_;                  // modal state [q * px + p], K m
+  double largest_ = 0.0;                   // max |a_pq|, K m: the cut-off's scale
   double time_ = 0.0;
   // Per-step caches (a workspace, not state).
   double cached_dt_ = -1.0;
