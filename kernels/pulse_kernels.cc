@@ -13,8 +13,16 @@ FieldSample pulse_field(const PulseConstants& c, double energy, double age, doub
   const double s = 8.0 * c.diffusivity * age + c.beam_radius_squared;  // m^2
   const double amplitude = (2.0 / std::numbers::pi) * c.absorption * energy / c.heat_capacity;
   const double r2 = dx * dx + dy * dy;
-  const double w = amplitude / s * std::exp(-2.0 * r2 / s);  // (2.44), corrected Lemma 2
-  const double g = -4.0 * w / s;                              // (2.45): -(8/pi) ... / s^2
+  const double arg = -2.0 * r2 / s;
+  // Terms that would be subnormal are dropped (issue 11): arg < -700 (exp
+  // turns subnormal past -708; the vector kernels clamp at -700), and any
+  // w < 2^-1022 K, told from 2^512 w (an exact scaling, normal down to
+  // amplitudes of 2e-158 K) before the subnormal is formed.
+  if (arg < -700.0) return {};
+  const double scaled = 0x1p512 * amplitude / s * std::exp(arg);
+  if (std::abs(scaled) < 0x1p-510) return {};
+  const double w = 0x1p-512 * scaled;  // (2.44), corrected Lemma 2
+  const double g = -4.0 * w / s;       // (2.45): -(8/pi) ... / s^2
   return {w, g * dx, g * dy};
 }
 

@@ -70,6 +70,16 @@ inline xsimd::batch<double, Arch> vlog(xsimd::batch<double, Arch> x) {
 // of the vector exp; the terms it changes are below 1e-300 of the amplitude.
 constexpr double kExpFloor = -700.0;
 
+// The direct kernel sums its terms in units of 2^-512 K: the amplitude
+// (2/pi) beta E / (rho c_p s) times 2^512, the sums times 2^-512 at the end.
+// Scaling by a power of two is exact, so the result is bit for bit the
+// unscaled sum, but a term amplitude * exp(arg) >= amplitude * e^-700 stays
+// normal down to amplitudes of 2^-524 ~ 2e-158 K instead of 2^-12 ~ 2.4e-4 K:
+// without it a weak (3 mW) pulse far from the probe made every one of its
+// terms subnormal (issue 11). Amplitudes stay below 2^512 ~ 1e154 K.
+constexpr double kDirectScale = 0x1p512;
+constexpr double kDirectUnscale = 0x1p-512;
+
 // One query point against pulses [begin, end): lanes over pulses, division per term.
 template <class Arch, ExpKind kExp>
 void direct_range(KernelTable::Pulses p, PulseConstants c, double t, double qx, double qy,
@@ -78,7 +88,7 @@ void direct_range(KernelTable::Pulses p, PulseConstants c, double t, double qx, 
   constexpr std::size_t L = B::size;
   const B eight_alpha(8.0 * c.diffusivity), rl2(c.beam_radius_squared), tb(t), zero(0.0),
       floor(kExpFloor), two(2.0), bx(qx), by(qy);
-  const B scale(0.6366197723675814 * c.absorption / c.heat_capacity);  // (2/pi) beta / (rho c_p)
+  const B scale(kDirectScale * 0.6366197723675814 * c.absorption / c.heat_capacity);  // 2^512 (2/pi) beta / (rho c_p)
   B sw(0.0), sgx(0.0), sgy(0.0);
   std::size_t j = begin;
   for (; j + L <= end; j += L) {
@@ -97,8 +107,8 @@ void direct_range(KernelTable::Pulses p, PulseConstants c, double t, double qx, 
     sgx = xsimd::fma(f, dx, sgx);
     sgy = xsimd::fma(f, dy, sgy);
   }
-  double tw = xsimd::hadd(sw), tgx = -4.0 * xsimd::hadd(sgx),
-         tgy = -4.0 * xsimd::hadd(sgy);
+  double tw = kDirectUnscale * xsimd::hadd(sw), tgx = -4.0 * kDirectUnscale * xsimd::hadd(sgx),
+         tgy = -4.0 * kDirectUnscale * xsimd::hadd(sgy);
   for (; j < end; ++j) {
     const FieldSample f = pulse_field(c, p.energy[j], t - p.time[j], qx - p.x[j], qy - p.y[j]);
     tw += f.temperature;

@@ -46,7 +46,9 @@ struct FieldSample {
 };
 
 // One Gaussian (or, with r_L = 0, point) pulse: its contribution at offset
-// (dx, dy) = x - x_j and age > 0. Returns zeros for age <= 0.
+// (dx, dy) = x - x_j and age > 0. Returns zeros for age <= 0, and where
+// 2 r^2 / s > 700 (the term is below e^-700 ~ 1e-304 of its amplitude, and
+// exp would turn subnormal past 708).
 FieldSample pulse_field(const PulseConstants& c, double energy, double age, double dx, double dy);
 
 // Sum over all pulses (2.44)-(2.45) at one point and time t: the scalar
