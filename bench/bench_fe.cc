@@ -2,12 +2,16 @@
 // CHOLMOD against the bare solve (the floor), multi-RHS per column, Eigen's
 // SimplicialLLT as a baseline, the spectral step (full and truncated), and
 // the factorisation's time and memory, on the seed's meshes and squares up to
-// a 90 mm dish at 0.1 mm.
+// a 90 mm dish at 0.1 mm; the spectral step after a long decay, with and
+// without the subnormal cut-off and FTZ/DAZ (issue 11).
 #include <benchmark/benchmark.h>
 
 #include <Eigen/SparseCholesky>
+#include <fstream>
 #include <random>
 
+#include "marangoni/kernels/float_env.h"
+#include "marangoni/kernels/pulse_simd.h"
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/spectral_model.h"
 
@@ -154,6 +158,80 @@ void BM_SpectralStep(benchmark::State& state) {
 BENCHMARK(BM_SpectralStep)->Args({0, 0})->Args({0, 32})->Args({1, 0})->Args({1, 64})
     ->Unit(benchmark::kMicrosecond);
 
+// Issue 11: the spectral step on the Tab. 4.5 mesh in the state that used to
+// turn subnormal: 1 s at 0.42 W at the centre, then 80 s dark (then 1359 of
+// the 2028 modes are subnormal without the cut-off). Every repetition steps a
+// fresh copy of that state on for a fixed 2000 steps (20 s more of decay), so
+// all variants time the same sequence of states:
+//   0: the default (cut-off on), the MXCSR as the caller left it (FTZ/DAZ off);
+//   1: the default with FTZ/DAZ forced;
+//   2: the old behaviour: no cut-off (coefficient_cutoff = 0), FTZ/DAZ off;
+//   3: no cut-off, FTZ/DAZ forced (the report's 3.46 us on the Xeon).
+// Intel cores pay for subnormals in variant 2; the target: 0 <= 1.2 x 1.
+constexpr int kDecayedSteps = 2000;
+const ms::SpectralThermalModel& decayed_spectral(bool cutoff) {
+  auto make = [](bool cut) {
+    ms::SpectralOptions o;
+    o.element_size = kMeshes[0].h;
+    if (!cut) o.coefficient_cutoff = 0.0;
+    std::string error;
+    auto m = ms::SpectralThermalModel::Create(kWater, ms::LaserBeam{1.02e-3}, kMeshes[0].box, o, &error);
+    const Vec2 c = 0.5 * (kMeshes[0].box.lower + kMeshes[0].box.upper);
+    for (int k = 0; k < 100; ++k) m->step(0.01, c, c, 0.42, 0.42);
+    for (int k = 0; k < 8000; ++k) m->step(0.01, c, c, 0.0, 0.0);
+    return m;
+  };
+  static const auto with = make(true), without = make(false);
+  return cutoff ? *with : *without;
+}
+
+void BM_SpectralStepDecayed(benchmark::State& state) {
+  const int variant = int(state.range(0));
+  const bool cutoff = variant < 2, flush = variant % 2 == 1;
+  const auto& start = decayed_spectral(cutoff);
+  auto copy = start.clone();
+  const Vec2 c = 0.5 * (kMeshes[0].box.lower + kMeshes[0].box.upper);
+  const std::size_t subnormal_at_start = marangoni::kernels::count_subnormal(start.modes());
+  {
+    const marangoni::kernels::ScopedDenormalMode mode(flush ? marangoni::kernels::kFlushDenormals : 0u);
+    for (auto _ : state) copy->step(0.01, c, c, 0.0, 0.0);
+  }
+  state.counters["subnormal_modes"] = double(subnormal_at_start);
+  state.counters["modes"] = double(start.modes().size());
+  static const char* const kLabels[] = {"cut-off, FTZ/DAZ off (default)", "cut-off, FTZ/DAZ forced",
+                                        "no cut-off, FTZ/DAZ off (old)", "no cut-off, FTZ/DAZ forced"};
+  state.SetLabel(kLabels[variant]);
+}
+BENCHMARK(BM_SpectralStepDecayed)->DenseRange(0, 3)->Iterations(kDecayedSteps)
+    ->Unit(benchmark::kMicrosecond);
+
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  // The machine, for results/fe.md's subnormal section.
+  benchmark::AddCustomContext("cpu_model", cpu_model());
+  benchmark::AddCustomContext("compiler", "GCC " __VERSION__);
+  benchmark::AddCustomContext("pulse_isa", marangoni::kernels::isa_name(marangoni::kernels::best_isa()));
+  // The ISA the spectral step's loop is compiled for (the project's flags; no -march).
+#if defined(__AVX512F__)
+  benchmark::AddCustomContext("spectral_step_isa", "avx512f");
+#elif defined(__AVX2__)
+  benchmark::AddCustomContext("spectral_step_isa", "avx2");
+#elif defined(__SSE2__)
+  benchmark::AddCustomContext("spectral_step_isa", "sse2 (the x86-64 baseline: 2 doubles per vector)");
+#else
+  benchmark::AddCustomContext("spectral_step_isa", "scalar");
+#endif
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
