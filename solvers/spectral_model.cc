@@ -467,11 +467,17 @@ std::unique_ptr<Forecast> SpectralThermalModel::forecast(const Horizon& horizon)
     if (k > 0) {
       const double p = k - 1 < horizon.power.size() ? horizon.power[k - 1] : 0.0;
       const double beta_cutoff = cutoff_below(beta_largest);
+      double* a = free.data();
+      double* b = beta.data();
+      const double *d = decay.data(), *g = gain.data();
+      double largest = beta_largest;
+#pragma omp simd reduction(max : largest)
       for (std::size_t m = 0; m < modes; ++m) {
-        free[m] = cut(free[m] * decay[m], free_cutoff);
-        beta[m] = cut(decay[m] * beta[m] + gain[m] * 2.0 * p, beta_cutoff);
-        beta_largest = std::max(beta_largest, std::abs(beta[m]));
+        a[m] = cut(a[m] * d[m], free_cutoff);
+        b[m] = cut(d[m] * b[m] + g[m] * 2.0 * p, beta_cutoff);
+        largest = std::max(largest, std::abs(b[m]));
       }
+      beta_largest = largest;
     }
     for (std::size_t q = 0; q < py_; ++q)
       for (std::size_t pp = 0; pp < px_; ++pp) {
