@@ -175,7 +175,8 @@ const ms::SpectralThermalModel& decayed_spectral(bool cutoff) {
     o.element_size = kMeshes[0].h;
     if (!cut) o.coefficient_cutoff = 0.0;
     std::string error;
-    auto m = ms::SpectralThermalModel::Create(kWater, ms::LaserBeam{1.02e-3}, kMeshes[0].box, o, &error);
+    auto m =
+        ms::SpectralThermalModel::Create(kWater, ms::LaserBeam{1.02e-3}, kMeshes[0].box, o, &error);
     const Vec2 c = 0.5 * (kMeshes[0].box.lower + kMeshes[0].box.upper);
     for (int k = 0; k < 100; ++k) m->step(0.01, c, c, 0.42, 0.42);
     for (int k = 0; k < 8000; ++k) m->step(0.01, c, c, 0.0, 0.0);
@@ -193,16 +194,20 @@ void BM_SpectralStepDecayed(benchmark::State& state) {
   const Vec2 c = 0.5 * (kMeshes[0].box.lower + kMeshes[0].box.upper);
   const std::size_t subnormal_at_start = marangoni::kernels::count_subnormal(start.modes());
   {
-    const marangoni::kernels::ScopedDenormalMode mode(flush ? marangoni::kernels::kFlushDenormals : 0u);
+    const marangoni::kernels::ScopedDenormalMode mode(flush ? marangoni::kernels::kFlushDenormals
+                                                            : 0u);
     for (auto _ : state) copy->step(0.01, c, c, 0.0, 0.0);
   }
   state.counters["subnormal_modes"] = double(subnormal_at_start);
   state.counters["modes"] = double(start.modes().size());
   static const char* const kLabels[] = {"cut-off, FTZ/DAZ off (default)", "cut-off, FTZ/DAZ forced",
-                                        "no cut-off, FTZ/DAZ off (old)", "no cut-off, FTZ/DAZ forced"};
+                                        "no cut-off, FTZ/DAZ off (old)",
+                                        "no cut-off, FTZ/DAZ forced"};
   state.SetLabel(kLabels[variant]);
 }
-BENCHMARK(BM_SpectralStepDecayed)->DenseRange(0, 3)->Iterations(kDecayedSteps)
+BENCHMARK(BM_SpectralStepDecayed)
+    ->DenseRange(0, 3)
+    ->Iterations(kDecayedSteps)
     ->Unit(benchmark::kMicrosecond);
 
 std::string cpu_model() {
@@ -220,14 +225,16 @@ int main(int argc, char** argv) {
   // The machine, for results/fe.md's subnormal section.
   benchmark::AddCustomContext("cpu_model", cpu_model());
   benchmark::AddCustomContext("compiler", "GCC " __VERSION__);
-  benchmark::AddCustomContext("pulse_isa", marangoni::kernels::isa_name(marangoni::kernels::best_isa()));
+  benchmark::AddCustomContext("pulse_isa",
+                              marangoni::kernels::isa_name(marangoni::kernels::best_isa()));
   // The ISA the spectral step's loop is compiled for (the project's flags; no -march).
 #if defined(__AVX512F__)
   benchmark::AddCustomContext("spectral_step_isa", "avx512f");
 #elif defined(__AVX2__)
   benchmark::AddCustomContext("spectral_step_isa", "avx2");
 #elif defined(__SSE2__)
-  benchmark::AddCustomContext("spectral_step_isa", "sse2 (the x86-64 baseline: 2 doubles per vector)");
+  benchmark::AddCustomContext("spectral_step_isa",
+                              "sse2 (the x86-64 baseline: 2 doubles per vector)");
 #else
   benchmark::AddCustomContext("spectral_step_isa", "scalar");
 #endif

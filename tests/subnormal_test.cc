@@ -33,7 +33,7 @@ using ms::Vec2;
 constexpr double mm = 1e-3;
 
 const ms::LiquidProperties kWater{997.0, 4186.0, 0.6, 1.4e-3, 70.7};  // Tab. 3.2, 3.3
-const ms::Box kTab45{{0, 0}, {16 * mm, 12 * mm}};                      // Tab. 4.5
+const ms::Box kTab45{{0, 0}, {16 * mm, 12 * mm}};                     // Tab. 4.5
 const Vec2 kCentre(8 * mm, 6 * mm);
 
 double max_abs(std::span<const double> v) {
@@ -84,7 +84,7 @@ TEST(DenormalMode, GuardSetsFlushesAndRestoresTheCallersBits) {
     EXPECT_TRUE(mk::denormal_operand_seen());
     mk::clear_denormal_operand_flag();
     volatile double sub = std::bit_cast<double>(std::uint64_t{1});  // 4.9e-324
-    volatile double sum = sub + 1.0;  // DAZ: read as 0, no DE
+    volatile double sum = sub + 1.0;                                // DAZ: read as 0, no DE
     (void)sum;
     EXPECT_FALSE(mk::denormal_operand_seen());
   }
@@ -144,7 +144,8 @@ Decayed decay(ms::ModalStep rule, double dark) {
   d.denormal_operand_cut = mk::denormal_operand_seen();
   for (long k = 1; k <= steps; ++k) {
     d.exact->step(0.01, kCentre, kCentre, 0.0, 0.0);
-    if (k % 250 == 0) d.worst_exact = std::max(d.worst_exact, mk::count_subnormal(d.exact->modes()));
+    if (k % 250 == 0)
+      d.worst_exact = std::max(d.worst_exact, mk::count_subnormal(d.exact->modes()));
   }
   return d;
 }
@@ -191,7 +192,8 @@ TEST_P(SpectralDecay, NoModeTurnsSubnormalAndTheFieldIsUnchanged) {
 }
 
 INSTANTIATE_TEST_SUITE_P(CrankNicolsonAndExponential, SpectralDecay,
-                         ::testing::Values(ms::ModalStep::kCrankNicolson, ms::ModalStep::kExponential));
+                         ::testing::Values(ms::ModalStep::kCrankNicolson,
+                                           ms::ModalStep::kExponential));
 
 // The MPC's forecast of the decayed state (Tab. 4.6: 1 s horizon at 30 ms,
 // the laser on for the first step): its free and forced parts are cut as the
@@ -235,9 +237,9 @@ TEST(SpectralDecay, TrackingPredictorRunsFlushed) {
   namespace mpc = marangoni::mpc;
   mpc::ReferencePath path;
   std::string error;
-  ASSERT_TRUE(mpc::ReferencePath::Create(std::vector<Vec2>{{2 * mm, 2.5 * mm}, {8 * mm, 2.5 * mm},
-                                                           {12.5 * mm, 10.3 * mm}},
-                                         1 * mm, &path, &error))
+  ASSERT_TRUE(mpc::ReferencePath::Create(
+      std::vector<Vec2>{{2 * mm, 2.5 * mm}, {8 * mm, 2.5 * mm}, {12.5 * mm, 10.3 * mm}}, 1 * mm,
+      &path, &error))
       << error;
   mpc::TrackingMpcOptions o;  // Tab. 4.6
   o.horizon = 1.0;
@@ -270,8 +272,8 @@ std::unique_ptr<ms::FeThermalModel> strip() {
   ms::FeOptions o;
   o.element_size = 0.1 * mm;
   std::string error;
-  auto m = ms::FeThermalModel::Create(kWater, ms::LaserBeam{1.02 * mm}, {{0, 0}, {60 * mm, 3 * mm}}, o,
-                                      &error);
+  auto m = ms::FeThermalModel::Create(kWater, ms::LaserBeam{1.02 * mm}, {{0, 0}, {60 * mm, 3 * mm}},
+                                      o, &error);
   EXPECT_TRUE(m) << error;
   return m;
 }
@@ -316,7 +318,8 @@ TEST(FeFront, TrackingPredictorRunsFlushed) {
   SKIP_WITHOUT_MXCSR();
   namespace mpc = marangoni::mpc;
   auto model = strip();
-  for (int k = 0; k < 3; ++k) model->step(0.01, {1.5 * mm, 1.5 * mm}, {1.5 * mm, 1.5 * mm}, 0.42, 0.42);
+  for (int k = 0; k < 3; ++k)
+    model->step(0.01, {1.5 * mm, 1.5 * mm}, {1.5 * mm, 1.5 * mm}, 0.42, 0.42);
   mpc::ReferencePath path;
   std::string error;
   ASSERT_TRUE(mpc::ReferencePath::Create(std::vector<Vec2>{{3 * mm, 1.5 * mm}, {20 * mm, 1.5 * mm}},
