@@ -88,7 +88,7 @@ void direct_range(KernelTable::Pulses p, PulseConstants c, double t, double qx, 
   constexpr std::size_t L = B::size;
   const B eight_alpha(8.0 * c.diffusivity), rl2(c.beam_radius_squared), tb(t), zero(0.0),
       floor(kExpFloor), two(2.0), bx(qx), by(qy);
-  // 2^512 (2/pi) beta / (rho c_p): the scaled amplitude per joule and 1/s.
+  // 2^512 (2/pi) beta / (rho c_p), K m^2 / J: times E / s, the scaled amplitude.
   const B scale(kDirectScale * 0.6366197723675814 * c.absorption / c.heat_capacity);
   B sw(0.0), sgx(0.0), sgy(0.0);
   std::size_t j = begin;
