@@ -40,35 +40,7 @@ TEST(Scenario, EveryPresetLoadsAndSavingThenLoadingIsTheIdentity) {
 }
 
 // A valid base scenario; each bad case edits one line of it.
-const char* kBase = R"([liquid]
-density = 997.0
-specific_heat = 4186.0
-conductivity = 0.6
-thickness = 1.4e-3
-absorption = 70.7
-
-[droplet]
-mass = 1.66e-5
-thermal_gain = -7.5e-8
-drag = 1.27e-5
-position = [0.0, 3e-3]
-
-[laser]
-max_power = 0.42
-radius = 1.0e-3
-
-[domain]
-x = [-0.01, 0.01]
-y = [-0.01, 0.01]
-
-[time]
-duration = 1.0
-step = 0.01
-
-[program]
-type = "fixed"
-position = [0.0, 0.0]
-)";
+const char* kBase = marangoni::testing::kFixedSpotScenario;
 
 std::string edit(const std::string& from, const std::string& to) {
   std::string s = kBase;

@@ -94,4 +94,15 @@ for f in scenario_fuzzer csv_fuzzer archive_fuzzer; do
   [ $ours -gt 0 ] && status=1
   [ "$ci" = "--ci" ] && rm -rf "$corpus"
 done
+# Every kept reproducer must be fixed (replays clean) or be libhdf5's own.
+for r in "$here"/crashes/scenario-* "$here"/crashes/csv-* "$here"/crashes/archive-*; do
+  [ -f "$r" ] || continue
+  base=$(basename "$r")
+  exe=$build/tests/fuzz/${base%%-*}_fuzzer
+  sig=$(signature "$exe" "$r")
+  if [[ $sig == "no longer reproduces"* ]]; then cls="fixed"
+  elif [[ $sig == *"$THIRD_PARTY"* ]]; then cls="third-party (libhdf5)"
+  else cls="STILL FAILS"; status=1; fi
+  echo "reproducer $base: $cls${cls:+}$([ "$cls" = fixed ] || echo ": $sig")"
+done
 exit $status
