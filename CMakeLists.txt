@@ -59,7 +59,10 @@ endif()
 add_library(marangoni_warnings INTERFACE)
 target_compile_options(marangoni_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
-  $<$<BOOL:${MARANGONI_WERROR}>:-Werror>)
+  $<$<BOOL:${MARANGONI_WERROR}>:-Werror>
+  # clang reports an `omp simd` hint it did not vectorise (the sanitizers' checks
+  # prevent it) as a warning; the loop is still correct.
+  $<$<CXX_COMPILER_ID:Clang>:-Wno-pass-failed>)
 if(MARANGONI_SANITIZE OR MARANGONI_FUZZ)
   target_compile_options(marangoni_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   target_link_options(marangoni_warnings INTERFACE -fsanitize=address,undefined)

@@ -41,27 +41,33 @@ struct Range {
   }
 };
 const Range kAny{};
-const Range kPositive{0.0, kInf, true, false};
-const Range kNonNegative{0.0, kInf, false, false};
 constexpr double kMaxSteps = 1e9;  // plant steps of one run
 
-// Checked before toml++ sees the text: its parser and the tables it builds
+// Checked before toml++ sees the text. Its parser and the tables it builds
 // recurse once per level, so a few kB of `[a.a.a...]`, of dotted key parts or
-// of nested arrays overflow the stack. A scenario needs depth 3 and a handful
-// of key parts; the limits leave room for anything a person writes.
+// of nested arrays overflow the stack; and toml++ 3.3 reaches
+// __builtin_unreachable on some non-ASCII code points wherever it tests them
+// for whitespace (upstream issues #190, #295; tests/fuzz/crashes/). So:
+//  - no control character but tab, LF and CR anywhere (TOML allows none);
+//  - non-ASCII bytes only inside one-line strings (kept) and comments (each
+//    byte becomes '?' in the text handed to toml++: a comment means nothing,
+//    and line numbers stay); a one-line string must close on its line;
+//  - at most kMaxNesting open [ and {, kMaxKeyParts parts in a key or header.
+// A scenario needs depth 3 and a handful of key parts.
 constexpr std::size_t kMaxScenarioBytes = 4u << 20;  // 4 MiB
 constexpr int kMaxNesting = 32;                      // [ and { open at once
 constexpr int kMaxKeyParts = 16;                     // a.b.c of one key or header
 
-bool check_structure(const std::string& text, int* line, std::string* message) {
+bool check_structure(const std::string& text, std::string* clean, int* line, std::string* message) {
   if (text.size() > kMaxScenarioBytes) {
     *line = 0;
     *message = fmt::format("the file has {} bytes; a scenario may have at most {} (4 MiB)",
                            text.size(), kMaxScenarioBytes);
     return false;
   }
-  std::string open;       // the containers open now: '[' or '{'
-  bool in_key = true;     // reading a key or a table header (dots separate parts)
+  *clean = text;
+  std::string open;    // the containers open now: '[' or '{'
+  bool in_key = true;  // reading a key or a table header (dots separate parts)
   int parts = 1;
   int ln = 1;
   const std::size_t n = text.size();
@@ -70,45 +76,58 @@ bool check_structure(const std::string& text, int* line, std::string* message) {
     *message = m;
     return false;
   };
+  auto byte = [&](std::size_t at) { return static_cast<unsigned char>(text[at]); };
+  auto control = [&](std::size_t at) {
+    const unsigned char b = byte(at);
+    return (b < 0x20 && b != '\t' && b != '\n' && b != '\r') || b == 0x7f;
+  };
+  auto refuse_byte = [&](std::size_t at, const char* where) {
+    return fail(fmt::format("{} byte 0x{:02x} {}", control(at) ? "a control" : "a non-ASCII", byte(at), where));
+  };
   auto start_key = [&] {
     in_key = true;
     parts = 1;
   };
-  auto non_ascii = [&](std::size_t at) {
-    return fail(fmt::format("a non-ASCII byte (0x{:02x}) outside a one-line string or a comment: "
-                            "keys and values are ASCII (toml++ 3.3 mis-parses such text, upstream "
-                            "issues #190 and #295)", static_cast<unsigned char>(text[at])));
-  };
   for (std::size_t i = 0; i < n; ++i) {
     const char c = text[i];
-    if (static_cast<unsigned char>(c) >= 0x80) return non_ascii(i);
+    if (control(i)) return refuse_byte(i, "(TOML allows none; escape it in a string as \\uXXXX)");
+    if (byte(i) >= 0x80)
+      return refuse_byte(i, "outside a one-line string or a comment: keys and values are ASCII");
     if (c == '\n') {
       ++ln;
       if (open.empty() || open.back() == '{') start_key();  // a new key-value pair or header
       if (!open.empty() && open.back() == '[' && in_key) open.pop_back();  // an unclosed header
       continue;
     }
-    if (c == '#') {  // comment to the end of the line
-      while (i + 1 < n && text[i + 1] != '\n') ++i;
+    if (c == '#') {  // a comment, to the end of the line
+      for (; i + 1 < n && text[i + 1] != '\n'; ++i) {
+        if (control(i + 1)) return refuse_byte(i + 1, "in a comment (TOML allows none)");
+        if (byte(i + 1) >= 0x80) (*clean)[i + 1] = '?';
+      }
       continue;
     }
-    if (c == '"' || c == '\'') {  // strings: skip, counting lines
+    if (c == '"' || c == '\'') {  // a string: skipped, counting lines
       const bool multi = i + 2 < n && text[i + 1] == c && text[i + 2] == c;
-      const std::string close = multi ? std::string(3, c) : std::string(1, c);
-      std::size_t j = i + close.size();
-      while (j < n) {
-        if (multi && static_cast<unsigned char>(text[j]) >= 0x80) {
-          return non_ascii(j);
+      const std::size_t width = multi ? 3 : 1;
+      std::size_t j = i + width;
+      for (;; ++j) {
+        if (j >= n || (!multi && text[j] == '\n'))
+          return fail(fmt::format("a {}string that does not close{}", multi ? "multi-line " : "",
+                                  multi ? "" : " on its line"));
+        if (control(j)) return refuse_byte(j, "in a string (escape it as \\uXXXX)");
+        if (byte(j) >= 0x80 && multi)
+          return refuse_byte(j, "in a multi-line string: non-ASCII text goes in one-line strings");
+        if (c == '"' && text[j] == '\\') {  // an escape: its character is not a quote
+          ++j;
+          if (j < n && text[j] == '\n') ++ln;
+          continue;
         }
-        if (c == '"' && text[j] == '\\') { j += 2; continue; }
-        if (text.compare(j, close.size(), close) == 0) break;
-        if (text[j] == '\n') {
-          if (!multi) break;  // toml++ reports it
-          ++ln;
-        }
-        ++j;
+        if (text[j] == '\n') ++ln;
+        if (text.compare(j, width, std::string(width, c)) == 0) break;
       }
-      i = std::min(n, j + close.size()) - 1;
+      // TOML lets a multi-line string end in up to two more quotes.
+      while (multi && j + width < n && text[j + width] == c) ++j;
+      i = j + width - 1;
       continue;
     }
     if (c == '.' && in_key && ++parts > kMaxKeyParts)
@@ -801,16 +820,17 @@ std::string ScenarioError::what() const {
 bool parse_scenario(const std::string& text, const std::string& file, Scenario* scenario,
                     ScenarioError* error) {
   Scenario s;
+  std::string clean;  // text with the comments' non-ASCII bytes as '?'
   {
     int line = 0;
     std::string message;
-    if (!check_structure(text, &line, &message)) {
+    if (!check_structure(text, &clean, &line, &message)) {
       *error = {file, line, "", "refused before parsing: " + message};
       return false;
     }
   }
   try {
-    toml::table doc = toml::parse(text, file);
+    toml::table doc = toml::parse(clean, file);
     read(doc, file, s);
   } catch (const toml::parse_error& e) {
     *error = {file, static_cast<int>(e.source().begin.line), "",

@@ -416,3 +416,49 @@ TEST(Hardening, NonFiniteStateStopsTheRunAtTheStepItAppears) {
 }
 
 }  // namespace
+
+namespace {
+
+// --- Bytes toml++ 3.3 mis-handles (tests/fuzz/crashes/) ----------------------
+
+TEST(Hardening, NonAsciiInCommentsAndOneLineStringsIsKeptElsewhereRefused) {
+  // "§" and "µ" in a comment and in a one-line string: accepted, the text kept.
+  mio::Scenario s;
+  mio::ScenarioError e;
+  const std::string ok = edit("[program]", "[meta]\nname = \"1 \xc2\xb5m\"  # \xc2\xa7" "4.5\n\n[program]");
+  ASSERT_TRUE(mio::parse_scenario(ok, "ok.toml", &s, &e)) << e.what();
+  EXPECT_EQ(s.name, "1 \xc2\xb5m");
+  // Bare, after a value, or in a multi-line string: refused with the line.
+  const auto bare = reject(edit("density = 997.0", "density = 997.0\xc2\xa1"));
+  EXPECT_EQ(bare.line, 2);
+  EXPECT_NE(bare.message.find("non-ASCII byte 0xc2"), std::string::npos) << bare.what();
+  const auto multi = reject(edit("[program]", "[meta]\ndescription = \"\"\"a\n\xcc\xaa\"\"\"\n\n[program]"));
+  EXPECT_NE(multi.message.find("multi-line string"), std::string::npos) << multi.what();
+  // Control characters anywhere, and a one-line string that does not close.
+  const auto nul = reject(edit("density = 997.0", std::string("density = 997.0 #\0x", 18)));
+  EXPECT_NE(nul.message.find("control byte 0x00"), std::string::npos) << nul.what();
+  const auto open = reject(edit("[program]", "[meta]\nname = 'abc\n\n[program]"));
+  EXPECT_NE(open.message.find("does not close on its line"), std::string::npos) << open.what();
+}
+
+TEST(Hardening, EveryScenarioReproducerOfTheFuzzerIsRefusedCleanly) {
+  const fs::path crashes = fs::path(MARANGONI_SOURCE_DIR) / "tests/fuzz/crashes";
+  int n = 0;
+  for (const auto& f : fs::directory_iterator(crashes)) {
+    if (f.path().filename().string().rfind("scenario-", 0) != 0) continue;
+    std::ifstream in(f.path(), std::ios::binary);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    mio::Scenario s;
+    mio::ScenarioError e;
+    if (mio::parse_scenario(text, f.path().string(), &s, &e)) {
+      // Accepted ones must survive the round trip (the control-character case).
+      mio::Scenario back;
+      EXPECT_TRUE(mio::parse_scenario(mio::to_toml(s), f.path().string(), &back, &e)) << e.what();
+      EXPECT_TRUE(back == s) << f.path();
+    }
+    ++n;
+  }
+  EXPECT_GE(n, 8);
+}
+
+}  // namespace
