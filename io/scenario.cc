@@ -11,6 +11,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <string_view>
 #include <toml++/toml.h>
 
 #include "marangoni/io/csv.h"
@@ -107,6 +108,12 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
       continue;
     }
     if (c == '"' || c == '\'') {  // a string: skipped, counting lines
+      // toml++ reads a quote glued to a bare word (`1"..."`) as part of that
+      // word, not as a string: the lexers would part ways here.
+      if (i > 0 && std::string_view(" \t\r\n=[{,").find(text[i - 1]) == std::string_view::npos &&
+          !(in_key && text[i - 1] == '.'))  // a."b".c: a dotted key's quoted part
+        return fail(fmt::format("a quote right after '{}': a string starts after '=', '[', '{{', ',', "
+                                "'.' or a space", text[i - 1]));
       const bool multi = i + 2 < n && text[i + 1] == c && text[i + 2] == c;
       const std::size_t width = multi ? 3 : 1;
       std::size_t j = i + width;
