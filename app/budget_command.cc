@@ -89,6 +89,10 @@ int run_budget(const BudgetArgs& args) {
   so.duration = std::min(args.warmup, scenario.duration);
   if (scenario.stop_at_boundary) so.droplet_bounds = scenario.domain;
   const auto warm = mpc::simulate(plant, controller, so);
+  if (warm.termination == mpc::SimulationSummary::Termination::kNonFinite) {
+    fmt::print(stderr, "marangoni budget: {}: the warm-up failed: {}\n", args.scenario, warm.message);
+    return kExitFailure;
+  }
 
   std::vector<double> walls, evals;
   for (const auto& r : controller.solves()) {

@@ -354,7 +354,15 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
                "--calibration with it\n");
     return kExitBadInput;
   }
-  if (a.duration > 0.0) scenario.duration = a.duration;
+  if (a.duration > 0.0) {
+    // The scenario was validated with its own duration: check what depends on it.
+    if (a.duration < scenario.mpc.period || a.duration / scenario.step > 1e9) {
+      fmt::print(stderr, "marangoni gantry run: --duration {} s: must be at least mpc.period = {} s and at "
+                 "most 1e9 steps of time.step = {} s\n", a.duration, scenario.mpc.period, scenario.step);
+      return kExitBadInput;
+    }
+    scenario.duration = a.duration;
+  }
   const std::string output =
       a.output.empty() ? std::filesystem::path(a.scenario).stem().string() + "_gantry.h5" : a.output;
   {

@@ -1,6 +1,10 @@
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <poll.h>
+#include <csignal>
+#include <chrono>
+#include <cerrno>
 #include <cstdlib>
 #include <filesystem>
 #include <sys/wait.h>
@@ -57,7 +61,8 @@ int run_python_script(const std::string& name, const std::vector<std::string>& a
     _exit(127);
   }
   int status = 0;
-  waitpid(pid, &status, 0);
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
     fmt::print(stderr, "marangoni: {} failed\n", name);
     return kExitFailure;
@@ -74,8 +79,11 @@ bool check_archive(const std::string& path, std::string* error) {
     *error = "cannot create a pipe";
     return false;
   }
+  signal(SIGCHLD, SIG_DFL);  // waitpid must see the child's status
   const pid_t pid = fork();
   if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
     *error = "cannot fork";
     return false;
   }
@@ -92,13 +100,33 @@ bool check_archive(const std::string& path, std::string* error) {
     _exit(ok ? 0 : 2);
   }
   close(fds[1]);
+  // At most two minutes: a file that makes libhdf5 loop must not hang plot.
   std::string why;
   char buffer[4096];
-  ssize_t got;
-  while ((got = read(fds[0], buffer, sizeof buffer)) > 0) why.append(buffer, std::size_t(got));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    pollfd p{fds[0], POLLIN, 0};
+    const int ready = left.count() > 0 ? poll(&p, 1, int(left.count())) : 0;
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) {
+      kill(pid, SIGKILL);
+      why = path + ": reading it took over two minutes; the file is corrupt";
+      break;
+    }
+    const ssize_t got = read(fds[0], buffer, sizeof buffer);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) break;
+    why.append(buffer, std::size_t(got));
+  }
   close(fds[0]);
   int status = 0;
-  waitpid(pid, &status, 0);
+  while (waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) {
+      *error = path + ": cannot tell how reading it ended";
+      return false;
+    }
+  }
   if (WIFSIGNALED(status)) {
     *error = fmt::format("{}: the HDF5 library crashed reading it (signal {}): the file is corrupt",
                          path, WTERMSIG(status));
@@ -129,26 +157,31 @@ int run_plot(const PlotArgs& args) {
   }
   // The figures go into a fresh folder beside `out` and move in only when all
   // are written: a failure leaves nothing half written.
-  const fs::path staging = fs::path(out).string() + fmt::format(".partial-{}", getpid());
+  const bool existed = fs::exists(out, ec);
+  // Inside `out`, so that the moves are renames within one file system.
+  const fs::path staging = fs::path(out) / fmt::format(".partial-{}", getpid());
   fs::remove_all(staging, ec);
   if (!fs::create_directories(staging, ec)) {
     fmt::print(stderr, "marangoni plot: --output-dir {}: cannot create {}: {}\n", out, staging.string(),
                ec.message());
     return kExitBadInput;
   }
-  const int rc = run_python_script("plot_archive.py", {args.archive, "--output-dir", staging.string(), "--final-dir", out});
+  const int rc = run_python_script("plot_archive.py", {"--output-dir", staging.string(), "--final-dir", out, "--", args.archive});
   if (rc != kExitOk) {
     fs::remove_all(staging, ec);
+    if (!existed) fs::remove(out, ec);  // nothing half written
     return rc;
   }
-  fs::create_directories(out, ec);
-  for (const auto& entry : fs::directory_iterator(staging, ec))
-    fs::rename(entry.path(), fs::path(out) / entry.path().filename(), ec);
-  fs::remove_all(staging, ec);
-  if (ec) {
-    fmt::print(stderr, "marangoni plot: --output-dir {}: {}\n", out, ec.message());
-    return kExitFailure;
+  for (const auto& entry : fs::directory_iterator(staging, ec)) {
+    std::error_code moved;
+    fs::rename(entry.path(), fs::path(out) / entry.path().filename(), moved);
+    if (moved) {  // keep what is staged, say where
+      fmt::print(stderr, "marangoni plot: --output-dir {}: cannot move {} into place: {}; the figures are in {}\n",
+                 out, entry.path().filename().string(), moved.message(), staging.string());
+      return kExitFailure;
+    }
   }
+  fs::remove_all(staging, ec);
   return kExitOk;
 }
 

@@ -155,14 +155,17 @@ void write_texts_at(hid_t file, const std::string& path, const std::vector<std::
   if (n > 0) check(H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buffer.data()), "dataset " + path);
 }
 
-// The most bytes one dataset may unpack to: what the file can hold at
-// deflate's best ratio (1032:1), at most 2 GiB. A corrupt header that declares
-// 1e18 values is refused before anything is allocated.
-thread_local std::size_t t_max_bytes = std::size_t(1) << 31;
+// The bytes all datasets of one file may unpack to, together: what the file
+// can hold at deflate's best ratio (1032:1) -- unallocated chunks read back as
+// fill values at no cost in the file, so the budget is shared, not per dataset.
+// A corrupt header that declares 1e18 values is refused before anything is
+// allocated.
+thread_local double t_bytes_left = 0.0;
 
 void check_size(double bytes, const std::string& name) {
-  if (!(bytes <= double(t_max_bytes)))
+  if (!(bytes <= t_bytes_left))
     throw H5Failure(fmt::format("{} declares {:.3g} bytes, more than the file can hold", name, bytes));
+  t_bytes_left -= bytes;
 }
 
 std::string read_string(hid_t object, bool attribute, const std::string& name) {
@@ -273,7 +276,8 @@ herr_t collect_attribute(hid_t object, const char* name, const H5A_info_t*, void
 }
 
 void write_file(const std::string& path, const Archive& a) {
-  Handle file(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+  // EXCL: never through a name planted beforehand (a symlink to a victim).
+  Handle file(H5Fcreate(path.c_str(), H5F_ACC_EXCL, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
               "cannot create the file");
   const Provenance& p = a.provenance;
   write_string_attribute(file, "format", kFormat);
@@ -442,8 +446,9 @@ bool check_output_path(const std::string& path, const std::vector<std::string>& 
     return refuse(fmt::format("the folder {} is not writable", folder));
   // access() says yes to root and knows nothing of read-only mounts: try it.
   const std::string probe = fmt::format("{}.partial-{}", path, getpid());
+  ::unlink(probe.c_str());  // ours by name: a dead process's, or a planted link
   const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  if (fd < 0 && errno != EEXIST)
+  if (fd < 0)
     return refuse(fmt::format("cannot create a file in {}: {}", folder, std::strerror(errno)));
   if (fd >= 0) {
     ::close(fd);
@@ -461,6 +466,9 @@ bool write_archive(const std::string& path, const Archive& archive, std::string*
   remove_stale_partials(path);
   const SignalsHeld held;
   const std::string temporary = fmt::format("{}.partial-{}", path, getpid());
+  // A file by our pid's name is a dead process's (this one has written none):
+  // unlink removes the name itself, also when it is a symlink.
+  ::unlink(temporary.c_str());
   try {
     write_file(temporary, archive);
     // The bytes must be on disk before the rename makes them the archive.
@@ -472,7 +480,7 @@ bool write_archive(const std::string& path, const Archive& archive, std::string*
     ::close(fd);
     if (std::rename(temporary.c_str(), path.c_str()) != 0)
       throw H5Failure("cannot rename the temporary file into place");
-  } catch (const H5Failure& e) {
+  } catch (const std::exception& e) {  // H5Failure, bad_alloc, ...: nothing left behind
     std::remove(temporary.c_str());
     *error = fmt::format("{}: cannot write the archive: {}", path, e.what());
     return false;
@@ -487,7 +495,7 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
       struct stat st {};
       if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode))
         throw H5Failure("not a regular file (or missing)");
-      t_max_bytes = std::size_t(std::min(double(std::size_t(1) << 31), 1032.0 * double(st.st_size) + 4096.0));
+      t_bytes_left = 1032.0 * double(st.st_size) + 65536.0;
     }
     if (H5Fis_hdf5(path.c_str()) <= 0) throw H5Failure("not an HDF5 file (or missing)");
     Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "cannot open");
@@ -584,7 +592,7 @@ bool validate_archive(const Archive& a, std::string* error) {
   for (std::size_t i = 1; i < n; ++i)
     if (s.time[i] < s.time[i - 1]) return fail(fmt::format("/timeseries/t decreases at row {}", i + 1));
   const Snapshots& f = a.snapshots;
-  if (f.temperature.size() != f.time.size() * f.x.size() * f.y.size())
+  if (double(f.temperature.size()) != double(f.time.size()) * double(f.x.size()) * double(f.y.size()))
     return fail(fmt::format("/snapshots/temperature has {} values, not M x ny x nx = {} x {} x {}",
                             f.temperature.size(), f.time.size(), f.y.size(), f.x.size()));
   if (!f.time.empty() && (f.x.size() < 2 || f.y.size() < 2))
@@ -592,9 +600,9 @@ bool validate_archive(const Archive& a, std::string* error) {
   for (const auto* v : {&f.x, &f.y, &f.time, &f.temperature})
     if (!finite(*v)) return fail("/snapshots holds NaN or infinite values");
   for (const auto& [name, d] : a.datasets) {
-    std::size_t count = 1;
-    for (std::size_t k : d.shape) count *= k;
-    if (d.shape.empty() || count != d.values.size())
+    double count = 1.0;  // in double: a wrapped size_t product could match
+    for (std::size_t k : d.shape) count *= double(k);
+    if (d.shape.empty() || count != double(d.values.size()))
       return fail(fmt::format("/{} has {} values for its shape", name, d.values.size()));
     if (!finite(d.values)) return fail(fmt::format("/{} holds NaN or infinite values", name));
   }
@@ -606,7 +614,7 @@ bool validate_archive(const Archive& a, std::string* error) {
       if (it == a.datasets.end()) return "is missing";
       const auto& shape = it->second.shape;
       if (shape[0] != rows && rows != std::size_t(-1)) return "has the wrong number of rows";
-      if ((cols == 0) != (shape.size() == 1) || (cols > 0 && shape.size() == 2 && shape[1] != cols))
+      if (shape.size() != (cols ? 2u : 1u) || (cols > 0 && shape[1] != cols))
         return "has the wrong number of columns";
       return nullptr;
     };

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <map>
 #include <set>
+#include <optional>
 #include <sstream>
 #include <string_view>
 #include <toml++/toml.h>
@@ -67,6 +68,11 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
     return false;
   }
   *clean = text;
+  std::size_t first = 0;
+  if (text.compare(0, 3, "\xEF\xBB\xBF") == 0) {  // a UTF-8 byte-order mark (Windows editors)
+    clean->replace(0, 3, "   ");
+    first = 3;
+  }
   std::string open;    // the containers open now: '[' or '{'
   bool in_key = true;  // reading a key or a table header (dots separate parts)
   int parts = 1;
@@ -89,7 +95,7 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
     in_key = true;
     parts = 1;
   };
-  for (std::size_t i = 0; i < n; ++i) {
+  for (std::size_t i = first; i < n; ++i) {
     const char c = text[i];
     if (control(i)) return refuse_byte(i, "(TOML allows none; escape it in a string as \\uXXXX)");
     if (byte(i) >= 0x80)
@@ -147,6 +153,7 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
       if (c == '{') start_key();
     } else if ((c == ']' || c == '}') && !open.empty()) {
       open.pop_back();
+      if (c == '}') in_key = false;  // the inline table was a value
     } else if (c == ',' && !open.empty() && open.back() == '{') {
       start_key();
     }
@@ -205,7 +212,11 @@ class Section {
   double check_number(const std::string& key, const toml::node& n, const Range& range,
                       const std::string& unit) const {
     if (!n.is_number()) fail(key, fmt::format("must be a number ({}), got {}", unit, type_of(n)));
-    const double v = *n.value<double>();
+    // toml++ gives no double for an integer it cannot hold exactly (> 2^53).
+    const std::optional<double> exact = n.value<double>();
+    if (!exact) fail(key, fmt::format("= {} is too large an integer to be exact ({}); write it as a float",
+                                      n.as_integer() ? n.as_integer()->get() : 0, unit));
+    const double v = *exact;
     if (!std::isfinite(v)) fail(key, fmt::format("must be finite ({}), got {}", unit, v));
     if (!range.contains(v)) {
       fail(key, fmt::format("= {} is out of range: must be {} ({})", v, range.text(), unit));
@@ -473,6 +484,20 @@ void read_path(Section& root, const std::string& file, Scenario& s) {
   }
   p.node("points", false);
   p.node("file", false);
+  // The MPC samples the path every 0.05 mm (the archive's /mpc/path, the
+  // path box): bound the points and that sampling before anything allocates.
+  {
+    constexpr std::size_t kMaxPoints = 100000;
+    constexpr double kMaxSamples = 2e7;  // 0.05 mm apart: 1 km of path, 320 MB
+    const std::string key = g.file.empty() ? "points" : "file";
+    if (g.points.size() > kMaxPoints)
+      p.fail(key, fmt::format("has {} points; a reference path may have at most {}", g.points.size(), kMaxPoints));
+    double length = 0.0;
+    for (std::size_t i = 0; i + 1 < g.points.size(); ++i) length += (g.points[i + 1] - g.points[i]).norm();
+    if (!(length / 0.05e-3 <= kMaxSamples))
+      p.fail(key, fmt::format("is {:.3g} m long; a reference path may be at most {:.3g} m (it is sampled "
+                              "every 0.05 mm)", length, kMaxSamples * 0.05e-3));
+  }
   for (std::size_t i = 0; i < g.points.size(); ++i)
     if (!s.domain.contains(g.points[i]))
       p.fail(g.file.empty() ? "points" : "file",
@@ -509,6 +534,9 @@ void read_mpc(Section& root, Scenario& s) {
   g.strategy = enum_of(m.choice("strategy", names_of(kStrategies, "direct"), "direct"), kStrategies);
   g.horizon = m.number("horizon", Range{0.0, 1e3, true, true}, "s (T_horiz)");
   g.step = m.number("step", Range{0.0, g.horizon, true, true}, "s (dt_MPC), at most mpc.horizon");
+  if (!(g.horizon / g.step <= 1e5))
+    m.fail("step", fmt::format("= {} s gives {:.3g} prediction steps over mpc.horizon = {} s; at most 1e5",
+                               g.step, g.horizon / g.step, g.horizon));
   g.period = m.number("period", Range{0.0, s.duration, true, true}, "s (T_MPC), at most time.duration", g.step);
   if (g.period + 1e-12 < s.step)
     m.fail("period", fmt::format("= {} s is shorter than the plant step time.step = {} s", g.period, s.step));

@@ -462,3 +462,55 @@ TEST(Hardening, EveryScenarioReproducerOfTheFuzzerIsRefusedCleanly) {
 }
 
 }  // namespace
+
+namespace {
+
+// --- From the review --------------------------------------------------------------
+
+TEST(Hardening, AnIntegerTooLargeForADoubleIsRefusedNotRead) {
+  // 2^53 + 1 has no exact double: toml++ gives none (reading it was UB).
+  const auto e = reject(edit("density = 997.0", "density = 9007199254740993"));
+  EXPECT_EQ(e.key, "liquid.density") << e.what();
+  EXPECT_NE(e.message.find("too large an integer"), std::string::npos) << e.what();
+}
+
+TEST(Hardening, AByteOrderMarkIsAccepted) {
+  mio::Scenario s;
+  mio::ScenarioError e;
+  EXPECT_TRUE(mio::parse_scenario("\xEF\xBB\xBF" + std::string(kBase), "bom.toml", &s, &e)) << e.what();
+  EXPECT_EQ(s.liquid.density, 997.0);
+}
+
+TEST(Hardening, APathTooLongToSampleAndAHorizonOfTooManyStepsAreRefused) {
+  // 2e7 samples of 0.05 mm = 1 km; a zig-zag of 100001 corners across 20 mm is 2 km.
+  std::string points = "[";
+  for (int i = 0; i <= 100000; ++i) points += i % 2 ? "[0.009, 0.009], " : "[-0.009, -0.009], ";
+  points += "[0.0, 0.0]]";
+  const std::string mpc = "[path]\npoints = " + points + "\n\n[mpc]\nhorizon = 1.0\nstep = 0.03\n";
+  const auto many = reject(edit("[program]\ntype = \"fixed\"\nposition = [0.0, 0.0]\n", mpc));
+  EXPECT_EQ(many.key, "path.points") << many.what();
+  const std::string fine = "[path]\npoints = [[-5e-3, 0.0], [5e-3, 0.0]]\n\n[mpc]\nhorizon = 100.0\nstep = 1e-4\n";
+  const auto steps = reject(edit(edit("duration = 1.0", "duration = 200.0"),
+                                 "[program]\ntype = \"fixed\"\nposition = [0.0, 0.0]\n", fine));
+  EXPECT_EQ(steps.key, "mpc.step") << steps.what();  // 1e6 prediction steps > 1e5
+}
+
+TEST(Hardening, APlantedTemporaryNameIsNotFollowed) {
+  TempDir dir;
+  const fs::path victim = dir.path / "victim.txt";
+  std::ofstream(victim) << "precious";
+  const fs::path target = dir.path / "run.h5";
+  fs::create_symlink(victim, dir.path / ("run.h5.partial-" + std::to_string(getpid())));
+  mio::Archive a;
+  marangoni::solvers::PlantState s;
+  a.series.append(s);
+  std::string error;
+  ASSERT_TRUE(mio::write_archive(target.string(), a, &error)) << error;
+  std::ifstream in(victim);
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "precious");
+  EXPECT_FALSE(fs::is_symlink(target));
+}
+
+}  // namespace
