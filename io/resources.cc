@@ -153,16 +153,15 @@ ResourceEstimate estimate_resources(const Scenario& s) {
 
   // Which key to blame: the largest term.
   const double terms_memory[] = {model_bytes, records * kRecordBytes, snapshot_bytes, mpc_bytes};
-  const char* keys_memory[] = {model_key == "time.step" ? "time.step" : "thermal.element_size",
-                               "time.step", "output.snapshot_interval", "mpc.period"};
+  const char* keys_memory[] = {model_key.c_str(), "time.step", "output.snapshot_interval", "mpc.step"};
   e.memory_key = keys_memory[std::max_element(std::begin(terms_memory), std::end(terms_memory)) -
                              std::begin(terms_memory)];
   if (e.memory_key == std::string("output.snapshot_interval") &&
       double(s.snapshot_nx) * double(s.snapshot_ny) > 1e5)
     e.memory_key = "output.snapshot_grid";
   const double terms_time[] = {e.steps * step_seconds + setup_seconds, mpc_seconds, snapshot_seconds};
-  const char* keys_time[] = {model_key == "time.step" ? "time.step" : "thermal.element_size",
-                             "mpc.search.max_function_evaluations", "output.snapshot_interval"};
+  const char* keys_time[] = {model_key.c_str(), "mpc.search.max_function_evaluations",
+                             "output.snapshot_interval"};
   e.time_key = keys_time[std::max_element(std::begin(terms_time), std::end(terms_time)) -
                          std::begin(terms_time)];
   if (e.time_key == std::string("thermal.element_size") && e.steps > 1e6) e.time_key = "time.step";

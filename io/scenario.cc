@@ -97,7 +97,7 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
   };
   for (std::size_t i = first; i < n; ++i) {
     const char c = text[i];
-    if (control(i)) return refuse_byte(i, "(TOML allows none; escape it in a string as \\uXXXX)");
+    if (control(i)) return refuse_byte(i, "(TOML allows none; in a string write it as a \\u escape, e.g. \\u0009)");
     if (byte(i) >= 0x80)
       return refuse_byte(i, "outside a one-line string or a comment: keys and values are ASCII");
     if (c == '\n') {
@@ -127,7 +127,7 @@ bool check_structure(const std::string& text, std::string* clean, int* line, std
         if (j >= n || (!multi && text[j] == '\n'))
           return fail(fmt::format("a {}string that does not close{}", multi ? "multi-line " : "",
                                   multi ? "" : " on its line"));
-        if (control(j)) return refuse_byte(j, "in a string (escape it as \\uXXXX)");
+        if (control(j)) return refuse_byte(j, "in a string (write it as a \\u escape, e.g. \\u0009)");
         if (byte(j) >= 0x80 && multi)
           return refuse_byte(j, "in a multi-line string: non-ASCII text goes in one-line strings");
         if (c == '"' && text[j] == '\\') {  // an escape: its character is not a quote

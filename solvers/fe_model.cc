@@ -67,7 +67,6 @@ void FeThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0
   load_from_position_ = to;
   load_from_valid_ = true;
   clock_.advance(dt);
-  time_ = clock_.now();
 }
 
 void FeThermalModel::step_columns(double dt, std::span<double> states, std::span<const double> loads,

@@ -59,14 +59,13 @@ void PulseSumModel::add_pulse(const Vec2& position, double energy, double time) 
 void PulseSumModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
   switch (options_.quadrature) {
     case PulseQuadrature::kLeft:  // (2.46)
-      add_pulse(from, p0 * dt, time_);
+      add_pulse(from, p0 * dt, clock_.now());
       break;
     case PulseQuadrature::kMidpoint:
-      add_pulse(0.5 * (from + to), 0.5 * (p0 + p1) * dt, time_ + 0.5 * dt);
+      add_pulse(0.5 * (from + to), 0.5 * (p0 + p1) * dt, clock_.now() + 0.5 * dt);
       break;
   }
   clock_.advance(dt);
-  time_ = clock_.now();
   if (options_.compression_tolerance > 0.0 &&
       ++steps_since_compression_ >= std::max(1, options_.compress_every)) {
     compress();
@@ -75,7 +74,7 @@ void PulseSumModel::step(double dt, const Vec2& from, const Vec2& to, double p0,
 
 void PulseSumModel::field_at(std::span<const double> x, std::span<const double> y,
                              kernels::FieldOut out) const {
-  kernels::pulse_sum_direct(pulses(), constants_, time_, x, y, out, options_.kernel);
+  kernels::pulse_sum_direct(pulses(), constants_, clock_.now(), x, y, out, options_.kernel);
 }
 
 double PulseSumModel::temperature_at(const Vec2& x) const {
@@ -99,7 +98,7 @@ Vec2 PulseSumModel::gradient_at(const Vec2& x) const {
 void PulseSumModel::sample(const Grid& grid, std::span<double> out) const {
   // Every grid point at one time: the prepared kernel, lanes over points.
   kernels::PreparedPulses prepared;
-  kernels::prepare_pulses(pulses(), constants_, time_, &prepared, options_.kernel);
+  kernels::prepare_pulses(pulses(), constants_, clock_.now(), &prepared, options_.kernel);
   std::vector<double> qx(grid.nx * grid.ny), qy(grid.nx * grid.ny), gx(qx.size()), gy(qx.size());
   for (std::size_t j = 0; j < grid.ny; ++j)
     for (std::size_t i = 0; i < grid.nx; ++i) {
@@ -154,7 +153,7 @@ double PulseSumModel::bound_of(const Group& g) const {
   if (g.spread_x == 0.0 && g.spread_t == 0.0) return 0.0;
   const double k = (8.0 / std::numbers::pi) * constants_.absorption / constants_.heat_capacity;
   const double eight_alpha = 8.0 * constants_.diffusivity;
-  const double s_min = eight_alpha * (time_ - g.youngest) + constants_.beam_radius_squared;
+  const double s_min = eight_alpha * (clock_.now() - g.youngest) + constants_.beam_radius_squared;
   const double spread_s = eight_alpha * eight_alpha * g.spread_t;
   return 0.5 * k *
          (kCyy * g.spread_x * std::pow(s_min, -2.5) +
@@ -164,12 +163,12 @@ double PulseSumModel::bound_of(const Group& g) const {
 
 double PulseSumModel::reference_of(const Group& g) const {
   const double k = (8.0 / std::numbers::pi) * constants_.absorption / constants_.heat_capacity;
-  const double s_mean = 8.0 * constants_.diffusivity * (time_ - g.t) + constants_.beam_radius_squared;
+  const double s_mean = 8.0 * constants_.diffusivity * (clock_.now() - g.t) + constants_.beam_radius_squared;
   return k * g.energy * kC1 * std::pow(s_mean, -1.5);
 }
 
 double PulseSumModel::merge_ratio(const Group& g) const {
-  if (!(time_ - g.youngest > 0.0)) return std::numeric_limits<double>::infinity();
+  if (!(clock_.now() - g.youngest > 0.0)) return std::numeric_limits<double>::infinity();
   return bound_of(g) / reference_of(g);
 }
 
@@ -221,7 +220,7 @@ double PulseSumModel::error_bound() const {
 double PulseSumModel::gradient_scale() const {
   double sum = 0.0;
   for (std::size_t i = 0; i < x_.size(); ++i)
-    if (time_ - youngest_[i] > 0.0) sum += reference_of(group(i));
+    if (clock_.now() - youngest_[i] > 0.0) sum += reference_of(group(i));
   return sum;
 }
 

@@ -186,7 +186,6 @@ void SpectralThermalModel::step(double dt, const Vec2& from, const Vec2& to, dou
   load_from_ = std::move(load_to);
   cached_from_ = to;
   clock_.advance(dt);
-  time_ = clock_.now();
 }
 
 double SpectralThermalModel::node_value(std::span<const double> a, std::size_t i, std::size_t j) const {

@@ -56,13 +56,16 @@ double worst_relative(std::span<const double> a, std::span<const double> b) {
   return worst;
 }
 
-#define SKIP_WITHOUT_MXCSR() \
-  if (!mk::kDenormalModeSupported) GTEST_SKIP() << "no MXCSR on this machine"
+// These tests read MXCSR's denormal-operand flag, raised by AMD and Intel
+// alike; the project builds for x86-64 (Debian amd64) only, so a build
+// elsewhere is refused here rather than skipped at run time.
+#if !MARANGONI_HAS_MXCSR
+#error "tests/subnormal_test.cc needs x86 MXCSR (the project targets x86-64)"
+#endif
 
 // ---- The FTZ/DAZ guard ------------------------------------------------------
 
 TEST(DenormalMode, GuardSetsFlushesAndRestoresTheCallersBits) {
-  SKIP_WITHOUT_MXCSR();
   ASSERT_EQ(mk::denormal_mode(), 0u) << "tests start with subnormals on";
   volatile double smallest_normal = DBL_MIN;
   EXPECT_TRUE(mk::is_subnormal(smallest_normal * 0.5));
@@ -92,7 +95,6 @@ TEST(DenormalMode, GuardSetsFlushesAndRestoresTheCallersBits) {
 }
 
 TEST(DenormalMode, ParallelForWorkersRunInTheCallersMode) {
-  SKIP_WITHOUT_MXCSR();
   for (unsigned mode : {mk::kFlushDenormals, 0u}) {
     const mk::ScopedDenormalMode caller(mode);
     std::vector<unsigned> seen(4, 99u);
@@ -162,9 +164,7 @@ TEST_P(SpectralDecay, NoModeTurnsSubnormalAndTheFieldIsUnchanged) {
   EXPECT_GT(d.worst_exact, d.exact->modes().size() / 2) << "the witness: without the cut-off";
   EXPECT_EQ(d.worst_cut, 0u);
   EXPECT_EQ(mk::count_subnormal(d.cut->modes()), 0u);
-  if (mk::kDenormalModeSupported) {
-    EXPECT_FALSE(d.denormal_operand_cut);
-  }
+  EXPECT_FALSE(d.denormal_operand_cut);
 
   // Modes evolve independently: every kept mode is bit for bit the uncut
   // one, every zeroed one was below 2^-600 of the largest.
@@ -200,7 +200,6 @@ INSTANTIATE_TEST_SUITE_P(CrankNicolsonAndExponential, SpectralDecay,
 // state is. Building it and probing a batch reads no subnormal, and its
 // predictions equal the uncut forecast's.
 TEST(SpectralDecay, ForecastBuffersStayNormal) {
-  SKIP_WITHOUT_MXCSR();
   const Decayed d = decay(ms::ModalStep::kCrankNicolson, 80.0);
   const ms::Horizon h{0.03, 33, {0.003}};
   const std::vector<Vec2> laser{kCentre, kCentre + Vec2(1 * mm, 0), Vec2(2 * mm, 10 * mm)};
@@ -232,7 +231,6 @@ TEST(SpectralDecay, ForecastBuffersStayNormal) {
 // decayed state, prepared and evaluated through TrackingPredictor, reads no
 // subnormal operand (the same forecast outside it does; see above).
 TEST(SpectralDecay, TrackingPredictorRunsFlushed) {
-  SKIP_WITHOUT_MXCSR();
   const Decayed d = decay(ms::ModalStep::kCrankNicolson, 80.0);
   namespace mpc = marangoni::mpc;
   mpc::ReferencePath path;
@@ -279,7 +277,6 @@ std::unique_ptr<ms::FeThermalModel> strip() {
 }
 
 TEST(FeFront, PlantSteppingFlushesTheStateAndKeepsTheField) {
-  SKIP_WITHOUT_MXCSR();
   const Vec2 spot(1.5 * mm, 1.5 * mm);
   auto bare = strip();
   ms::PlantOptions po;  // dt = 10 ms, laser placed instantly
@@ -315,7 +312,6 @@ TEST(FeFront, PlantSteppingFlushesTheStateAndKeepsTheField) {
 // The FE forecast (the free trajectory, and the candidates' responses from
 // rest to their own loads, one multi-RHS solve per step) under the predictor.
 TEST(FeFront, TrackingPredictorRunsFlushed) {
-  SKIP_WITHOUT_MXCSR();
   namespace mpc = marangoni::mpc;
   auto model = strip();
   for (int k = 0; k < 3; ++k)
@@ -397,7 +393,6 @@ mk::FieldSample long_double_sum(const ms::PulseSumModel& m, double qx, double qy
 }
 
 TEST(PulseSumFar, DirectKernelsReadNoSubnormalAtAnyIsa) {
-  SKIP_WITHOUT_MXCSR();
   const auto m = weak_history(0.0);
   const double qx = kCentre.x() + 36 * mm, qy = kCentre.y();
   std::size_t old_terms = 0;
@@ -421,7 +416,6 @@ TEST(PulseSumFar, DirectKernelsReadNoSubnormalAtAnyIsa) {
 // The forecast: the free history through the prepared kernel, the
 // candidates' own pulses through pulse_field, for a far droplet.
 TEST(PulseSumFar, ForecastReadsNoSubnormal) {
-  SKIP_WITHOUT_MXCSR();
   for (double radius : {0.0, 1.02 * mm}) {
     SCOPED_TRACE(radius);
     const auto m = weak_history(radius);

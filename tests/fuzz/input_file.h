@@ -25,6 +25,7 @@ class InputFile {
       path_ = "/proc/self/fd/" + std::to_string(fd_);
     } else {
       const char* dir = std::getenv("TMPDIR");
+      // mkstemp replaces the six trailing X with a unique suffix.
       path_ = std::string(dir && *dir ? dir : "/tmp") + "/marangoni-fuzz-XXXXXX";
       fd_ = mkstemp(path_.data());
       unlink_ = true;

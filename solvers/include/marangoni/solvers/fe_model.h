@@ -49,7 +49,7 @@ class FeThermalModel final : public ThermalModel {
                                                 const FeOptions& options, std::string* error);
 
   void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
-  double time() const override { return time_; }
+  double time() const override { return clock_.now(); }
   double time_after(double dt) const override { return clock_.after(dt); }
   double temperature_at(const Vec2& x) const override { return mesh_.value_at(w_, x); }
   Vec2 gradient_at(const Vec2& x) const override { return gradient_of(w_, x); }
@@ -88,8 +88,7 @@ class FeThermalModel final : public ThermalModel {
   Eigen::SparseMatrix<double> m_, k_;  // M_ff, K_ff with their physical factors
   mutable std::map<double, Stepper> steppers_;
   std::vector<double> w_;
-  double time_ = 0.0;  // = clock_.now()
-  StepClock clock_;
+  StepClock clock_;  // the model time t = k dt
   mutable FeSummary summary_;
   // Workspace of step(): the right-hand side and the last end-of-step load.
   Eigen::VectorXd rhs_;

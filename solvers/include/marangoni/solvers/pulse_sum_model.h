@@ -52,7 +52,7 @@ class PulseSumModel final : public ThermalModel {
                 const PulseSumOptions& options = {});
 
   void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
-  double time() const override { return time_; }
+  double time() const override { return clock_.now(); }
   double time_after(double dt) const override { return clock_.after(dt); }
   double temperature_at(const Vec2& x) const override;
   Vec2 gradient_at(const Vec2& x) const override;
@@ -97,8 +97,7 @@ class PulseSumModel final : public ThermalModel {
 
   kernels::PulseConstants constants_;
   PulseSumOptions options_;
-  double time_ = 0.0;  // = clock_.now()
-  StepClock clock_;
+  StepClock clock_;  // the model time t = k dt
   std::size_t emitted_ = 0;
   int steps_since_compression_ = 0;
   // Structure of arrays; entries are pulses or merged groups, oldest first.

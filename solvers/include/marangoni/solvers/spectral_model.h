@@ -59,7 +59,7 @@ class SpectralThermalModel final : public ThermalModel {
                                                       std::string* error);
 
   void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) override;
-  double time() const override { return time_; }
+  double time() const override { return clock_.now(); }
   double time_after(double dt) const override { return clock_.after(dt); }
   double temperature_at(const Vec2& x) const override;
   Vec2 gradient_at(const Vec2& x) const override;
@@ -116,8 +116,7 @@ class SpectralThermalModel final : public ThermalModel {
   std::vector<double> phi_x_, phi_y_;      // [p * (n-1) + (i-1)]: Mbar-normalised DST vectors
   std::vector<double> a_;                  // modal state [q * px + p], K m
   double largest_ = 0.0;                   // max |a_pq|, K m: the cut-off's scale
-  double time_ = 0.0;  // = clock_.now()
-  StepClock clock_;
+  StepClock clock_;  // the model time t = k dt
   // Per-step caches (a workspace, not state).
   double cached_dt_ = -1.0;
   std::vector<double> decay_, gain_, load_from_;
