@@ -1,8 +1,8 @@
 #include "marangoni/mpc/path_library.h"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cmath>
-#include <fmt/format.h>
 #include <numbers>
 #include <random>
 
@@ -31,7 +31,7 @@ PathCase make_case(std::string name, std::string path_class, std::vector<Vec2> w
   ReferencePath path;
   std::string error;
   c.start = ReferencePath::Create(c.waypoints, fillet, &path, &error) ? path.point_at(0.0)
-                                                                       : c.waypoints.front();
+                                                                      : c.waypoints.front();
   return c;
 }
 
@@ -49,13 +49,12 @@ Vec2 circle_tangent_point(double radius, int k) {
 
 using internal::uniform01;
 
-
 }  // namespace
 
 PathCase s_curve(const solvers::Box& box) {
-  return make_case("s_curve", "s_curve",
-                   centred({{-6.5 * mm, -4 * mm}, {0, -4 * mm}, {0, 4 * mm}, {6.5 * mm, 4 * mm}}, box),
-                   3 * mm);
+  return make_case(
+      "s_curve", "s_curve",
+      centred({{-6.5 * mm, -4 * mm}, {0, -4 * mm}, {0, 4 * mm}, {6.5 * mm, 4 * mm}}, box), 3 * mm);
 }
 
 PathCase circle(const solvers::Box& box, double radius) {
@@ -64,12 +63,13 @@ PathCase circle(const solvers::Box& box, double radius) {
   std::vector<Vec2> pts{circle_tangent_point(radius, 0)};
   for (int k = 1; k <= kCircleSides; ++k) pts.push_back(circle_vertex(radius, k));
   pts.push_back(pts.front());
-  return make_case(fmt::format("circle_r{:g}mm", radius / mm), "circle", centred(std::move(pts), box),
-                   radius);
+  return make_case(fmt::format("circle_r{:g}mm", radius / mm), "circle",
+                   centred(std::move(pts), box), radius);
 }
 
 PathCase circle_arc(const solvers::Box& box, double radius, double sweep_deg) {
-  const int sides = std::clamp(int(std::lround(sweep_deg / (360.0 / kCircleSides))), 1, kCircleSides - 1);
+  const int sides =
+      std::clamp(int(std::lround(sweep_deg / (360.0 / kCircleSides))), 1, kCircleSides - 1);
   std::vector<Vec2> pts{circle_tangent_point(radius, 0)};
   for (int k = 1; k <= sides; ++k) pts.push_back(circle_vertex(radius, k));
   pts.push_back(circle_tangent_point(radius, sides));
@@ -82,7 +82,8 @@ PathCase circle_arc(const solvers::Box& box, double radius, double sweep_deg) {
 PathCase rounded_rectangle(const solvers::Box& box, double corner_radius) {
   const double w = 5.5 * mm, h = 3.5 * mm;  // half sides
   return make_case("rounded_rectangle", "closed_loop",
-                   centred({{0, -h}, {w, -h}, {w, h}, {-w, h}, {-w, -h}, {0, -h}}, box), corner_radius);
+                   centred({{0, -h}, {w, -h}, {w, h}, {-w, h}, {-w, -h}, {0, -h}}, box),
+                   corner_radius);
 }
 
 PathCase lissajous(const solvers::Box& box) {
@@ -102,7 +103,8 @@ PathCase corner(const solvers::Box& box, double turn_deg, double fillet) {
   // incoming leg spans the width, the outgoing one rises by leg sin(phi).
   const double phi = turn_deg * kPi / 180.0;
   const Vec2 inner = box.upper - box.lower - Vec2::Constant(2.0 * kPathMargin);
-  const double leg = std::min(inner.x() / std::max(1.0, 1.0 + std::cos(phi)), inner.y() / std::sin(phi));
+  const double leg =
+      std::min(inner.x() / std::max(1.0, 1.0 + std::cos(phi)), inner.y() / std::sin(phi));
   const std::string kind = fillet > 0.0 ? fmt::format("fillet_{:g}mm", fillet / mm) : "sharp";
   return make_case(fmt::format("corner_{:g}_{}", turn_deg, kind), "corner",
                    centred({{-leg, 0}, {0, 0}, leg * direction(phi)}, box), fillet);
@@ -111,7 +113,8 @@ PathCase corner(const solvers::Box& box, double turn_deg, double fillet) {
 PathCase line_near_wall(const solvers::Box& box) {
   const double d = kNearWallDistance;
   const Vec2 start(box.lower.x() + kPathMargin, box.lower.y() + d);
-  const Vec2 turn(box.upper.x() - d, box.lower.y() + d), end(box.upper.x() - d, box.upper.y() - kPathMargin);
+  const Vec2 turn(box.upper.x() - d, box.lower.y() + d),
+      end(box.upper.x() - d, box.upper.y() - kPathMargin);
   return make_case("line_near_wall", "near_wall", {start, turn, end}, 2 * mm);
 }
 
@@ -143,9 +146,12 @@ std::vector<Vec2> random_walk(const solvers::Box& inner, double target, std::mt1
   while (length < target) {
     // A uniform turn plus half the turn towards the centre, within +-60 deg.
     const Vec2 to_centre = centre - pts.back();
-    const double pull = pts.size() == 1 ? 0.0
-                                        : std::remainder(std::atan2(to_centre.y(), to_centre.x()) - heading, 2.0 * kPi);
-    const double turn = std::clamp((2.0 * uniform01(rng) - 1.0) * kMaxTurn + 0.5 * pull, -kMaxTurn, kMaxTurn);
+    const double pull =
+        pts.size() == 1
+            ? 0.0
+            : std::remainder(std::atan2(to_centre.y(), to_centre.x()) - heading, 2.0 * kPi);
+    const double turn =
+        std::clamp((2.0 * uniform01(rng) - 1.0) * kMaxTurn + 0.5 * pull, -kMaxTurn, kMaxTurn);
     const double step = kMinStep + (kMaxStep - kMinStep) * uniform01(rng);
     const Vec2 next = pts.back() + step * direction(heading + turn);
     if (!inner.contains(next)) return {};
@@ -165,10 +171,12 @@ PathCase random_smooth(const solvers::Box& box, std::uint64_t seed) {
   // 0.87 mm, so two fit on the shortest step of 2.5 mm; the fillets lie inside
   // the polygon's hull and so inside the box.
   std::mt19937_64 rng(seed);
-  const solvers::Box inner{box.lower + Vec2::Constant(kPathMargin), box.upper - Vec2::Constant(kPathMargin)};
+  const solvers::Box inner{box.lower + Vec2::Constant(kPathMargin),
+                           box.upper - Vec2::Constant(kPathMargin)};
   const double target = (20.0 + 15.0 * uniform01(rng)) * mm;  // polygon length
   std::vector<Vec2> pts;
-  for (int attempt = 0; attempt < 10000 && pts.empty(); ++attempt) pts = random_walk(inner, target, rng);
+  for (int attempt = 0; attempt < 10000 && pts.empty(); ++attempt)
+    pts = random_walk(inner, target, rng);
   if (pts.empty()) pts = {inner.lower, inner.upper};  // unreachable in a box of the dish's size
   return make_case(fmt::format("random_smooth_{}", seed), "random_smooth", std::move(pts),
                    kMinFilletRadius);
@@ -208,7 +216,8 @@ std::vector<PathCase> path_suite(const solvers::Box& box, std::uint64_t seed) {
   // One random start offset of up to 2 mm, on the side that keeps a 1 mm
   // droplet inside the box.
   const double lateral = (4.0 * uniform01(rng) - 2.0) * mm;
-  const solvers::Box droplet_box{box.lower + Vec2::Constant(1 * mm), box.upper - Vec2::Constant(1 * mm)};
+  const solvers::Box droplet_box{box.lower + Vec2::Constant(1 * mm),
+                                 box.upper - Vec2::Constant(1 * mm)};
   PathCase shifted = with_start_offset(suite.back(), lateral);
   if (!droplet_box.contains(shifted.start)) shifted = with_start_offset(suite.back(), -lateral);
   suite.push_back(shifted);

@@ -1,9 +1,9 @@
 #include "marangoni/mpc/reference_path.h"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cassert>
 #include <cmath>
-#include <fmt/format.h>
 #include <limits>
 #include <numbers>
 
@@ -85,8 +85,10 @@ bool ReferencePath::Create(std::span<const Vec2> waypoints, double fillet_radius
     const Vec2 a = (pts[i] - before).normalized(), b = (pts[i + 1] - pts[i]).normalized();
     turn[i] = std::atan2(cross(a, b), a.dot(b));
     if (std::abs(turn[i]) > kPi - 1e-9) {
-      *error = i == 0 ? std::string("the path reverses at its closing joint, point 1 (a 180 degree turn)")
-                      : fmt::format("the path reverses at point {} (a 180 degree turn)", i + 1);
+      *error =
+          i == 0
+              ? std::string("the path reverses at its closing joint, point 1 (a 180 degree turn)")
+              : fmt::format("the path reverses at point {} (a 180 degree turn)", i + 1);
       return false;
     }
     cut[i] = fillet_radius * std::tan(0.5 * std::abs(turn[i]));
@@ -249,7 +251,8 @@ Curvilinear ProgressTracker::update(const Vec2& x) {
   if (!started_) {
     xi = path_->project(x);
     // On a loop the start and the end are one point: begin the lap.
-    if (path_->closed() && xi.s > path_->length() - window_) xi = path_->project_near(x, 0.0, window_);
+    if (path_->closed() && xi.s > path_->length() - window_)
+      xi = path_->project_near(x, 0.0, window_);
     started_ = true;
   } else {
     xi = path_->project_near(x, s_, window_);
@@ -262,8 +265,11 @@ bool SpeedProfile::Create(const ReferencePath& path, const SpeedProfileOptions& 
                           SpeedProfile* profile, std::string* error) {
   const auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
   if (!positive(options.max_speed) || !positive(options.lateral_acceleration) ||
-      !positive(options.braking) || !positive(options.spacing) || !positive(options.corner_window)) {
-    *error = "max_speed, lateral_acceleration, braking, spacing and corner_window must be finite and > 0";
+      !positive(options.braking) || !positive(options.spacing) ||
+      !positive(options.corner_window)) {
+    *error =
+        "max_speed, lateral_acceleration, braking, spacing and corner_window must be finite and > "
+        "0";
     return false;
   }
   if (path.segments().empty()) {
@@ -278,10 +284,12 @@ bool SpeedProfile::Create(const ReferencePath& path, const SpeedProfileOptions& 
   // Sharp corners: heading jumps between consecutive segments (and, on a loop,
   // at the joint, listed at s = 0 and at s = L so that each end holds its half).
   auto add_corner = [&](const PathSegment& before, const PathSegment& after, double s) {
-    const double jump = std::remainder(after.heading - (before.heading + before.curvature * before.length), 2.0 * kPi);
+    const double jump = std::remainder(
+        after.heading - (before.heading + before.curvature * before.length), 2.0 * kPi);
     if (std::abs(jump) > 1e-9) out.corners_.push_back({s, std::abs(jump)});
   };
-  for (std::size_t i = 0; i + 1 < segs.size(); ++i) add_corner(segs[i], segs[i + 1], segs[i + 1].s0);
+  for (std::size_t i = 0; i + 1 < segs.size(); ++i)
+    add_corner(segs[i], segs[i + 1], segs[i + 1].s0);
   if (path.closed()) {
     add_corner(segs.back(), segs.front(), 0.0);
     add_corner(segs.back(), segs.front(), length);
@@ -298,13 +306,15 @@ bool SpeedProfile::Create(const ReferencePath& path, const SpeedProfileOptions& 
     for (double edge : {c.s - 0.5 * options.corner_window, c.s + 0.5 * options.corner_window})
       if (edge > 0.0 && edge < length) grid.push_back(edge);
   std::sort(grid.begin(), grid.end());
-  grid.erase(std::unique(grid.begin(), grid.end(), [](double a, double b) { return b - a < 1e-12; }),
-             grid.end());
+  grid.erase(
+      std::unique(grid.begin(), grid.end(), [](double a, double b) { return b - a < 1e-12; }),
+      grid.end());
   grid.back() = length;
   for (double s : grid) {
     const double kappa = out.curvature(s);
-    out.v_curve_.push_back(kappa > 0.0 ? std::min(options.max_speed, std::sqrt(options.lateral_acceleration / kappa))
-                                       : options.max_speed);
+    out.v_curve_.push_back(
+        kappa > 0.0 ? std::min(options.max_speed, std::sqrt(options.lateral_acceleration / kappa))
+                    : options.max_speed);
   }
   out.v_ = out.v_curve_;
   if (!path.closed() && options.end_speed >= 0.0 && std::isfinite(options.end_speed))
@@ -323,12 +333,14 @@ void SpeedProfile::backward_pass() {
   // v_i = min(v_i, sqrt(v_{i+1}^2 + 2 a_brake (s_{i+1} - s_i))): by induction the
   // min over the grid points s' >= s_i of sqrt(v_curve(s')^2 + 2 a_brake (s' - s_i)).
   for (std::size_t i = v_.size() - 1; i-- > 0;)
-    v_[i] = std::min(v_[i], std::sqrt(v_[i + 1] * v_[i + 1] + 2.0 * options_.braking * (s_[i + 1] - s_[i])));
+    v_[i] = std::min(
+        v_[i], std::sqrt(v_[i + 1] * v_[i + 1] + 2.0 * options_.braking * (s_[i + 1] - s_[i])));
 }
 
 void SpeedProfile::forward_pass() {
   for (std::size_t i = 1; i < v_.size(); ++i)
-    v_[i] = std::min(v_[i], std::sqrt(v_[i - 1] * v_[i - 1] + 2.0 * options_.braking * (s_[i] - s_[i - 1])));
+    v_[i] = std::min(
+        v_[i], std::sqrt(v_[i - 1] * v_[i - 1] + 2.0 * options_.braking * (s_[i] - s_[i - 1])));
 }
 
 double SpeedProfile::corner_curvature(double s) const {
@@ -346,7 +358,8 @@ double SpeedProfile::curvature(double s) const {
   // Every segment whose closed interval holds s (two at a segment end).
   double arc = 0.0;
   for (const PathSegment& g : segs)
-    if (s >= g.s0 - 1e-12 && s <= g.s0 + g.length + 1e-12) arc = std::max(arc, std::abs(g.curvature));
+    if (s >= g.s0 - 1e-12 && s <= g.s0 + g.length + 1e-12)
+      arc = std::max(arc, std::abs(g.curvature));
   if (path_.closed() && (s <= 1e-12 || s >= length - 1e-12))
     arc = std::max({arc, std::abs(segs.front().curvature), std::abs(segs.back().curvature)});
   return arc + corner_curvature(s);

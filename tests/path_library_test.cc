@@ -25,7 +25,8 @@ const Vec2 kCentre(8 * mm, 6 * mm);
 ReferencePath build(const PathCase& c) {
   ReferencePath p;
   std::string error;
-  EXPECT_TRUE(ReferencePath::Create(c.waypoints, c.fillet_radius, &p, &error)) << c.name << ": " << error;
+  EXPECT_TRUE(ReferencePath::Create(c.waypoints, c.fillet_radius, &p, &error))
+      << c.name << ": " << error;
   return p;
 }
 
@@ -33,7 +34,8 @@ ReferencePath build(const PathCase& c) {
 double wall_clearance(const ReferencePath& p, const solvers::Box& box) {
   double d = std::numeric_limits<double>::infinity();
   for (const Vec2& x : p.sample(0.05 * mm))
-    d = std::min({d, x.x() - box.lower.x(), box.upper.x() - x.x(), x.y() - box.lower.y(), box.upper.y() - x.y()});
+    d = std::min({d, x.x() - box.lower.x(), box.upper.x() - x.x(), x.y() - box.lower.y(),
+                  box.upper.y() - x.y()});
   return d;
 }
 
@@ -49,7 +51,8 @@ void expect_valid(const PathCase& c) {
     }
   // The start: at most 2 mm off the path's s = 0, and a 1 mm droplet inside the dish.
   EXPECT_LE((c.start - p.point_at(0.0)).norm(), 2 * mm * (1 + 1e-12)) << c.name;
-  EXPECT_TRUE(kDish.contains(c.start.array() - 1 * mm) && kDish.contains(c.start.array() + 1 * mm)) << c.name;
+  EXPECT_TRUE(kDish.contains(c.start.array() - 1 * mm) && kDish.contains(c.start.array() + 1 * mm))
+      << c.name;
 }
 
 // The first crossing of two pieces of the sampled path more than `apart` m of
@@ -82,16 +85,18 @@ TEST(PathLibrary, EverySuiteCaseIsValidAndEveryClassIsThere) {
     if ((c.start - build(c).point_at(0.0)).norm() > 0.1 * mm) ++offsets;
   }
   EXPECT_EQ(names.size(), suite.size());  // unique names
-  EXPECT_EQ(classes, (std::set<std::string>{"s_curve", "circle", "closed_loop", "lissajous", "corner",
-                                            "near_wall", "spiral", "random_smooth"}));
+  EXPECT_EQ(classes, (std::set<std::string>{"s_curve", "circle", "closed_loop", "lissajous",
+                                            "corner", "near_wall", "spiral", "random_smooth"}));
   EXPECT_GE(offsets, 4);
-  for (const char* name : {"corner_90_sharp", "corner_120_sharp", "corner_150_sharp", "corner_90_fillet_2mm",
-                           "corner_120_fillet_2mm", "corner_150_fillet_2mm"})
+  for (const char* name :
+       {"corner_90_sharp", "corner_120_sharp", "corner_150_sharp", "corner_90_fillet_2mm",
+        "corner_120_fillet_2mm", "corner_150_fillet_2mm"})
     EXPECT_EQ(names.count(name), 1u) << name;
 }
 
 TEST(PathLibrary, SuiteIsDeterministicForASeed) {
-  const std::vector<PathCase> a = path_suite(kDish, 7), b = path_suite(kDish, 7), c = path_suite(kDish, 8);
+  const std::vector<PathCase> a = path_suite(kDish, 7), b = path_suite(kDish, 7),
+                              c = path_suite(kDish, 8);
   ASSERT_EQ(a.size(), b.size());
   ASSERT_EQ(a.size(), c.size());
   int differ = 0;
@@ -117,8 +122,9 @@ TEST(PathLibrary, CirclesAreCirclesAndClosed) {
   EXPECT_NEAR(arc.length(), 330.0 / 360.0 * 2 * kPi * 4 * mm, 1e-12);
   for (const Vec2& x : arc.sample(0.05 * mm)) EXPECT_NEAR((x - kCentre).norm(), 4 * mm, 1e-12);
   const double end = -kPi / 2 + 330.0 * kPi / 180;
-  EXPECT_NEAR((arc.point_at(arc.length()) - (kCentre + 4 * mm * Vec2(std::cos(end), std::sin(end)))).norm(),
-              0.0, 1e-12);
+  EXPECT_NEAR(
+      (arc.point_at(arc.length()) - (kCentre + 4 * mm * Vec2(std::cos(end), std::sin(end)))).norm(),
+      0.0, 1e-12);
 }
 
 TEST(PathLibrary, ClosedLoopsAndCornersHaveTheirLengths) {
@@ -133,8 +139,10 @@ TEST(PathLibrary, ClosedLoopsAndCornersHaveTheirLengths) {
     for (double fillet : {0.0, 2 * mm}) {
       const double phi = degrees * kPi / 180, leg = std::min(13 * mm, 9 * mm / std::sin(phi));
       const ReferencePath p = build(corner(kDish, degrees, fillet));
-      EXPECT_NEAR(p.length(), 2 * leg - 2 * fillet * std::tan(phi / 2) + fillet * phi, 1e-12) << degrees;
-      EXPECT_NEAR(std::remainder(p.heading_at(p.length()) - p.heading_at(0.0) - phi, 2 * kPi), 0.0, 1e-12);
+      EXPECT_NEAR(p.length(), 2 * leg - 2 * fillet * std::tan(phi / 2) + fillet * phi, 1e-12)
+          << degrees;
+      EXPECT_NEAR(std::remainder(p.heading_at(p.length()) - p.heading_at(0.0) - phi, 2 * kPi), 0.0,
+                  1e-12);
       EXPECT_EQ(p.segments().size(), fillet > 0.0 ? 3u : 2u);
     }
 }
@@ -144,7 +152,8 @@ TEST(PathLibrary, NearWallRunsTwoMillimetresFromTheWalls) {
   EXPECT_GE(wall_clearance(p, kDish), kPathMargin - 1e-12);
   double bottom = 1.0, right = 1.0;
   for (const Vec2& x : p.sample(0.05 * mm))
-    bottom = std::min(bottom, x.y() - kDish.lower.y()), right = std::min(right, kDish.upper.x() - x.x());
+    bottom = std::min(bottom, x.y() - kDish.lower.y()),
+    right = std::min(right, kDish.upper.x() - x.x());
   EXPECT_NEAR(bottom, kNearWallDistance, 1e-15);
   EXPECT_NEAR(right, kNearWallDistance, 1e-15);
   // Along the bottom wall from x = 1.5 mm to the fillet at x = 12 mm, at y = 2 mm.
@@ -158,7 +167,8 @@ TEST(PathLibrary, LissajousCrossesItselfAtTheCentre) {
   EXPECT_TRUE(p.closed());
   const std::optional<Vec2> crossing = self_crossing(p, 5 * mm);
   ASSERT_TRUE(crossing.has_value());
-  EXPECT_NEAR((*crossing - kCentre).norm(), 0.0, 0.05 * mm);  // x = A sin t = 0 = B sin 2t at t = pi
+  EXPECT_NEAR((*crossing - kCentre).norm(), 0.0,
+              0.05 * mm);  // x = A sin t = 0 = B sin 2t at t = pi
   // Its length: the curve's ∫ |(A cos t, 2B cos 2t)| dt by the midpoint rule,
   // which the inscribed 40-gon and its fillets undercut by < 1 %.
   double curve = 0.0;
@@ -170,7 +180,8 @@ TEST(PathLibrary, LissajousCrossesItselfAtTheCentre) {
   EXPECT_LT(p.length(), curve);
   EXPECT_GT(p.length(), 0.99 * curve);
   // The other shapes do not cross themselves.
-  for (const PathCase& other : {circle(kDish), rounded_rectangle(kDish), s_curve(kDish), spiral(kDish, true)})
+  for (const PathCase& other :
+       {circle(kDish), rounded_rectangle(kDish), s_curve(kDish), spiral(kDish, true)})
     EXPECT_FALSE(self_crossing(build(other), 1 * mm).has_value()) << other.name;
 }
 
@@ -195,7 +206,8 @@ TEST(PathLibrary, RandomSmoothPathsForManySeeds) {
     expect_valid(c);
     for (std::size_t i = 1; i + 1 < c.waypoints.size(); ++i) {
       const Vec2 a = c.waypoints[i] - c.waypoints[i - 1], b = c.waypoints[i + 1] - c.waypoints[i];
-      EXPECT_LE(std::acos(std::clamp(a.dot(b) / (a.norm() * b.norm()), -1.0, 1.0)), kPi / 3 + 1e-12);
+      EXPECT_LE(std::acos(std::clamp(a.dot(b) / (a.norm() * b.norm()), -1.0, 1.0)),
+                kPi / 3 + 1e-12);
     }
   }
   // The portable uniform doubles of std::mt19937_64(42), (u >> 11) 2^-53, by an

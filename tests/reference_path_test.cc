@@ -146,7 +146,8 @@ TEST(ReferencePath, ClosedPolygonFilletsItsJoint) {
   // A 10 mm square with 2 mm fillets at all four corners, the joint (0, 0)
   // included: L = 4 (10 - 2 * 2) + 4 (pi/2) 2 mm; s = 0 at (2, 0) mm and the
   // joint arc of centre (2, 2) mm is the last piece.
-  const ReferencePath p = make({{0, 0}, {10 * mm, 0}, {10 * mm, 10 * mm}, {0, 10 * mm}, {0, 0}}, 2 * mm);
+  const ReferencePath p =
+      make({{0, 0}, {10 * mm, 0}, {10 * mm, 10 * mm}, {0, 10 * mm}, {0, 0}}, 2 * mm);
   EXPECT_TRUE(p.closed());
   EXPECT_NEAR(p.length(), (24 + 4 * kPi) * mm, 1e-15);
   ASSERT_EQ(p.segments().size(), 8u);
@@ -157,7 +158,8 @@ TEST(ReferencePath, ClosedPolygonFilletsItsJoint) {
   const Vec2 expected = Vec2(2 * mm, 2 * mm) + 2 * mm * Vec2(-std::sqrt(0.5), -std::sqrt(0.5));
   EXPECT_NEAR((p.point_at(mid_joint) - expected).norm(), 0.0, 1e-15);
   // An open copy keeps its sharp end points and has no joint arc.
-  const ReferencePath open = make({{0, 0}, {10 * mm, 0}, {10 * mm, 10 * mm}, {0, 10 * mm}, {0, 1 * mm}}, 2 * mm);
+  const ReferencePath open =
+      make({{0, 0}, {10 * mm, 0}, {10 * mm, 10 * mm}, {0, 10 * mm}, {0, 1 * mm}}, 2 * mm);
   EXPECT_FALSE(open.closed());
   EXPECT_NEAR(open.length(), (8 + 6 + 6 + 7 + 3 * kPi) * mm, 1e-15);
 }
@@ -173,9 +175,11 @@ TEST(ReferencePath, RejectsAReversalAtTheClosingJoint) {
   ReferencePath p;
   std::string error;
   EXPECT_FALSE(ReferencePath::Create(
-      std::vector<Vec2>{{0, 0}, {2 * mm, 0}, {2 * mm, 1 * mm}, {1 * mm, 0}, {0, 0}}, 0.0, &p, &error));
+      std::vector<Vec2>{{0, 0}, {2 * mm, 0}, {2 * mm, 1 * mm}, {1 * mm, 0}, {0, 0}}, 0.0, &p,
+      &error));
   EXPECT_NE(error.find("closing joint"), std::string::npos) << error;
-  EXPECT_FALSE(ReferencePath::Create(std::vector<Vec2>{{0, 0}, {2 * mm, 0}, {0, 0}}, 0.0, &p, &error));
+  EXPECT_FALSE(
+      ReferencePath::Create(std::vector<Vec2>{{0, 0}, {2 * mm, 0}, {0, 0}}, 0.0, &p, &error));
 }
 
 // ---- Progress-following projection -------------------------------------------------
@@ -246,9 +250,11 @@ TEST(ProgressTracker, FollowsAFilletedClosedFigureEight) {
   //   L = (2 * 10 sqrt 2 + 2 * 10) - 8 tan(3 pi / 8) + 4 * 3 pi / 4  mm.
   // The walk is the path's own (s, n) at n = 0.3 mm sin(s / 2 mm), which the
   // arcs of radius 1 mm and the lines project back to exactly.
-  const ReferencePath p = make({{0, 0}, {10 * mm, 10 * mm}, {10 * mm, 0}, {0, 10 * mm}, {0, 0}}, 1 * mm);
+  const ReferencePath p =
+      make({{0, 0}, {10 * mm, 10 * mm}, {10 * mm, 0}, {0, 10 * mm}, {0, 0}}, 1 * mm);
   ASSERT_TRUE(p.closed());
-  EXPECT_NEAR(p.length(), (20 * std::sqrt(2.0) + 20 - 8 * std::tan(3 * kPi / 8) + 3 * kPi) * mm, 1e-14);
+  EXPECT_NEAR(p.length(), (20 * std::sqrt(2.0) + 20 - 8 * std::tan(3 * kPi / 8) + 3 * kPi) * mm,
+              1e-14);
   ProgressTracker tracker(p);  // the default 2 mm window
   const int steps = 2000;
   double last = -1.0;
@@ -316,7 +322,8 @@ TEST(SpeedProfile, SlowsDownBeforeAnArcAndStopsAtTheEnd) {
   }
   EXPECT_NEAR(v.curvature(4 * mm), 0.0, 0.0);
   for (double d : {0.0, 0.5, 1.0, 3.0, 6.9, 7.5, 8.0}) {
-    const double expected = std::min(o.max_speed, std::sqrt(v_arc * v_arc + 2 * o.braking * d * mm));
+    const double expected =
+        std::min(o.max_speed, std::sqrt(v_arc * v_arc + 2 * o.braking * d * mm));
     EXPECT_NEAR(v.speed(arc_start - d * mm), expected, 1e-3 * expected) << d;
   }
   for (double d : {0.5, 2.0, 4.0, 6.0, 7.5}) {
@@ -335,7 +342,8 @@ TEST(SpeedProfile, SlowsDownBeforeAnArcAndStopsAtTheEnd) {
   o.end_speed = std::numeric_limits<double>::infinity();
   const SpeedProfile free_end = make_profile(p, o);
   EXPECT_NEAR(free_end.speed(L), o.max_speed, 1e-15);
-  EXPECT_NEAR(free_end.speed(arc_end + 4 * mm), std::sqrt(v_arc * v_arc + 2 * o.braking * 4 * mm), 1e-6 * mm);
+  EXPECT_NEAR(free_end.speed(arc_end + 4 * mm), std::sqrt(v_arc * v_arc + 2 * o.braking * 4 * mm),
+              1e-6 * mm);
   o.end_speed = 1e-3;
   EXPECT_NEAR(make_profile(p, o).speed(L), 1e-3, 1e-15);
 }
@@ -352,7 +360,10 @@ TEST(SpeedProfile, SpreadsASharpCornerOverItsWindow) {
   for (double degrees : {90.0, 120.0, 150.0}) {
     const double phi = degrees * kPi / 180;
     const ReferencePath p =
-        make({{0, 0}, {10 * mm, 0}, Vec2(Vec2(10 * mm, 0) + 10 * mm * Vec2(std::cos(phi), std::sin(phi)))}, 0.0);
+        make({{0, 0},
+              {10 * mm, 0},
+              Vec2(Vec2(10 * mm, 0) + 10 * mm * Vec2(std::cos(phi), std::sin(phi)))},
+             0.0);
     const SpeedProfile v = make_profile(p, o);
     const double w = o.corner_window, v_corner = std::sqrt(o.lateral_acceleration * w / phi);
     for (double s : {9.5, 9.8, 10.0, 10.3, 10.5}) {
@@ -362,7 +373,8 @@ TEST(SpeedProfile, SpreadsASharpCornerOverItsWindow) {
     EXPECT_EQ(v.curvature(9.4 * mm), 0.0);
     EXPECT_EQ(v.curvature(10.6 * mm), 0.0);
     for (double d : {0.2, 1.0, 3.0}) {
-      const double expected = std::min(o.max_speed, std::sqrt(v_corner * v_corner + 2 * o.braking * d * mm));
+      const double expected =
+          std::min(o.max_speed, std::sqrt(v_corner * v_corner + 2 * o.braking * d * mm));
       EXPECT_NEAR(v.speed(9.5 * mm - d * mm), expected, 1e-3 * expected) << degrees << " " << d;
       EXPECT_NEAR(v.speed(10.5 * mm + d * mm), expected, 1e-3 * expected) << degrees << " " << d;
     }
@@ -388,6 +400,18 @@ TEST(SpeedProfile, IsPeriodicOnALoop) {
     EXPECT_NEAR(v.speed(s * mm), expected, 1e-3 * expected) << s;
   }
   EXPECT_NEAR(v.speed(p.length() - 0.5 * mm), v_arc, 1e-15);  // on the joint arc
+  // Sharp, the joint is a 90 degree corner split between the two ends:
+  // v(0) = v(L) = sqrt(a_lat w / (pi / 2)).
+  const ReferencePath sharp =
+      make({{0, 0}, {10 * mm, 0}, {10 * mm, 10 * mm}, {0, 10 * mm}, {0, 0}}, 0.0);
+  const SpeedProfile w = make_profile(sharp, o);
+  const double v_corner = std::sqrt(o.lateral_acceleration * o.corner_window / (kPi / 2));
+  EXPECT_NEAR(w.speed(0.0), v_corner, 1e-15);
+  EXPECT_NEAR(w.speed(sharp.length()), v_corner, 1e-15);
+  EXPECT_NEAR(w.curvature(0.4 * mm), kPi / 2 / o.corner_window, 1e-9);
+  EXPECT_NEAR(w.curvature(sharp.length() - 0.4 * mm), kPi / 2 / o.corner_window, 1e-9);
+  EXPECT_NEAR(w.speed(2 * mm), std::sqrt(v_corner * v_corner + 2 * o.braking * 1.5 * mm),
+              1e-3 * v_corner);
 }
 
 TEST(SpeedProfile, RejectsInvalidOptions) {

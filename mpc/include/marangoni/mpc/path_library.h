@@ -21,13 +21,14 @@
 
 namespace marangoni::mpc {
 
-inline constexpr double kPathMargin = 1.5e-3;        // m, from the box walls
-inline constexpr double kNearWallDistance = 2e-3;    // m, of the near-wall class
-inline constexpr double kMinFilletRadius = 1.5e-3;   // m, smallest arc radius
+inline constexpr double kPathMargin = 1.5e-3;       // m, from the box walls
+inline constexpr double kNearWallDistance = 2e-3;   // m, of the near-wall class
+inline constexpr double kMinFilletRadius = 1.5e-3;  // m, smallest arc radius
 
 struct PathCase {
   std::string name;        // unique within a suite, e.g. "corner_120_fillet_2mm"
-  std::string path_class;  // s_curve, circle, closed_loop, lissajous, corner, near_wall, spiral, random_smooth
+  std::string path_class;  // s_curve, circle, closed_loop, lissajous, corner, near_wall, spiral,
+                           // random_smooth
   std::vector<Vec2> waypoints;  // m; the last equals the first on closed paths
   double fillet_radius = 0.0;   // m
   // The droplet's start, m: the path's point at s = 0 plus a lateral offset

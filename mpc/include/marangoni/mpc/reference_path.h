@@ -21,7 +21,6 @@
 
 #include <Eigen/Core>
 #include <cstddef>
-#include <limits>
 #include <span>
 #include <string>
 #include <vector>
