@@ -21,6 +21,9 @@ struct SimulateArgs {
   bool no_progress = false;
   bool closed_loop = false;  // marangoni mpc: the scenario's [mpc] controller
   bool force = false;        // run even when the resource estimate exceeds the limits
+  // mpc: exit 1 (the archive still written) when tracking failed: the droplet
+  // left the corridor or the dish, or did not reach the path's end.
+  bool require_tracking = false;
 };
 // `simulate` (open loop, [program]) and `mpc` (closed loop, [mpc]).
 int run_simulate(const SimulateArgs& args, const std::string& command_line);

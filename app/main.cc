@@ -69,6 +69,9 @@ int main(int argc, char** argv) {
                           "Scenario file (TOML) with [program]", &simulate);
   auto* mpc = run_command("mpc", "Run the scenario's reference-tracking MPC in closed loop and archive it",
                           "Scenario file (TOML) with [mpc] and [path]", &closed);
+  mpc->add_flag("--require-tracking", closed.require_tracking,
+                "Exit 1 when tracking failed (left the corridor mpc.corridor or the dish, or did not reach "
+                "the path's end; hold: an error above mpc.corridor); the archive is still written");
 
   BudgetArgs budget;
   auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <csignal>
 #include <filesystem>
+#include <optional>
+#include <numeric>
 
 #include "commands.h"
 #include "marangoni/io/archive.h"
@@ -89,6 +91,7 @@ struct MpcStats {
   double final_s = 0.0, max_abs_n = 0.0, path_length = 0.0;
   double median_wall = 0.0, max_wall = 0.0, median_evaluations = 0.0, max_evaluations = 0.0;
   double fitted_fraction = 0.0, median_step_cost = 0.0;  // dt_int, s
+  double deadline_fraction = 0.0;
   std::size_t solves = 0;
 };
 
@@ -107,8 +110,14 @@ MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) 
   st.path_length = path.length();
   const auto& pos = archive->series.droplet_position;
   std::vector<double> s, n;
+  // By the droplet's progress (closed and self-crossing paths), with a window
+  // wider than the largest move between two records.
+  double window = c.options().progress_window;
+  for (std::size_t i = 2; i + 1 < pos.size(); i += 2)
+    window = std::max(window, 2.0 * std::hypot(pos[i] - pos[i - 2], pos[i + 1] - pos[i - 1]));
+  mpc::ProgressTracker progress(path, window);
   for (std::size_t i = 0; i + 1 < pos.size(); i += 2) {
-    const mpc::Curvilinear xi = path.project({pos[i], pos[i + 1]});
+    const mpc::Curvilinear xi = progress.update({pos[i], pos[i + 1]});
     s.push_back(xi.s);
     n.push_back(xi.n);
     st.max_abs_n = std::max(st.max_abs_n, std::abs(xi.n));
@@ -119,7 +128,8 @@ MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) 
 
   const auto& solves = c.solves();
   const std::size_t k = solves.size();
-  std::vector<double> t, laser, power, lower, upper, cost, ps, it, ev, calls, wall, fit, term, ss, nn, dt_int;
+  std::vector<double> t, laser, power, lower, upper, cost, ps, it, ev, calls, wall, fit, term, ss, nn, dt_int,
+      dl, glob, thr;
   const double steps = c.options().steps();
   for (const auto& r : solves) {
     t.push_back(r.time);
@@ -138,6 +148,9 @@ MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) 
     ss.push_back(r.xi.s);
     nn.push_back(r.xi.n);
     dt_int.push_back(r.wall_time / std::max(1.0, double(r.evaluations) * steps));
+    dl.push_back(r.deadline_hit ? 1.0 : 0.0);
+    glob.push_back(r.global_evaluations);
+    thr.push_back(r.threads);
   }
   d["mpc/solves/t"] = {{k}, t, "s"};
   d["mpc/solves/laser"] = {{k, 2}, laser, "m"};
@@ -155,6 +168,10 @@ MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) 
   d["mpc/solves/fitted"] = {{k}, fit, "1"};
   d["mpc/solves/termination"] = {{k}, term, "1"};
   d["mpc/solves/dt_int"] = {{k}, dt_int, "s"};
+  d["mpc/solves/deadline_hit"] = {{k}, dl, "1"};
+  d["mpc/solves/global_evaluations"] = {{k}, glob, "1"};
+  d["mpc/solves/threads"] = {{k}, thr, "1"};
+  st.deadline_fraction = k ? std::accumulate(dl.begin(), dl.end(), 0.0) / double(k) : 0.0;
   st.solves = k;
   st.median_wall = median(wall);
   st.max_wall = wall.empty() ? 0.0 : *std::max_element(wall.begin(), wall.end());
@@ -208,10 +225,9 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   std::unique_ptr<mpc::Controller> program;
   mpc::TrackingMpcController* tracker = nullptr;
   if (scenario.has_mpc) {
-    auto c = std::make_unique<mpc::TrackingMpcController>(plant, io::make_path(scenario), scenario.domain,
-                                                          io::make_mpc_options(scenario));
-    tracker = c.get();
-    program = std::move(c);
+    io::ClosedLoop loop = io::make_closed_loop(scenario, plant);
+    tracker = loop.tracker;
+    program = std::move(loop.controller);
   } else {
     program = io::make_program(scenario);
   }
@@ -223,11 +239,25 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   mpc::SimulationOptions options;
   options.duration = scenario.duration;
   if (scenario.stop_at_boundary) options.droplet_bounds = scenario.domain;
-  options.observe = [&recorder](const solvers::Plant& p) { recorder.observe(p); };
-  if (tracker && scenario.mpc.stop_at_path_end) {
-    options.finished = [tracker](const solvers::Plant& p) {
-      return tracker->path().project(p.state().droplet.position).s >= tracker->path().length();
-    };
+  // The truth's tracking (not the controller's estimate): loud failures, the hold error.
+  const bool hold = scenario.mpc.objective == mpc::TrackingObjective::kHold;
+  std::optional<mpc::TrackingMonitor> monitor;
+  if (tracker) monitor.emplace(tracker->path(), scenario.mpc.corridor, tracker->options().progress_window);
+  double hold_sum = 0.0, hold_max = 0.0;
+  long hold_count = 0;
+  options.observe = [&](const solvers::Plant& p) {
+    recorder.observe(p);
+    if (!monitor) return;
+    monitor->update(p.state().time, p.state().droplet.position);
+    if (hold && p.state().time + 1e-9 >= scenario.mpc.hold_from) {
+      const double e = (p.state().droplet.position - scenario.mpc.hold_point).norm();
+      hold_sum += e * e;
+      hold_max = std::max(hold_max, e);
+      ++hold_count;
+    }
+  };
+  if (tracker && scenario.mpc.stop_at_path_end && !hold) {
+    options.finished = [&monitor](const solvers::Plant&) { return monitor->reached_end(); };
     options.finished_message = "the droplet reached the end of the path";
   }
   options.progress = [&bar, &plant](double f) {
@@ -273,6 +303,34 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                      {"left_domain", summary.termination ==
                                          mpc::SimulationSummary::Termination::kLeftDomain ? 1.0 : 0.0}};
   MpcStats mpc_stats;
+  // Tracking failure is loud: stderr and /summary/tracking_failed.
+  const mpc::TrackingStatus st = monitor ? monitor->status() : mpc::TrackingStatus{};
+  const bool left = summary.termination == mpc::SimulationSummary::Termination::kLeftDomain;
+  const bool reached_end = monitor && monitor->reached_end();
+  const double hold_rms = hold_count ? std::sqrt(hold_sum / double(hold_count)) : 0.0;
+  std::vector<std::string> failures;
+  if (tracker) {
+    const double n_max = scenario.mpc.corridor;
+    if (left) failures.push_back(fmt::format("the droplet left the dish at t = {:.3f} s", summary.final_time));
+    if (hold) {
+      if (hold_max > n_max)
+        failures.push_back(fmt::format("the hold error reached {:.3f} mm after t = {:.3g} s (mpc.corridor = {:.3g} mm)",
+                                       1e3 * hold_max, scenario.mpc.hold_from, 1e3 * n_max));
+    } else {
+      if (st.lost)
+        failures.push_back(fmt::format("the droplet left the corridor |n| <= {:.3g} mm at t = {:.3f} s "
+                                       "(n = {:.3f} mm; max |n| {:.3f} mm)",
+                                       1e3 * n_max, st.lost_time, 1e3 * st.lost_n, 1e3 * st.max_abs_n));
+      if (!st.approached)
+        failures.push_back(fmt::format("the droplet never came within the corridor |n| <= {:.3g} mm of the path",
+                                       1e3 * n_max));
+      if (!reached_end && !left)
+        failures.push_back(fmt::format("the droplet did not reach the path's end (s = {:.3f} of {:.3f} mm at t = {:.3f} s)",
+                                       1e3 * monitor->progress(), 1e3 * tracker->path().length(), summary.final_time));
+    }
+  }
+  const bool tracking_failed = !failures.empty();
+  for (const std::string& f : failures) fmt::print(stderr, "{}: warning: {}: tracking failed: {}\n", who, args.scenario, f);
   if (tracker) {
     mpc_stats = archive_mpc(*tracker, &archive);
     archive.summary.insert({{"mpc_solves", double(mpc_stats.solves)},
@@ -285,8 +343,16 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                             {"mpc_max_evaluations", mpc_stats.max_evaluations},
                             {"mpc_fitted_fraction", mpc_stats.fitted_fraction},
                             {"mpc_median_dt_int", mpc_stats.median_step_cost},
-                            {"reached_path_end", summary.termination ==
-                                mpc::SimulationSummary::Termination::kFinished ? 1.0 : 0.0}});
+                            {"reached_path_end", reached_end ? 1.0 : 0.0},
+                            {"mpc_deadline_fraction", mpc_stats.deadline_fraction},
+                            {"tracking_failed", tracking_failed ? 1.0 : 0.0},
+                            {"tracking_lost", st.lost ? 1.0 : 0.0},
+                            {"tracking_lost_time", st.lost_time},
+                            {"tracking_max_abs_n", st.max_abs_n},
+                            {"approach_s", st.approached ? st.approach_s : -1.0},
+                            {"approach_time", st.approach_time}});
+    if (hold)
+      archive.summary.insert({{"hold_rms_error", hold_rms}, {"hold_max_error", hold_max}, {"hold_from", scenario.mpc.hold_from}});
   }
   std::string write_error;
   if (!io::write_archive(output, archive, &write_error)) {
@@ -310,11 +376,19 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                summary.final_time / std::max(summary.wall_time, 1e-9));
     if (tracker) {
       const double period = scenario.mpc.period;
-      fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm\n",
-                 1e3 * mpc_stats.final_s, 1e3 * mpc_stats.path_length, 1e3 * mpc_stats.max_abs_n);
-      fmt::print("mpc solves      {} every {:.4g} ms: median {:.3f} ms, max {:.3f} ms; {:.1f}% within T_MPC\n",
+      if (hold)
+        fmt::print("holding         error after t = {:.3g} s: RMS {:.3f} mm, max {:.3f} mm\n", scenario.mpc.hold_from,
+                   1e3 * hold_rms, 1e3 * hold_max);
+      else
+        fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm ({:.3f} mm after "
+                   "the approach, which ended at s = {:.3f} mm)\n",
+                   1e3 * mpc_stats.final_s, 1e3 * mpc_stats.path_length, 1e3 * mpc_stats.max_abs_n,
+                   1e3 * st.max_abs_n, 1e3 * st.approach_s);
+      fmt::print("mpc solves      {} every {:.4g} ms: median {:.3f} ms, max {:.3f} ms; {:.1f}% within T_MPC, "
+                 "{:.1f}% stopped by the deadline; {} threads\n",
                  mpc_stats.solves, 1e3 * period, 1e3 * mpc_stats.median_wall, 1e3 * mpc_stats.max_wall,
-                 100.0 * mpc_stats.fitted_fraction);
+                 100.0 * mpc_stats.fitted_fraction, 100.0 * mpc_stats.deadline_fraction,
+                 tracker->solves().empty() ? 0 : tracker->solves().back().threads);
       fmt::print("evaluations     median {:.0f}, max {:.0f} per solve; dt_int {:.3f} us per candidate step\n",
                  mpc_stats.median_evaluations, mpc_stats.max_evaluations, 1e6 * mpc_stats.median_step_cost);
     }
@@ -325,6 +399,10 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
       fmt::print("note            the droplet left the domain at t = {:.3f} s; the run ends there\n",
                  summary.final_time);
     fmt::print("archive         {}\n", output);
+  }
+  if (args.require_tracking && tracking_failed) {
+    fmt::print(stderr, "{}: --require-tracking: tracking failed (see the warnings); archive {}\n", who, output);
+    return kExitFailure;
   }
   return kExitOk;
 }

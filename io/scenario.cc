@@ -362,7 +362,10 @@ const std::map<std::string, ProgramType> kPrograms = {{"fixed", ProgramType::kFi
 const std::map<std::string, mpc::TrackingObjective> kObjectives = {
     {"progress", mpc::TrackingObjective::kProgress},
     {"target_quadratic", mpc::TrackingObjective::kTargetQuadratic},
-    {"target_logcosh", mpc::TrackingObjective::kTargetLogCosh}};
+    {"target_logcosh", mpc::TrackingObjective::kTargetLogCosh},
+    {"hold", mpc::TrackingObjective::kHold}};
+const std::map<std::string, mpc::ControlParametrisation> kParametrisations = {
+    {"single", mpc::ControlParametrisation::kSingle}, {"blocks", mpc::ControlParametrisation::kBlocks}};
 const std::map<std::string, mpc::LaserBoundsRule> kBounds = {
     {"path_box", mpc::LaserBoundsRule::kPathBox},
     {"reach", mpc::LaserBoundsRule::kReach},
@@ -580,6 +583,69 @@ void read_mpc(Section& root, Scenario& s) {
   g.max_function_evaluations = int(q.integer("max_function_evaluations", 1, 100000000, 200));
   g.cache = q.boolean("cache", false);
   q.finish();
+
+  // Path following (README "Path following").
+  g.parametrisation = enum_of(m.choice("parametrisation", names_of(kParametrisations, "single"), "single"),
+                              kParametrisations);
+  if (g.parametrisation == mpc::ControlParametrisation::kBlocks) {
+    g.blocks = int(m.integer("blocks", 1, 16, 3));
+    g.block_length = m.number("block_length", Range{0.0, g.horizon}, "s per block, at most mpc.horizon (0: horizon / blocks)", 0.0);
+    g.block_power = m.boolean("block_power", false);
+    if (g.block_length > 0.0 && g.block_length + 1e-12 < g.step)
+      m.fail("block_length", fmt::format("= {} s is shorter than mpc.step = {} s", g.block_length, g.step));
+  } else {
+    for (const char* k : {"blocks", "block_length", "block_power"})
+      if (m.has(k)) m.fail(k, "applies only with mpc.parametrisation = \"blocks\"");
+  }
+  g.deadline = m.number("deadline", Range{0.0, 1.0}, "fraction of mpc.period for the anytime stop (0: none)", 0.0);
+  g.corridor = m.number("corridor", Range{1e-6, 1.0}, "m (n_max)", 1e-3);
+  g.corridor_weight = m.number("corridor_weight", weight, "1/s (omega_c)", 0.0);
+  g.speed_weight = m.number("speed_weight", weight, "s/m (omega_v)", 0.0);
+  g.terminal_speed_weight = m.number("terminal_speed_weight", weight, "s^2/m (omega_N)", 0.0);
+  g.heading_weight = m.number("heading_weight", weight, "s/m (omega_psi)", 0.0);
+  g.progress_window = m.number("progress_window", Range{1e-6, 1.0}, "m", 2e-3);
+  if (g.objective == mpc::TrackingObjective::kHold) {
+    g.hold_point_given = m.has("hold_point");
+    g.hold_point = g.hold_point_given ? m.vec2("hold_point", Range{-100.0, 100.0}, "m") : s.path.points.back();
+    if (!s.domain.contains(g.hold_point))
+      m.fail("hold_point", fmt::format("{} m lies outside the domain", fmt_vec(g.hold_point)));
+    g.hold_from = m.number("hold_from", Range{0.0, s.duration}, "s, at most time.duration", 0.5 * s.duration);
+  } else {
+    for (const char* k : {"hold_point", "hold_from"})
+      if (m.has(k)) m.fail(k, "applies only with mpc.objective = \"hold\"");
+  }
+
+  Section gl = m.table("global", false);
+  g.global.enabled = gl.boolean("enabled", false);
+  g.global.rings = int(gl.integer("rings", 1, 64, 4));
+  g.global.angles = int(gl.integer("angles", 1, 256, 12));
+  g.global.inner_radius = gl.number("inner_radius", Range{1e-6, 1.0}, "m", 0.5e-3);
+  g.global.outer_radius = gl.number("outer_radius", Range{g.global.inner_radius, 1.0}, "m, at least inner_radius", 3e-3);
+  g.global.starts = int(gl.integer("starts", 1, 16, 2));
+  gl.finish();
+
+  Section sp = m.table("speed", false);
+  const mpc::SpeedProfileOptions sd;
+  g.speed.max_speed = sp.number("max_speed", Range{1e-6, 10.0}, "m/s", sd.max_speed);
+  g.speed.lateral_acceleration = sp.number("lateral_acceleration", Range{1e-9, 100.0}, "m/s^2 (a_lat)", sd.lateral_acceleration);
+  g.speed.braking = sp.number("braking", Range{1e-9, 100.0}, "m/s^2 (a_brake)", sd.braking);
+  g.speed.corner_window = sp.number("corner_window", Range{1e-6, 1.0}, "m", sd.corner_window);
+  g.speed.end_speed = sp.number("end_speed", Range{-1.0, 10.0}, "m/s at the path's end (-1: no constraint)", -1.0);
+  if (g.speed.end_speed < 0.0 && g.speed.end_speed != -1.0)
+    sp.fail("end_speed", fmt::format("= {} m/s: must be -1 (no constraint) or in [0, 10] m/s", g.speed.end_speed));
+  sp.finish();
+
+  g.has_mismatch = m.has("mismatch");
+  Section mm = m.table("mismatch", false);
+  const Range scale{0.1, 10.0};
+  g.drag_scale = mm.number("drag", scale, "the model's c_D over the plant's", 1.0);
+  g.gain_scale = mm.number("thermal_gain", scale, "the model's b_D over the plant's", 1.0);
+  g.radius_scale = mm.number("laser_radius", scale, "the model's r_L over the plant's", 1.0);
+  g.position_noise = mm.number("position_noise", Range{0.0, 1e-2}, "m (sigma of the measured position)", 0.0);
+  g.noise_seed = std::uint64_t(mm.integer("seed", 0, 1L << 62, 1));
+  g.observer_position_gain = mm.number("observer_position_gain", Range{0.0, 1.0, false, true}, "alpha in (0, 1]", 0.5);
+  g.observer_velocity_gain = mm.number("observer_velocity_gain", Range{0.0, 2.0}, "beta in [0, 2]", 0.2);
+  mm.finish();
   m.finish();
 }
 
@@ -926,6 +992,23 @@ static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str 
   line("curvilinear = " + str(name_of(m.curvilinear, kCurvilinear)));
   line(fmt::format("threads = {}", m.threads));
   line(std::string("stop_at_path_end = ") + (m.stop_at_path_end ? "true" : "false"));
+  line("parametrisation = " + str(name_of(m.parametrisation, kParametrisations)));
+  if (m.parametrisation == mpc::ControlParametrisation::kBlocks) {
+    line(fmt::format("blocks = {}  # N_c", m.blocks));
+    line("block_length = " + num(m.block_length) + "  # s");
+    line(std::string("block_power = ") + (m.block_power ? "true" : "false"));
+  }
+  line("deadline = " + num(m.deadline) + "  # fraction of T_MPC");
+  line("corridor = " + num(m.corridor) + "  # n_max, m");
+  line("corridor_weight = " + num(m.corridor_weight) + "  # omega_c, 1/s");
+  line("speed_weight = " + num(m.speed_weight) + "  # omega_v, s/m");
+  line("terminal_speed_weight = " + num(m.terminal_speed_weight) + "  # omega_N, s^2/m");
+  line("heading_weight = " + num(m.heading_weight) + "  # omega_psi, s/m");
+  line("progress_window = " + num(m.progress_window) + "  # m");
+  if (m.objective == mpc::TrackingObjective::kHold) {
+    if (m.hold_point_given) line("hold_point = " + vec(m.hold_point) + "  # m");
+    line("hold_from = " + num(m.hold_from) + "  # s");
+  }
   line("\n[mpc.search]");
   line("poll = " + str(name_of(m.poll, kPolls)));
   line("poll_order = " + str(name_of(m.poll_order, kPollOrders)));
@@ -940,6 +1023,31 @@ static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str 
   line(fmt::format("max_iterations = {}", m.max_iterations));
   line(fmt::format("max_function_evaluations = {}", m.max_function_evaluations));
   line(std::string("cache = ") + (m.cache ? "true" : "false"));
+  // The path-following keys (printed in [mpc]'s continuation tables; the
+  // [mpc] keys proper go in their own table header to stay valid TOML).
+  line("\n[mpc.global]");
+  line(std::string("enabled = ") + (m.global.enabled ? "true" : "false"));
+  line(fmt::format("rings = {}", m.global.rings));
+  line(fmt::format("angles = {}", m.global.angles));
+  line("inner_radius = " + num(m.global.inner_radius) + "  # m");
+  line("outer_radius = " + num(m.global.outer_radius) + "  # m");
+  line(fmt::format("starts = {}", m.global.starts));
+  line("\n[mpc.speed]");
+  line("max_speed = " + num(m.speed.max_speed) + "  # m/s");
+  line("lateral_acceleration = " + num(m.speed.lateral_acceleration) + "  # m/s^2");
+  line("braking = " + num(m.speed.braking) + "  # m/s^2");
+  line("corner_window = " + num(m.speed.corner_window) + "  # m");
+  line("end_speed = " + num(m.speed.end_speed) + "  # m/s");
+  if (m.has_mismatch) {
+    line("\n[mpc.mismatch]");
+    line("drag = " + num(m.drag_scale));
+    line("thermal_gain = " + num(m.gain_scale));
+    line("laser_radius = " + num(m.radius_scale));
+    line("position_noise = " + num(m.position_noise) + "  # m");
+    line(fmt::format("seed = {}", m.noise_seed));
+    line("observer_position_gain = " + num(m.observer_position_gain));
+    line("observer_velocity_gain = " + num(m.observer_velocity_gain));
+  }
 }
 
 std::vector<std::string> scenario_inputs(const Scenario& s, const std::string& file) {
@@ -1159,7 +1267,47 @@ mpc::TrackingMpcOptions make_mpc_options(const Scenario& s) {
   p.max_iterations = m.max_iterations;
   p.max_function_evaluations = m.max_function_evaluations;
   p.cache = m.cache;
+  o.parametrisation = m.parametrisation;
+  o.blocks = m.blocks;
+  o.block_length = m.block_length;
+  o.block_power = m.block_power;
+  o.deadline = m.deadline;
+  o.cost.corridor = m.corridor;
+  o.cost.corridor_weight = m.corridor_weight;
+  o.cost.speed_weight = m.speed_weight;
+  o.cost.terminal_speed_weight = m.terminal_speed_weight;
+  o.cost.heading_weight = m.heading_weight;
+  o.cost.hold_point = m.hold_point;
+  o.progress_window = m.progress_window;
+  o.global = m.global;
+  o.speed = m.speed;
   return o;
+}
+
+ClosedLoop make_closed_loop(const Scenario& s, const solvers::Plant& plant) {
+  ClosedLoop out;
+  const mpc::TrackingMpcOptions options = make_mpc_options(s);
+  if (!s.mpc.has_mismatch) {
+    auto c = std::make_unique<mpc::TrackingMpcController>(plant, make_path(s), s.domain, options);
+    out.tracker = c.get();
+    out.controller = std::move(c);
+    return out;
+  }
+  Scenario model = s;
+  model.droplet.drag *= s.mpc.drag_scale;
+  model.droplet.thermal_gain *= s.mpc.gain_scale;
+  model.beam.radius *= s.mpc.radius_scale;
+  std::string unused;
+  mpc::ObserverOptions observer;
+  observer.position_noise = s.mpc.position_noise;
+  observer.seed = s.mpc.noise_seed;
+  observer.position_gain = s.mpc.observer_position_gain;
+  observer.velocity_gain = s.mpc.observer_velocity_gain;
+  auto c = std::make_unique<mpc::ObservedTrackingController>(make_plant(model, &unused), make_path(s),
+                                                             s.domain, options, observer);
+  out.tracker = &c->mpc();
+  out.controller = std::move(c);
+  return out;
 }
 
 solvers::Plant make_plant(const Scenario& s, std::string* warning) {

@@ -28,9 +28,33 @@ class Evaluator {
  public:
   Evaluator(const BatchObjective& objective, const PatternSearchOptions& options, int budget,
             PatternSearchSummary* summary)
-      : objective_(objective), options_(options), budget_(budget), summary_(summary) {}
+      : objective_(objective), options_(options), budget_(budget), summary_(summary),
+        seconds_per_evaluation_(std::max(0.0, options.evaluation_seconds)) {}
 
-  int remaining() const { return budget_ - summary_->function_evaluations; }
+  int remaining() const {
+    return summary_->deadline_hit ? 0 : budget_ - summary_->function_evaluations;
+  }
+
+  // How many of `wanted` evaluations fit before the deadline (all without a
+  // clock or before the first timed call; at least one for the first call).
+  int fitting(int wanted) {
+    if (!options_.clock || !std::isfinite(options_.deadline)) return wanted;
+    const double left = options_.deadline - options_.clock();
+    if (summary_->objective_calls == 0 && seconds_per_evaluation_ <= 0.0) {
+      if (left <= 0.0) summary_->deadline_hit = true;
+      return wanted;  // the start points: an incumbent is needed
+    }
+    if (left <= 0.0) {
+      summary_->deadline_hit = true;
+      return summary_->objective_calls == 0 ? 1 : 0;
+    }
+    const double fit = std::floor(left / seconds_per_evaluation_);
+    if (fit < double(wanted)) {
+      summary_->deadline_hit = true;
+      return int(std::max(summary_->objective_calls == 0 ? 1.0 : 0.0, fit));
+    }
+    return wanted;
+  }
 
   // Values of `points` (NaN where the budget ran out), one objective call for
   // the points that are neither cached nor duplicates of each other.
@@ -51,8 +75,19 @@ class Evaluator {
       where.push_back(i);
     }
     if (!to_evaluate.empty()) {
+      const int fit = fitting(int(to_evaluate.size()));
+      to_evaluate.resize(std::size_t(fit));
+      where.resize(std::size_t(fit));
+    }
+    if (!to_evaluate.empty()) {
       std::vector<double> values(to_evaluate.size(), std::numeric_limits<double>::quiet_NaN());
+      const double before = options_.clock ? options_.clock() : 0.0;
       objective_(to_evaluate, values);
+      if (options_.clock) {
+        // The slowest rate seen: a batch's fixed overhead is charged to its points.
+        const double rate = (options_.clock() - before) / double(to_evaluate.size());
+        seconds_per_evaluation_ = std::max(seconds_per_evaluation_, rate);
+      }
       ++summary_->objective_calls;
       summary_->function_evaluations += int(to_evaluate.size());
       for (std::size_t j = 0; j < to_evaluate.size(); ++j) {
@@ -75,6 +110,7 @@ class Evaluator {
   const PatternSearchOptions& options_;
   int budget_;
   PatternSearchSummary* summary_;
+  double seconds_per_evaluation_ = 0.0;
   std::vector<std::pair<VectorXd, double>> cache_;
 };
 
@@ -172,6 +208,7 @@ const char* to_string(PatternSearchSummary::Termination t) {
     case Termination::kMaxIterations: return "max_iterations reached";
     case Termination::kMaxFunctionEvaluations: return "max_function_evaluations reached";
     case Termination::kInvalidInput: return "invalid input";
+    case Termination::kDeadline: return "deadline reached (best point so far)";
   }
   return "?";
 }
@@ -238,9 +275,12 @@ PatternSearchSummary pattern_search(const BatchObjective& objective, const Vecto
 
   double mesh = std::min(options.initial_mesh_size, options.max_mesh_size);
   summary.termination = Termination::kMaxIterations;
+  auto out_of_evaluations = [&summary] {
+    return summary.deadline_hit ? Termination::kDeadline : Termination::kMaxFunctionEvaluations;
+  };
   for (int it = 0; it < max_iterations; ++it) {
     if (evaluator.remaining() <= 0) {
-      summary.termination = Termination::kMaxFunctionEvaluations;
+      summary.termination = out_of_evaluations();
       break;
     }
     const VectorXd x_before = x;
@@ -300,7 +340,7 @@ PatternSearchSummary pattern_search(const BatchObjective& objective, const Vecto
       break;
     }
     if (evaluator.remaining() <= 0) {
-      summary.termination = Termination::kMaxFunctionEvaluations;
+      summary.termination = out_of_evaluations();
       break;
     }
   }

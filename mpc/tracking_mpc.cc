@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <numeric>
 
 #include "marangoni/kernels/float_env.h"
 #include "marangoni/kernels/parallel_for.h"
@@ -21,13 +22,48 @@ int TrackingMpcOptions::on_steps() const {
   return std::clamp(int(std::lround(laser_on / step)), 0, steps());
 }
 
+int TrackingMpcOptions::control_blocks() const {
+  return parametrisation == ControlParametrisation::kBlocks ? std::max(1, blocks) : 1;
+}
+
+int TrackingMpcOptions::block_steps() const {
+  const int n = steps(), nc = control_blocks();
+  if (block_length > 0.0) return std::clamp(int(std::lround(block_length / step)), 1, n);
+  return std::max(1, (n + nc - 1) / nc);
+}
+
+int TrackingMpcOptions::variables() const {
+  const int nc = control_blocks();
+  if (parametrisation == ControlParametrisation::kBlocks) return 2 * nc + (block_power ? nc : 0);
+  return optimize_power ? 3 : 2;
+}
+
 TrackingPredictor::TrackingPredictor(const ReferencePath& path,
                                      const solvers::DropletParameters& droplet, const Box& domain,
                                      const TrackingMpcOptions& options)
     : path_(path), droplet_(droplet), domain_(domain), options_(options) {
-  horizon_.step = options.step;
-  horizon_.steps = options.steps();
-  horizon_.power.assign(std::size_t(options.on_steps()), options.power);
+  // Options are validated by the scenario; bad ones leave no speed terms.
+  std::string error;
+  if (!SpeedProfile::Create(path, options.speed, &speed_, &error)) speed_ = SpeedProfile();
+  const int n = options.steps();
+  if (options.parametrisation == ControlParametrisation::kSingle) {
+    solvers::Horizon h;
+    h.step = options.step;
+    h.steps = n;
+    h.power.assign(std::size_t(options.on_steps()), options.power);
+    horizons_.push_back(std::move(h));
+  } else {
+    // Block j fires throughout steps [j B, (j + 1) B) of the horizon.
+    const int nc = options.control_blocks(), b = options.block_steps();
+    for (int j = 0; j < nc; ++j) {
+      solvers::Horizon h;
+      h.step = options.step;
+      h.steps = n;
+      h.power.assign(std::size_t(std::min(n, (j + 1) * b)), 0.0);
+      for (int k = j * b; k < std::min(n, (j + 1) * b); ++k) h.power[std::size_t(k)] = options.power;
+      horizons_.push_back(std::move(h));
+    }
+  }
 }
 
 double TrackingPredictor::target() const {
@@ -40,7 +76,14 @@ double TrackingPredictor::target() const {
 // take the slow path.
 void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start& start) {
   const kernels::ScopedDenormalMode flush_denormals;
-  forecast_ = model.forecast(horizon_);
+  forecasts_.clear();
+  for (const solvers::Horizon& h : horizons_) forecasts_.push_back(model.forecast(h));
+  free_.reset();
+  if (horizons_.size() > 1) {
+    solvers::Horizon dark = horizons_.front();
+    dark.power.clear();
+    free_ = model.forecast(dark);
+  }
   start_ = start;
 }
 
@@ -57,6 +100,7 @@ double TrackingPredictor::terminal_cost(double s) const {
       const double u = std::abs(s - target()) / l;
       return l * (u + std::log1p(std::exp(-2.0 * u)) - std::log(2.0));
     }
+    case TrackingObjective::kHold: return 0.0;
   }
   return -s;
 }
@@ -64,49 +108,92 @@ double TrackingPredictor::terminal_cost(double s) const {
 void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const double> fraction,
                               std::span<double> cost) const {
   const kernels::ScopedDenormalMode flush_denormals;
+  const std::size_t nb = horizons_.size();
   // Candidates are independent: any split between threads gives the same values.
-  const int threads = forecast_->concurrent_batches() ? options_.threads : 1;
-  kernels::ParallelFor(laser.size(), 1, threads,
+  const int threads = forecasts_.front()->concurrent_batches() ? options_.threads : 1;
+  kernels::ParallelFor(cost.size(), 1, threads,
                        [&](std::size_t, std::size_t begin, std::size_t end) {
-                         evaluate(laser.subspan(begin, end - begin),
-                                  fraction.empty() ? fraction : fraction.subspan(begin, end - begin),
+                         evaluate(laser.subspan(begin * nb, (end - begin) * nb),
+                                  fraction.empty() ? fraction : fraction.subspan(begin * nb, (end - begin) * nb),
                                   cost.subspan(begin, end - begin), nullptr);
                        });
 }
 
-TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser, double power_fraction) const {
+TrackingPredictor::Trajectory TrackingPredictor::trajectory(std::span<const Vec2> laser,
+                                                            std::span<const double> fraction) const {
   const kernels::ScopedDenormalMode flush_denormals;
   Trajectory t;
   double cost = 0.0;
-  evaluate({&laser, 1}, {&power_fraction, 1}, {&cost, 1}, &t);
+  evaluate(laser, fraction, {&cost, 1}, &t);
   t.cost = cost;
   return t;
 }
 
+TrackingPredictor::Trajectory TrackingPredictor::trajectory(const Vec2& laser, double power_fraction) const {
+  const std::vector<Vec2> l(horizons_.size(), laser);
+  const std::vector<double> f(horizons_.size(), power_fraction);
+  return trajectory(l, f);
+}
+
 void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const double> fraction,
                                  std::span<double> cost, Trajectory* record) const {
-  const std::size_t n = laser.size();
-  const double h = horizon_.step;
+  const std::size_t n = cost.size(), nb = horizons_.size();
+  const double h = horizons_.front().step;
   const TrackingCostOptions& c = options_.cost;
+  const bool hold = c.objective == TrackingObjective::kHold;
   const solvers::DropletIntegrator integrator = options_.integrator;
   const bool one_probe = integrator == solvers::DropletIntegrator::kEuler ||
                          options_.reuse_corrector_gradient;
-  auto batch = forecast_->begin(laser, fraction);
+  // One batch per block; their sum counts the free response nb times.
+  std::vector<std::unique_ptr<solvers::ForecastBatch>> batches;
+  {
+    std::vector<Vec2> at(n);
+    std::vector<double> u(fraction.empty() ? 0 : n);
+    for (std::size_t j = 0; j < nb; ++j) {
+      for (std::size_t i = 0; i < n; ++i) at[i] = laser[i * nb + j];
+      for (std::size_t i = 0; i < u.size(); ++i) u[i] = fraction[i * nb + j];
+      batches.push_back(forecasts_[j]->begin(at, u));
+    }
+    if (nb > 1) batches.push_back(free_->begin(at, {}));
+  }
+  std::vector<Vec2> gj(n), g_part(n);
+  std::vector<double> wj(n), w_part(n);
+  // The field of the candidates at positions x: sum_j F_j - (nb - 1) F_free.
+  auto field = [&](int k, std::span<const Vec2> x, std::span<Vec2> g, std::span<double> w) {
+    for (std::size_t b = 0; b < batches.size(); ++b) {
+      const bool first = b == 0;
+      std::span<Vec2> go = first ? g : std::span<Vec2>(g_part);
+      std::span<double> wo = first ? w : std::span<double>(w_part);
+      if (k > 0) batches[b]->at_step(k, x, go, wo);
+      else batches[b]->probe(x, go, wo);
+      if (first) continue;
+      const double sign = b < nb ? 1.0 : -double(nb - 1);
+      for (std::size_t i = 0; i < n; ++i) {
+        g[i] += sign * g_part[i];
+        w[i] += sign * w_part[i];
+      }
+    }
+  };
 
   std::vector<DropletState> z(n, start_.droplet), next(n);
   std::vector<Vec2> g(n, start_.gradient), probe_at(n), g_probe(n), position(n);
   std::vector<double> w(n, start_.temperature), w_probe(n);
   std::vector<Curvilinear> xi(n, start_.xi);
-  std::vector<double> lateral(n, 0.0), hot(n, 0.0), outside(n, 0.0);
+  std::vector<double> lateral(n, 0.0), hot(n, 0.0), outside(n, 0.0), corridor(n, 0.0),
+      over(n, 0.0), sideways(n, 0.0), sdot(n, 0.0);
+  // An off-path start: the corridor is the distance at the solve until it is inside.
+  const double n_max = std::max(c.corridor, std::abs(start_.xi.n));
+  const Vec2 p = c.hold_point;
+  auto hold_error = [&p](const DropletState& d) { return (d.position - p).squaredNorm(); };
   if (record) {
     record->droplet = {start_.droplet};
     record->xi = {start_.xi};
     record->temperature = {start_.temperature};
   }
 
-  for (int k = 1; k <= horizon_.steps; ++k) {
+  for (int k = 1; k <= horizons_.front().steps; ++k) {
     for (std::size_t i = 0; i < n; ++i) probe_at[i] = solvers::droplet_probe_point(integrator, z[i], h);
-    batch->at_step(k, probe_at, g_probe, w_probe);
+    field(k, probe_at, g_probe, w_probe);
     for (std::size_t i = 0; i < n; ++i) {
       next[i] = solvers::droplet_finish(droplet_, integrator, z[i], h, g[i], g_probe[i]);
       position[i] = next[i].position;
@@ -116,16 +203,29 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       g = g_probe;
       w = w_probe;
     } else {
-      batch->probe(position, g, w);
+      field(0, position, g, w);
     }
     for (std::size_t i = 0; i < n; ++i) {
-      const Curvilinear xi_next = options_.curvilinear == CurvilinearUpdate::kHeun
-                                      ? curvilinear_heun(path_, xi[i], z[i].velocity, next[i].velocity, h)
-                                      : path_.project(next[i].position);
-      lateral[i] += 0.5 * h * (xi[i].n * xi[i].n + xi_next.n * xi_next.n);  // (4.39)
       if (w[i] > c.temperature_limit) hot[i] += h * (w[i] - c.temperature_limit) * (w[i] - c.temperature_limit);
       const Vec2 clamped = next[i].position.cwiseMax(domain_.lower).cwiseMin(domain_.upper);
       outside[i] += h * (next[i].position - clamped).squaredNorm();
+      if (hold) {
+        lateral[i] += 0.5 * h * (hold_error(z[i]) + hold_error(next[i]));
+        over[i] += h * next[i].velocity.squaredNorm();
+        z[i] = next[i];
+        continue;
+      }
+      const Curvilinear xi_next =
+          options_.curvilinear == CurvilinearUpdate::kHeun
+              ? curvilinear_heun(path_, xi[i], z[i].velocity, next[i].velocity, h)
+              : path_.project_near(next[i].position, xi[i].s, options_.progress_window);
+      lateral[i] += 0.5 * h * (xi[i].n * xi[i].n + xi_next.n * xi_next.n);  // (4.39)
+      corridor[i] += h * std::max(0.0, std::abs(xi_next.n) - n_max);
+      const Eigen::Vector2d rate = path_.velocity_map(xi_next) * next[i].velocity;  // (4.33)
+      sdot[i] = rate.x();
+      const double excess = std::max(0.0, rate.x() - speed_.speed(xi_next.s));
+      over[i] += h * excess * excess;
+      sideways[i] += h * rate.y() * rate.y();
       xi[i] = xi_next;
       z[i] = next[i];
     }
@@ -136,7 +236,14 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
     }
   }
   for (std::size_t i = 0; i < n; ++i) {
-    double j = terminal_cost(xi[i].s) + c.lateral_weight * lateral[i] + c.domain_weight * outside[i];
+    double j = c.lateral_weight * lateral[i] + c.domain_weight * outside[i] + c.speed_weight * over[i];
+    if (hold) {
+      j += c.terminal_speed_weight * z[i].velocity.squaredNorm();
+    } else {
+      const double terminal_excess = std::max(0.0, sdot[i] - speed_.speed(xi[i].s));
+      j += terminal_cost(xi[i].s) + c.corridor_weight * corridor[i] + c.heading_weight * sideways[i] +
+           c.terminal_speed_weight * terminal_excess * terminal_excess;
+    }
     if (c.temperature_weight > 0.0) j += c.temperature_weight * hot[i];
     cost[i] = std::isfinite(j) ? j : std::numeric_limits<double>::infinity();
   }
@@ -147,7 +254,16 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
 TrackingMpcController::TrackingMpcController(const solvers::Plant& plant, const ReferencePath& path,
                                              const Box& domain, const TrackingMpcOptions& options)
     : plant_(plant), path_(path), domain_(domain), options_(options),
-      predictor_(path_, plant.droplet_parameters(), domain, options) {}
+      predictor_(path_, plant.droplet_parameters(), domain, options),
+      tracker_(path_, options.progress_window) {
+  if (options_.parametrisation == ControlParametrisation::kBlocks &&
+      options_.bounds == LaserBoundsRule::kReach) {
+    // (4.48) over one block from rest: how far block j may lie from block j - 1.
+    const Box reach = solvers::reachable_box(plant.gantry_parameters(), solvers::GantryState{},
+                                             options_.block_steps() * options_.step);
+    block_reach_ = reach.upper.cwiseMax(-reach.lower);
+  }
+}
 
 Box TrackingMpcController::laser_bounds(const solvers::PlantState& state) const {
   Box box = domain_;
@@ -181,57 +297,251 @@ Box TrackingMpcController::laser_bounds(const solvers::PlantState& state) const 
   return out;
 }
 
+TrackingMonitor::TrackingMonitor(const ReferencePath& path, double corridor, double window)
+    : path_(&path), corridor_(corridor), tracker_(path, window) {}
+
+Curvilinear TrackingMonitor::update(double t, const Vec2& droplet) {
+  const Curvilinear xi = tracker_.update(droplet);
+  if (!status_.approached && std::abs(xi.n) <= corridor_) {
+    status_.approached = true;
+    status_.approach_time = t;
+    status_.approach_s = xi.s;
+  }
+  // Past the end the path's extension is no longer the path: n there is no error.
+  if (status_.approached && xi.s <= path_->length()) {
+    status_.max_abs_n = std::max(status_.max_abs_n, std::abs(xi.n));
+    if (std::abs(xi.n) > corridor_ && !status_.lost) {
+      status_.lost = true;
+      status_.lost_time = t;
+      status_.lost_n = xi.n;
+    }
+  }
+  return xi;
+}
+
+void TrackingMpcController::unpack(const Eigen::VectorXd& x, std::span<Vec2> laser,
+                                   std::span<double> fraction) const {
+  const int nb = options_.control_blocks();
+  if (options_.parametrisation == ControlParametrisation::kSingle) {
+    laser[0] = {x[0], x[1]};
+    fraction[0] = options_.optimize_power ? x[2] : 1.0;
+    return;
+  }
+  for (int j = 0; j < nb; ++j) {
+    Vec2 p(x[2 * j], x[2 * j + 1]);
+    // Each block within the gantry's reach of the one before (4.48).
+    if (j > 0) p = laser[std::size_t(j - 1)] + (p - laser[std::size_t(j - 1)]).cwiseMax(-block_reach_).cwiseMin(block_reach_);
+    laser[std::size_t(j)] = p;
+    fraction[std::size_t(j)] = options_.block_power ? x[2 * nb + j] : 1.0;
+  }
+}
+
+Eigen::VectorXd TrackingMpcController::shifted_solution(const Eigen::VectorXd& lower,
+                                                        const Eigen::VectorXd& upper) const {
+  // The previous plan one T_MPC later: blocks move up by the share of a block
+  // that T_MPC is (whole blocks when T_MPC >= a block, else kept).
+  Eigen::VectorXd x = solution_;
+  const int nb = options_.control_blocks();
+  const int shift = int(std::floor(options_.period / (options_.block_steps() * options_.step) + 1e-9));
+  if (options_.parametrisation == ControlParametrisation::kBlocks && shift > 0) {
+    for (int j = 0; j < nb; ++j) {
+      const int from = std::min(nb - 1, j + shift);
+      x.segment<2>(2 * j) = solution_.segment<2>(2 * from);
+      if (options_.block_power) x[2 * nb + j] = solution_[2 * nb + from];
+    }
+  }
+  return x.cwiseMax(lower).cwiseMin(upper);
+}
+
+void TrackingMpcController::global_candidates(const solvers::PlantState& state, const Curvilinear& xi,
+                                              const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                                              std::vector<Eigen::VectorXd>* out) const {
+  const GlobalStageOptions& g = options_.global;
+  const Vec2 z = state.droplet.position;
+  // The path's frame at the droplet (kHold: towards the point).
+  Vec2 t(std::cos(path_.heading_at(xi.s)), std::sin(path_.heading_at(xi.s)));
+  if (options_.cost.objective == TrackingObjective::kHold) {
+    const Vec2 d = options_.cost.hold_point - z;
+    t = d.norm() > 1e-9 ? Vec2(d / d.norm()) : Vec2(1.0, 0.0);
+  }
+  const Vec2 nrm(-t.y(), t.x());
+  std::vector<Vec2> points;
+  const int rings = std::max(1, g.rings), angles = std::max(1, g.angles);
+  const double ratio = rings > 1 ? std::pow(g.outer_radius / g.inner_radius, 1.0 / (rings - 1)) : 1.0;
+  for (int r = 0; r < rings; ++r) {
+    const double radius = g.inner_radius * std::pow(ratio, r);
+    for (int a = 0; a < angles; ++a) {
+      const double phi = 2.0 * M_PI * (a + 0.5 * (r % 2)) / angles;
+      points.push_back(z + radius * Vec2(std::cos(phi), std::sin(phi)));
+    }
+  }
+  // Behind (pushes forward), behind-beside (pushes forward and back to the
+  // path), beside and ahead (brakes), at a few distances.
+  for (double d : {0.4e-3, 0.8e-3, 1.5e-3, 2.5e-3}) {
+    points.push_back(z - d * t);
+    points.push_back(z + d * t);
+    for (double side : {-1.0, 1.0}) {
+      points.push_back(z - d * t + side * 0.5 * d * nrm);
+      points.push_back(z + side * d * nrm);
+    }
+  }
+  const int nv = options_.variables(), nb = options_.control_blocks();
+  const bool blocks = options_.parametrisation == ControlParametrisation::kBlocks;
+  for (const Vec2& p : points) {
+    Eigen::VectorXd x = Eigen::VectorXd::Ones(nv);
+    for (int j = 0; j < (blocks ? nb : 1); ++j) x.segment<2>(2 * j) = p;
+    out->push_back(x.cwiseMax(lower).cwiseMin(upper));
+    if (blocks && have_solution_ && nb > 1) {
+      // Push now, then the previous plan's later blocks.
+      Eigen::VectorXd y = shifted_solution(lower, upper);
+      y.segment<2>(0) = p;
+      out->push_back(y.cwiseMax(lower).cwiseMin(upper));
+    }
+  }
+  if (options_.variables() > 2 * nb) {
+    // The laser dark (a droplet that coasts well needs no push).
+    Eigen::VectorXd dark = out->front();
+    dark.tail(options_.variables() - 2 * nb).setZero();
+    out->push_back(dark);
+  }
+}
+
 SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
-  const auto started = std::chrono::steady_clock::now();
+  const auto wall_start = std::chrono::steady_clock::now();
+  const std::function<double()> clock =
+      options_.clock ? options_.clock : [] {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+      };
+  const double started = clock();
+  const double deadline = options_.deadline > 0.0 ? started + options_.deadline * options_.period
+                                                  : std::numeric_limits<double>::infinity();
   SolveRecord r;
   r.time = state.time;
-  r.xi = path_.project(state.droplet.position);
+  r.xi = track(state.droplet.position);
   r.bounds = laser_bounds(state);
+  r.threads = options_.threads;
   predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi});
 
-  // Variables: x_L (m) and, optionally, the power fraction u in [0, 1], whose
-  // poll step is scaled so that the first one is a quarter of p_L.
-  const bool with_power = options_.optimize_power;
-  const Eigen::Index n = with_power ? 3 : 2;
-  const BatchObjective objective = [this, with_power](std::span<const Eigen::VectorXd> x,
-                                                      std::span<double> f) {
-    std::vector<Vec2> laser(x.size());
-    std::vector<double> fraction;
-    for (std::size_t i = 0; i < x.size(); ++i) {
-      laser[i] = {x[i][0], x[i][1]};
-      if (with_power) fraction.push_back(x[i][2]);
-    }
+  const int nb = options_.control_blocks();
+  const Eigen::Index n = options_.variables();
+  const BatchObjective objective = [this, nb](std::span<const Eigen::VectorXd> x, std::span<double> f) {
+    std::vector<Vec2> laser(x.size() * std::size_t(nb));
+    std::vector<double> fraction(laser.size());
+    for (std::size_t i = 0; i < x.size(); ++i)
+      unpack(x[i], std::span<Vec2>(laser).subspan(i * nb, nb), std::span<double>(fraction).subspan(i * nb, nb));
     predictor_.costs(laser, fraction, f);
   };
-  Eigen::VectorXd x0(n), lower(n), upper(n);
-  x0.head<2>() = state.droplet.position;
-  lower.head<2>() = r.bounds.lower;
-  upper.head<2>() = r.bounds.upper;
-  if (with_power) x0[2] = 1.0, lower[2] = 0.0, upper[2] = 1.0;
+  // Bounds: every block in the solve's box (kReach: block 0 only; later ones
+  // in the domain, chained by the reach); fractions in [0, 1].
+  Eigen::VectorXd x0 = Eigen::VectorXd::Ones(n), lower = Eigen::VectorXd::Zero(n),
+                  upper = Eigen::VectorXd::Ones(n);
+  for (int j = 0; j < nb; ++j) {
+    const Box& b = j == 0 || options_.bounds != LaserBoundsRule::kReach ? r.bounds : domain_;
+    x0.segment<2>(2 * j) = state.droplet.position;
+    lower.segment<2>(2 * j) = b.lower;
+    upper.segment<2>(2 * j) = b.upper;
+  }
   std::vector<Eigen::VectorXd> starts;
   if (options_.warm_start) {
-    if (have_solution_) starts.push_back(solution_);
+    if (have_solution_) starts.push_back(shifted_solution(lower, upper));
     Eigen::VectorXd at_laser = x0;
-    at_laser.head<2>() = state.gantry.position;
+    for (int j = 0; j < nb; ++j) at_laser.segment<2>(2 * j) = state.gantry.position;
     starts.push_back(at_laser);
   }
   PatternSearchOptions search = options_.search;
-  if (with_power && search.scale.size() != n) {
+  if (n > 2 * nb && search.scale.size() != n) {
+    // Power fractions' poll steps are a quarter of p_L at the first mesh size.
     search.scale = Eigen::VectorXd::Ones(n);
-    search.scale[2] = 0.25 / search.initial_mesh_size;
+    search.scale.tail(n - 2 * nb).setConstant(0.25 / search.initial_mesh_size);
   }
-  const PatternSearchSummary s = pattern_search(objective, x0, lower, upper, search, starts);
-  r.laser = {s.x[0], s.x[1]};
-  r.power = options_.power * (with_power ? s.x[2] : 1.0);
-  r.cost = s.f;
-  r.iterations = s.iterations;
-  r.evaluations = s.function_evaluations;
-  r.objective_calls = s.objective_calls;
-  r.termination = s.termination;
-  r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  search.clock = clock;
+  search.deadline = deadline;
+
+  // Global stage: one batch over the admissible region, the starts included.
+  std::vector<Eigen::VectorXd> first;
+  if (options_.global.enabled) {
+    first.push_back(x0.cwiseMax(lower).cwiseMin(upper));
+    first.insert(first.end(), starts.begin(), starts.end());
+    global_candidates(state, r.xi, lower, upper, &first);
+    if (std::isfinite(deadline) && evaluation_seconds_ > 0.0) {
+      // Half the time budget at most, sized by the last solves' rate.
+      const double fit = std::floor(0.5 * (deadline - clock()) / evaluation_seconds_);
+      first.resize(std::size_t(std::clamp(fit, 1.0 + double(starts.size()), double(first.size()))));
+    }
+  }
+  PatternSearchSummary best;
+  int evaluations = 0, iterations = 0, calls = 0;
+  bool deadline_hit = false;
+  if (!first.empty()) {
+    std::vector<double> f(first.size());
+    const double before = clock();
+    objective(first, f);
+    const double rate = (clock() - before) / double(first.size());
+    evaluation_seconds_ = rate;
+    r.global_evaluations = int(first.size());
+    evaluations += int(first.size());
+    calls += 1;
+    // The best few distinct points start a pattern search each.
+    std::vector<std::size_t> order(first.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::stable_sort(order.begin(), order.end(), [&f](std::size_t a, std::size_t b) { return f[a] < f[b]; });
+    std::vector<std::size_t> chosen;
+    for (std::size_t i : order) {
+      if (int(chosen.size()) >= std::max(1, options_.global.starts)) break;
+      bool distinct = true;
+      for (std::size_t c : chosen)
+        distinct = distinct && (first[i] - first[c]).lpNorm<Eigen::Infinity>() > search.initial_mesh_size;
+      if (distinct) chosen.push_back(i);
+    }
+    best.x = first[order[0]];
+    best.f = f[order[0]];
+    best.termination = PatternSearchSummary::Termination::kMaxIterations;
+    const int budget_total = search.max_function_evaluations > 0 ? search.max_function_evaluations : int(2000 * n);
+    const int per_start = std::max(1, budget_total / int(chosen.size()));
+    for (std::size_t c : chosen) {
+      if (clock() >= deadline) {
+        deadline_hit = true;
+        break;
+      }
+      PatternSearchOptions local = search;
+      local.max_function_evaluations = per_start;
+      local.evaluation_seconds = rate;
+      const PatternSearchSummary s = pattern_search(objective, first[c], lower, upper, local);
+      evaluations += s.function_evaluations;
+      iterations += s.iterations;
+      calls += s.objective_calls;
+      deadline_hit = deadline_hit || s.deadline_hit;
+      if (s.f < best.f) {
+        const auto termination = s.termination;
+        best = s;
+        best.termination = termination;
+      } else if (&c == &chosen.front()) {
+        best.termination = s.termination;
+      }
+    }
+  } else {
+    best = pattern_search(objective, x0, lower, upper, search, starts);
+    evaluations = best.function_evaluations;
+    iterations = best.iterations;
+    calls = best.objective_calls;
+    deadline_hit = best.deadline_hit;
+  }
+  std::vector<Vec2> laser(static_cast<std::size_t>(nb));
+  std::vector<double> fraction(static_cast<std::size_t>(nb));
+  unpack(best.x, laser, fraction);
+  r.laser = laser[0];
+  r.power = options_.power * fraction[0];
+  r.plan = nb > 1 ? laser : std::vector<Vec2>{};
+  r.cost = best.f;
+  r.iterations = iterations;
+  r.evaluations = evaluations;
+  r.objective_calls = calls;
+  r.termination = deadline_hit ? PatternSearchSummary::Termination::kDeadline : best.termination;
+  r.deadline_hit = deadline_hit;
+  r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   r.fitted = r.wall_time <= options_.period;
-  r.predicted_s = predictor_.trajectory(r.laser, with_power ? s.x[2] : 1.0).xi.back().s;
-  solution_ = s.x;
+  r.predicted_s = predictor_.trajectory(laser, fraction).xi.back().s;
+  solution_ = best.x;
   return r;
 }
 
@@ -245,9 +555,12 @@ solvers::LaserCommand TrackingMpcController::command(double t, const solvers::Pl
     solved_at_ = state.time;
     next_solve_ = state.time + options_.period;
     solves_.push_back(std::move(r));
+  } else {
+    track(state.droplet.position);
   }
-  // (4.50)-(4.51): at x_L*, on for laser_on after the solve.
-  const bool on = t - solved_at_ <= options_.laser_on + kSlack;
+  // (4.50)-(4.51): at x_L*, on for laser_on after the solve (kBlocks: throughout).
+  const bool on = options_.parametrisation == ControlParametrisation::kBlocks ||
+                  t - solved_at_ <= options_.laser_on + kSlack;
   return {laser_, on ? power_ : 0.0};
 }
 

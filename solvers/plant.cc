@@ -17,6 +17,11 @@ void Plant::probe_droplet() {
   thermal_->probe(state_.droplet.position, &state_.temperature, &state_.gradient);
 }
 
+void Plant::set_droplet(const DropletState& droplet) {
+  state_.droplet = droplet;
+  probe_droplet();
+}
+
 void Plant::step(const LaserCommand& command) {
   // The whole step runs with subnormals flushed (FTZ/DAZ, float_env.h): the
   // thermal model's decayed values, CHOLMOD's solves and libm's far-pulse exp

@@ -7,11 +7,13 @@
 // ScenarioError naming the file, the line, the key path and what is allowed.
 #pragma once
 
+#include <cstdint>
 #include <limits>
 #include <string>
 #include <vector>
 
 #include "marangoni/mpc/laser_program.h"
+#include "marangoni/mpc/observed_controller.h"
 #include "marangoni/mpc/tracking_mpc.h"
 #include "marangoni/solvers/droplet.h"
 #include "marangoni/solvers/fe_model.h"
@@ -91,6 +93,33 @@ struct MpcSpec {
   int max_iterations = 200;
   int max_function_evaluations = 200;
   bool cache = false;
+  // Path following (README "Path following"): the parametrisation, the global
+  // stage, the anytime deadline and the MPCC-style cost terms.
+  mpc::ControlParametrisation parametrisation = mpc::ControlParametrisation::kSingle;
+  int blocks = 3;                   // N_c
+  double block_length = 0.0;        // s (0: T_horiz / N_c)
+  bool block_power = false;
+  double deadline = 0.0;            // fraction of T_MPC (0: none)
+  double corridor = 1e-3;           // n_max, m
+  double corridor_weight = 0.0;     // omega_c, 1/s
+  double speed_weight = 0.0;        // omega_v, s/m
+  double terminal_speed_weight = 0.0;  // omega_N, s^2/m
+  double heading_weight = 0.0;      // omega_psi, s/m
+  Vec2 hold_point = Vec2::Zero();   // m (objective = "hold"; default the path's end)
+  bool hold_point_given = false;
+  double hold_from = -1.0;          // s, start of the reported hold interval (< 0: duration / 2)
+  double progress_window = 2e-3;    // m
+  mpc::GlobalStageOptions global;   // [mpc.global]
+  mpc::SpeedProfileOptions speed;   // [mpc.speed]
+  // [mpc.mismatch]: the controller's model against the plant, and the camera.
+  bool has_mismatch = false;
+  double drag_scale = 1.0;          // c_D of the model / c_D of the plant
+  double gain_scale = 1.0;          // b_D likewise
+  double radius_scale = 1.0;        // r_L likewise
+  double position_noise = 0.0;      // sigma of the measured position, m
+  std::uint64_t noise_seed = 1;
+  double observer_position_gain = 0.5;  // alpha of the observer
+  double observer_velocity_gain = 0.2;  // beta of the observer
   bool operator==(const MpcSpec&) const = default;
 };
 
@@ -179,6 +208,15 @@ std::unique_ptr<mpc::Controller> make_program(const Scenario& s);
 // The MPC's options and path (the scenario must have [mpc]; it was validated).
 mpc::TrackingMpcOptions make_mpc_options(const Scenario& s);
 mpc::ReferencePath make_path(const Scenario& s);
+// The closed-loop controller of an [mpc] scenario on `plant`: the tracking MPC
+// with full state feedback, or with [mpc.mismatch] the MPC on a model plant of
+// the scaled parameters behind the noisy-camera observer. `tracker` is the MPC
+// inside (for its solves and status); it lives as long as the controller.
+struct ClosedLoop {
+  std::unique_ptr<mpc::Controller> controller;
+  mpc::TrackingMpcController* tracker = nullptr;
+};
+ClosedLoop make_closed_loop(const Scenario& s, const solvers::Plant& plant);
 solvers::Plant make_plant(const Scenario& s, std::string* warning = nullptr);
 
 }  // namespace marangoni::io

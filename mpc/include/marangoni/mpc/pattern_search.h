@@ -94,6 +94,20 @@ struct PatternSearchOptions {
   // norm) of a remembered one takes its value without an evaluation ("Cache").
   bool cache = false;
   double cache_tolerance = std::numeric_limits<double>::epsilon();  // ("CacheTol")
+
+  // Anytime stop. `clock` returns seconds on any fixed origin (the MPC passes
+  // the wall clock, tests a simulated one); the search ends with the best point
+  // so far (kDeadline) once clock() >= deadline, and never starts a batch that
+  // is predicted to end after it: the time per evaluation of the calls so far
+  // (their slowest rate, batch overhead included) sizes the next batch, which
+  // is cut to the points that fit. The first call (the start points) is always
+  // made (at least x0 when evaluation_seconds is known). Without a clock there
+  // is no deadline.
+  std::function<double()> clock;
+  double deadline = std::numeric_limits<double>::infinity();
+  // A known time per evaluation (s; e.g. measured by an earlier stage of the
+  // same solve), used to size batches before this search has timed its own.
+  double evaluation_seconds = 0.0;
 };
 
 struct PatternSearchSummary {
@@ -104,6 +118,7 @@ struct PatternSearchSummary {
     kMaxIterations,
     kMaxFunctionEvaluations,
     kInvalidInput,
+    kDeadline,  // options.deadline reached (anytime stop): the best point so far
   };
   Termination termination = Termination::kInvalidInput;
   std::string message;
@@ -115,6 +130,7 @@ struct PatternSearchSummary {
   int cache_hits = 0;
   int successful_polls = 0;
   int successful_searches = 0;
+  bool deadline_hit = false;    // a batch was cut or skipped for the deadline
   double mesh_size = 0.0;       // Delta at the end
   bool converged() const {
     return termination == Termination::kMeshTolerance ||

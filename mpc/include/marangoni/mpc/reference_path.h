@@ -139,6 +139,7 @@ struct SpeedProfileOptions {
   // infinite sets no constraint. A closed path has none: it is periodic, the
   // backward and forward passes run over two laps so that v_ref(L) = v_ref(0).
   double end_speed = 0.0;
+  bool operator==(const SpeedProfileOptions&) const = default;
 };
 
 class SpeedProfile {

@@ -50,6 +50,9 @@ class Plant {
   void step(const LaserCommand& command);
 
   const PlantState& state() const { return state_; }
+  // Replaces the droplet's state (an estimate fed to a controller's model) and
+  // re-probes the field there; the thermal state and the time are kept.
+  void set_droplet(const DropletState& droplet);
   // t_{k+1} = (k + 1) dt exactly: the time the next step() ends at.
   double next_time() const { return thermal_->time_after(options_.step); }
   const ThermalModel& thermal() const { return *thermal_; }

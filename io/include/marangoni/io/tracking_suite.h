@@ -1,0 +1,55 @@
+// The path suite (README "Path following"): one closed-loop run of a scenario's
+// MPC per path case of mpc/path_library.h, on the scenario's own thermal model,
+// with or without a controller model that differs from the plant and a noisy
+// camera; the tracking figures of each run, computed on the truth.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "marangoni/io/scenario.h"
+#include "marangoni/mpc/path_library.h"
+
+namespace marangoni::io {
+
+struct TrackingCondition {
+  std::string name = "nominal";
+  // The controller's model over the plant: c_D, b_D and r_L factors (1: the plant).
+  double drag_scale = 1.0, gain_scale = 1.0, radius_scale = 1.0;
+  double position_noise = 0.0;  // sigma of the measured position, m
+  std::uint64_t seed = 1;
+};
+
+// The suite's two conditions: the model is the plant; or it is off by 20 % in
+// b_D, c_D and r_L (the plant pushes 25 % harder, brakes 17 % less and heats a
+// 17 % narrower spot than the model thinks) and the camera has sigma = 0.05 mm.
+std::vector<TrackingCondition> tracking_conditions();
+
+struct TrackingCaseResult {
+  std::string name, path_class, condition;
+  bool reached_end = false;   // the droplet's tracked progress reached the path's length
+  bool left_dish = false;
+  bool lost = false;          // |n| > mpc.corridor after the approach
+  double max_abs_n = 0.0;     // m, after the approach
+  double approach_s = -1.0;   // m, abscissa where |n| <= corridor first held (-1: never)
+  double start_offset = 0.0;  // m, |n| at the start
+  double time = 0.0;          // s simulated (to the end when reached)
+  double mean_speed = 0.0;    // m/s along the path
+  int solves = 0;
+  double fitted_fraction = 0.0;    // solves within T_MPC
+  double deadline_fraction = 0.0;  // solves the deadline stopped
+  double median_solve = 0.0, max_solve = 0.0;  // s
+  double wall_time = 0.0;     // s
+  // Passed: reached the end, never left the dish, max |n| <= 1 mm after the
+  // approach, and (an off-path start) the approach over within 3 mm of path.
+  bool passed() const;
+};
+
+// `base` must have [mpc]; its path and droplet start are replaced by the case's,
+// the laser starts dark on the droplet, and the run lasts until the end of the
+// path or `time_limit` seconds.
+TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& path_case,
+                                     const TrackingCondition& condition, double time_limit);
+
+}  // namespace marangoni::io

@@ -1,0 +1,92 @@
+#include "marangoni/io/tracking_suite.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "marangoni/mpc/simulation.h"
+
+namespace marangoni::io {
+
+std::vector<TrackingCondition> tracking_conditions() {
+  TrackingCondition off;
+  off.name = "mismatch+noise";
+  off.gain_scale = 0.8;    // b_D: the model underestimates the push by 20 %
+  off.drag_scale = 1.2;    // c_D: and overestimates the drag by 20 %
+  off.radius_scale = 1.2;  // r_L: and the spot's radius by 20 %
+  off.position_noise = 0.05e-3;
+  return {TrackingCondition{}, off};
+}
+
+bool TrackingCaseResult::passed() const {
+  constexpr double kMaxN = 1e-3, kRejoin = 3e-3;
+  const bool rejoined = approach_s >= 0.0 && (start_offset <= kMaxN || approach_s <= kRejoin);
+  return reached_end && !left_dish && !lost && max_abs_n <= kMaxN && rejoined;
+}
+
+TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& path_case,
+                                     const TrackingCondition& condition, double time_limit) {
+  const auto started = std::chrono::steady_clock::now();
+  Scenario s = base;
+  s.path.points = path_case.waypoints;
+  s.path.file.clear();
+  s.path.fillet_radius = path_case.fillet_radius;
+  s.droplet_position = path_case.start;
+  s.droplet_velocity = Vec2::Zero();
+  s.gantry_position_given = false;  // the laser starts dark on the droplet
+  s.duration = time_limit;
+  s.mpc.has_mismatch = condition.drag_scale != 1.0 || condition.gain_scale != 1.0 ||
+                       condition.radius_scale != 1.0 || condition.position_noise > 0.0;
+  s.mpc.drag_scale = condition.drag_scale;
+  s.mpc.gain_scale = condition.gain_scale;
+  s.mpc.radius_scale = condition.radius_scale;
+  s.mpc.position_noise = condition.position_noise;
+  s.mpc.noise_seed = condition.seed;
+
+  solvers::Plant plant = make_plant(s);
+  ClosedLoop loop = make_closed_loop(s, plant);
+  const mpc::ReferencePath& path = loop.tracker->path();
+  mpc::TrackingMonitor monitor(path, s.mpc.corridor, s.mpc.progress_window);
+
+  TrackingCaseResult r;
+  r.name = path_case.name;
+  r.path_class = path_case.path_class;
+  r.condition = condition.name;
+  r.start_offset = std::abs(path.project(path_case.start).n);
+  mpc::SimulationOptions o;
+  o.duration = time_limit;
+  o.droplet_bounds = s.domain;
+  o.observe = [&monitor](const solvers::Plant& p) { monitor.update(p.state().time, p.state().droplet.position); };
+  o.finished = [&monitor](const solvers::Plant&) { return monitor.reached_end(); };
+  const mpc::SimulationSummary sum = mpc::simulate(plant, *loop.controller, o);
+
+  const mpc::TrackingStatus& st = monitor.status();
+  r.reached_end = monitor.reached_end();
+  r.left_dish = sum.termination == mpc::SimulationSummary::Termination::kLeftDomain ||
+                sum.termination == mpc::SimulationSummary::Termination::kNonFinite;
+  r.lost = st.lost;
+  r.max_abs_n = st.max_abs_n;
+  r.approach_s = st.approached ? st.approach_s : -1.0;
+  r.time = sum.final_time;
+  r.mean_speed = sum.final_time > 0.0 ? std::max(0.0, monitor.progress()) / sum.final_time : 0.0;
+  const auto& solves = loop.tracker->solves();
+  r.solves = int(solves.size());
+  std::vector<double> wall;
+  int fitted = 0, cut = 0;
+  for (const auto& v : solves) {
+    wall.push_back(v.wall_time);
+    fitted += v.fitted ? 1 : 0;
+    cut += v.deadline_hit ? 1 : 0;
+  }
+  if (!wall.empty()) {
+    std::sort(wall.begin(), wall.end());
+    r.median_solve = wall[wall.size() / 2];
+    r.max_solve = wall.back();
+    r.fitted_fraction = double(fitted) / double(wall.size());
+    r.deadline_fraction = double(cut) / double(wall.size());
+  }
+  r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  return r;
+}
+
+}  // namespace marangoni::io
