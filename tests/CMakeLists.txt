@@ -1,6 +1,6 @@
 include(GoogleTest)
 set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test pulse_sum_model_test compression_test fe_test spectral_test scenario_test hardening_test archive_test
-  subnormal_test
+  subnormal_test thread_chooser_test
   pattern_search_test reference_path_test tracking_mpc_test hw_test emulator_test tracker_test)
 foreach(t ${MARANGONI_TESTS})
   add_executable(${t} ${t}.cc)
