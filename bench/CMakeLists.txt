@@ -7,3 +7,6 @@ target_link_libraries(marangoni_bench_mpc PRIVATE marangoni::io benchmark::bench
 target_compile_definitions(marangoni_bench_mpc PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_executable(marangoni_bench_hw bench_hw.cc)
 target_link_libraries(marangoni_bench_hw PRIVATE marangoni::hw benchmark::benchmark marangoni_warnings)
+add_executable(marangoni_bench_threads bench_threads.cc)
+target_link_libraries(marangoni_bench_threads PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)
+target_compile_definitions(marangoni_bench_threads PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

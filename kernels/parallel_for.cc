@@ -35,39 +35,43 @@ double ThreadChooser::seconds_per_work(int threads) const {
   return -1.0;
 }
 
+int ThreadChooser::explore(std::size_t k, std::size_t b, double work) {
+  last_exploration_ = batches_;
+  exploring_ = k;
+  best_seconds_ = estimates_[b].rate < 0.0 ? -1.0 : estimates_[b].rate * work;
+  return counts_[k];
+}
+
 int ThreadChooser::threads_for(double work) {
-  for (std::size_t i = 0; i < counts_.size(); ++i) {
-    if (eligible(i, work) && estimates_[i].rate < 0.0) {
-      last_exploration_ = batches_;
-      credit_ = 0.0;
-      return counts_[i];
-    }
-  }
+  exploring_ = kNone;
   const std::size_t b = best_index(work);
-  if (batches_ - last_exploration_ < options_.min_explore_interval) return counts_[b];
+  for (std::size_t i = 0; i < counts_.size(); ++i)
+    if (eligible(i, work) && estimates_[i].rate < 0.0) return explore(i, b, work);
+  if (debt_ > 0.0 || batches_ - last_exploration_ < options_.min_explore_interval) return counts_[b];
   // The least recently run other count (the fewest threads among equals).
-  std::size_t k = b;
+  std::size_t k = kNone;
   for (std::size_t i = 0; i < counts_.size(); ++i) {
     if (i == b || !eligible(i, work)) continue;
-    if (k == b || estimates_[i].last_batch < estimates_[k].last_batch) k = i;
+    if (k == kNone || estimates_[i].last_batch < estimates_[k].last_batch) k = i;
   }
-  if (k == b) return counts_[b];
-  const double extra = std::max(0.0, estimates_[k].rate - estimates_[b].rate) * work;
-  if (credit_ < extra) return counts_[b];
-  last_exploration_ = batches_;
-  credit_ = 0.0;
-  return counts_[k];
+  return k == kNone ? counts_[b] : explore(k, b, work);
 }
 
 void ThreadChooser::record(int threads, double work, double seconds) {
   if (!(work > 0.0) || !(seconds >= 0.0) || !std::isfinite(seconds / work)) return;
   const auto it = std::find(counts_.begin(), counts_.end(), threads);
   if (it == counts_.end()) return;
-  Estimate& e = estimates_[std::size_t(it - counts_.begin())];
+  const std::size_t i = std::size_t(it - counts_.begin());
+  Estimate& e = estimates_[i];
   const double rate = seconds / work;
   e.rate = e.rate < 0.0 ? rate : e.rate + options_.smoothing * (rate - e.rate);
   e.last_batch = batches_++;
-  credit_ += options_.explore_fraction * seconds;
+  if (i == exploring_) {
+    if (best_seconds_ >= 0.0) debt_ += std::max(0.0, seconds - best_seconds_);
+  } else {
+    debt_ = std::max(0.0, debt_ - options_.explore_fraction * seconds);
+  }
+  exploring_ = kNone;
 }
 
 }  // namespace marangoni::kernels

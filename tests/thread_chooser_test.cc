@@ -88,14 +88,37 @@ TEST(ThreadChooser, EqualCostsOrWithinTheMarginKeepOneThread) {
 }
 
 TEST(ThreadChooser, ReExploresOnceTheCreditCoversTheExtraCost) {
-  // r_1 = 1, r_2 = 4 s per unit; batches of 1 unit. Each exploration restarts
-  // the credit at 0, its own batch adds 0.25 * 4 = 1 and each 1-thread batch
-  // 0.25. Exploring costs (4 - 1) * 1 = 3: 8 batches of one thread after each
-  // exploration (1 + 8 * 0.25 = 3), so batches 1, 10, 19 run two threads.
+  // r_1 = 1, r_2 = 4 s per unit; batches of 1 unit. Each exploration of two
+  // threads leaves a debt of 4 - 1 = 3 s, which 1-thread batches repay at
+  // 0.25 * 1 s each: 12 of them, then the next batch explores (13 >= 8
+  // batches apart). So batches 1, 14 and 27 run two threads.
   ThreadChooser chooser(two_threads());
-  const std::vector<int> used = run(chooser, 24, 1.0, {0.0, 1.0, 4.0});
+  const std::vector<int> used = run(chooser, 30, 1.0, {0.0, 1.0, 4.0});
   std::vector<int> expected(used.size(), 1);
-  for (std::size_t i : {1u, 10u, 19u}) expected[i] = 2;
+  for (std::size_t i : {1u, 14u, 27u}) expected[i] = 2;
+  EXPECT_EQ(used, expected);
+}
+
+TEST(ThreadChooser, AnExplorationSlowerThanItsEstimateIsPaidInFull) {
+  // r_2 is 0.5 s per unit from the first batches, then the host gets busy:
+  // the exploration takes 9 s, a debt of 9 - 1 = 8 s whatever r_2 said, so
+  // the next exploration waits for 32 batches of 1 s (0.25 * 32 = 8).
+  ThreadChooser chooser(two_threads());
+  run(chooser, 2, 1.0, {0.0, 1.0, 0.5});
+  chooser.record(2, 1.0, 9.0);  // r_2 = 0.5 + 0.25 * 8.5 = 2.625: one thread is best
+  ASSERT_EQ(chooser.best(), 1);
+  std::vector<int> used;
+  for (int b = 0; b < 40; ++b) {
+    const int t = chooser.threads_for(1.0);
+    chooser.record(t, 1.0, t == 1 ? 1.0 : 9.0);
+    used.push_back(t);
+  }
+  // The 9 s batch was not an exploration (the chooser was not asked for it):
+  // no debt, so exploring waits only for 8 batches since the last (batch 1):
+  // the 7th call here (batch 9). Its 8 s debt then takes 32 more batches.
+  std::vector<int> expected(used.size(), 1);
+  expected[6] = 2;
+  expected[39] = 2;
   EXPECT_EQ(used, expected);
 }
 

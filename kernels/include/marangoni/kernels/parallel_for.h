@@ -63,13 +63,16 @@ struct ThreadChooserOptions {
   //   r_k < (1 - margin) * r_b,
   // so equal costs keep fewer threads (they leave cores to other processes).
   double margin = 0.1;
-  // Exploring: a count k other than the best b is run once its expected extra
-  // cost, max(0, r_k - r_b) * work, is covered by the credit, which grows by
-  // explore_fraction * seconds of every recorded batch and restarts at 0 with
-  // each exploration.
-  // Exploring thus costs at most about explore_fraction of the time spent
-  // (a count 20x slower is retried every ~380 batches, an equal one every
-  // min_explore_interval), and a host whose load changes is followed.
+  // Exploring: now and then a count k other than the best b runs a batch, so
+  // that a host whose load changes is followed. What it costs beyond b,
+  //   extra = max(0, seconds - r_b * work),
+  // is a debt D (D <- D + extra), repaid by explore_fraction * seconds of
+  // every other batch (D <- max(0, D - explore_fraction * seconds)); k is
+  // explored (the least recently run first) once D = 0 and min_explore_interval
+  // batches have passed since the last exploration. Paid for with measured,
+  // not predicted, time: exploring costs about explore_fraction of the time
+  // (a count 40x slower runs one batch in ~780), and a count that has become
+  // as fast as b costs nothing and is retried every min_explore_interval.
   double explore_fraction = 0.05;
   int min_explore_interval = 8;  // batches between two explorations, at least
 };
@@ -101,15 +104,19 @@ class ThreadChooser {
     double rate = -1.0;          // r_k, s per unit of work; < 0 before the first batch
     long last_batch = -1;        // the recorded batch that last ran k threads
   };
+  static constexpr std::size_t kNone = std::size_t(-1);
   bool eligible(std::size_t index, double work) const;
   std::size_t best_index(double work) const;
+  int explore(std::size_t k, std::size_t b, double work);
 
   ThreadChooserOptions options_;
   std::vector<int> counts_;        // increasing, counts_[0] = 1
   std::vector<Estimate> estimates_;
   long batches_ = 0;               // recorded batches
   long last_exploration_ = 0;      // batches_ when the last exploration was chosen
-  double credit_ = 0.0;            // s
+  double debt_ = 0.0;              // D, s
+  std::size_t exploring_ = kNone;  // the count of the exploration chosen last
+  double best_seconds_ = -1.0;     // r_b * work then (< 0: no best timed yet)
 };
 
 // ParallelFor over chooser.threads_for(work) threads, timed (steady clock)
