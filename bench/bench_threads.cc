@@ -7,6 +7,10 @@
 //   threads = 1, threads = 2, and kernels::ThreadChooser (max 2 threads),
 // which times every batch and keeps the faster count, as the MPC would.
 // Counters: the median and max of a batch in us, the chooser's mean count.
+// BM_Solve: the solve's pattern search itself (the preset's options, from the
+// droplet's position, within the solve's bounds, no warm start: ~4x the
+// evaluations of the closed loop's median solve) at that fixed state, every
+// batch routed the same three ways; the median and max of a solve in ms.
 // Run with a busy process beside it: bench/threads_busy.sh.
 #include <benchmark/benchmark.h>
 #include <malloc.h>
@@ -38,6 +42,7 @@ struct Setup {
   std::unique_ptr<mpc::TrackingMpcController> controller;
   std::vector<std::unique_ptr<mpc::TrackingPredictor>> predictor;  // [threads], 1 and 2
   std::vector<Vec2> poll;
+  mpc::TrackingPredictor::Start start;
 };
 
 Setup warmed(int preset) {
@@ -55,8 +60,8 @@ Setup warmed(int preset) {
 
   const solvers::PlantState& state = s.plant->state();
   const mpc::ReferencePath& path = s.controller->path();
-  const mpc::TrackingPredictor::Start start{state.droplet, state.gradient, state.temperature,
-                                            path.project(state.droplet.position)};
+  s.start = {state.droplet, state.gradient, state.temperature,
+             path.project(state.droplet.position)};
   s.predictor.resize(3);
   for (int threads : {1, 2}) {
     mpc::TrackingMpcOptions options = s.controller->options();
@@ -64,7 +69,7 @@ Setup warmed(int preset) {
     auto& p = s.predictor[std::size_t(threads)];
     p = std::make_unique<mpc::TrackingPredictor>(path, s.plant->droplet_parameters(),
                                                  s.scenario.domain, options);
-    p->prepare(s.plant->thermal(), start);
+    p->prepare(s.plant->thermal(), s.start);
   }
   const Vec2 x = state.droplet.position;
   const double mesh = 0.5e-3;  // Delta_0 of both presets, m
@@ -99,12 +104,59 @@ void BM_PollBatch(benchmark::State& state) {
   state.counters["median_us"] = 1e6 * median(seconds);
   state.counters["max_us"] = 1e6 * *std::max_element(seconds.begin(), seconds.end());
   state.counters["threads"] = threads_sum / double(seconds.size());
-  state.SetLabel(std::string(kNames[preset]) +
-                 (mode == kChooser ? ", ThreadChooser" : ", " + std::to_string(mode) + " thread(s)"));
+  state.SetLabel(std::string(kNames[preset]) + (mode == kChooser
+                                                    ? ", ThreadChooser"
+                                                    : ", " + std::to_string(mode) + " thread(s)"));
 }
 BENCHMARK(BM_PollBatch)
     ->ArgsProduct({{kPulseSum, kSpectral}, {1, 2, kChooser}})
     ->Unit(benchmark::kMicrosecond)
+    ->UseRealTime();
+
+void BM_Solve(benchmark::State& state) {
+  const int preset = int(state.range(0)), mode = int(state.range(1));
+  Setup s = warmed(preset);
+  kernels::ThreadChooserOptions options;
+  options.max_threads = 2;
+  kernels::ThreadChooser chooser(options);
+  const int steps = s.predictor[1]->horizon().steps;
+  double batches = 0.0, candidates = 0.0, threads_sum = 0.0;
+  const mpc::BatchObjective objective = [&](std::span<const Eigen::VectorXd> x,
+                                            std::span<double> f) {
+    std::vector<Vec2> laser(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) laser[i] = {x[i][0], x[i][1]};
+    const double work = double(x.size()) * steps;
+    const int threads = mode == kChooser ? chooser.threads_for(work) : mode;
+    const auto t0 = std::chrono::steady_clock::now();
+    s.predictor[std::size_t(threads)]->costs(laser, {}, f);
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (mode == kChooser) chooser.record(threads, work, dt);
+    batches += 1.0;
+    candidates += double(x.size());
+    threads_sum += threads;
+  };
+  const solvers::Box bounds = s.controller->laser_bounds(s.plant->state());
+  const Eigen::Vector2d x0 = s.start.droplet.position;
+  std::vector<double> seconds;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto r = mpc::pattern_search(objective, x0, bounds.lower, bounds.upper,
+                                       s.controller->options().search);
+    seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    benchmark::DoNotOptimize(r.f);
+  }
+  state.counters["median_ms"] = 1e3 * median(seconds);
+  state.counters["max_ms"] = 1e3 * *std::max_element(seconds.begin(), seconds.end());
+  state.counters["batches"] = batches / double(seconds.size());
+  state.counters["candidates"] = candidates / batches;
+  state.counters["threads"] = threads_sum / batches;
+  state.SetLabel(std::string(kNames[preset]) + (mode == kChooser
+                                                    ? ", ThreadChooser"
+                                                    : ", " + std::to_string(mode) + " thread(s)"));
+}
+BENCHMARK(BM_Solve)
+    ->ArgsProduct({{kPulseSum, kSpectral}, {1, 2, kChooser}})
+    ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
 }  // namespace

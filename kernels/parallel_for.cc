@@ -27,7 +27,9 @@ std::size_t ThreadChooser::best_index(double work) const {
   return b;
 }
 
-int ThreadChooser::best() const { return counts_[best_index(std::numeric_limits<double>::infinity())]; }
+int ThreadChooser::best() const {
+  return counts_[best_index(std::numeric_limits<double>::infinity())];
+}
 
 double ThreadChooser::seconds_per_work(int threads) const {
   for (std::size_t i = 0; i < counts_.size(); ++i)
@@ -47,7 +49,8 @@ int ThreadChooser::threads_for(double work) {
   const std::size_t b = best_index(work);
   for (std::size_t i = 0; i < counts_.size(); ++i)
     if (eligible(i, work) && estimates_[i].rate < 0.0) return explore(i, b, work);
-  if (debt_ > 0.0 || batches_ - last_exploration_ < options_.min_explore_interval) return counts_[b];
+  if (debt_ > 0.0 || batches_ - last_exploration_ < options_.min_explore_interval)
+    return counts_[b];
   // The least recently run other count (the fewest threads among equals).
   std::size_t k = kNone;
   for (std::size_t i = 0; i < counts_.size(); ++i) {

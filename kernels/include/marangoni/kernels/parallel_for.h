@@ -34,7 +34,8 @@ void ParallelFor(std::size_t n, std::size_t grain, int threads, Fn&& fn) {
     if (n > 0) fn(std::size_t{0}, std::size_t{0}, n);
     return;
   }
-  const std::size_t parts = chunks_total < std::size_t(threads) ? chunks_total : std::size_t(threads);
+  const std::size_t parts =
+      chunks_total < std::size_t(threads) ? chunks_total : std::size_t(threads);
   const std::size_t per = (chunks_total + parts - 1) / parts;  // grains per part
   const unsigned denormals = denormal_mode();
   // Not pinned (no proc_bind): a worker bound to the core that another
@@ -71,9 +72,13 @@ struct ThreadChooserOptions {
   // explored (the least recently run first) once D = 0 and min_explore_interval
   // batches have passed since the last exploration. Paid for with measured,
   // not predicted, time: exploring costs about explore_fraction of the time
-  // (a count 40x slower runs one batch in ~780), and a count that has become
+  // (a count 40x slower runs one batch in ~2000), and a count that has become
   // as fast as b costs nothing and is retried every min_explore_interval.
-  double explore_fraction = 0.05;
+  // The price of a small fraction: the 12 ms debt of one exploration on a
+  // busy host (results/threads.md) takes 0.6 s of batches to repay, ~4 s of
+  // closed loop at 5 ms of solving per T_MPC = 30 ms, before a host that has
+  // become quiet gets its second thread back.
+  double explore_fraction = 0.02;
   int min_explore_interval = 8;  // batches between two explorations, at least
 };
 
@@ -101,8 +106,8 @@ class ThreadChooser {
 
  private:
   struct Estimate {
-    double rate = -1.0;          // r_k, s per unit of work; < 0 before the first batch
-    long last_batch = -1;        // the recorded batch that last ran k threads
+    double rate = -1.0;    // r_k, s per unit of work; < 0 before the first batch
+    long last_batch = -1;  // the recorded batch that last ran k threads
   };
   static constexpr std::size_t kNone = std::size_t(-1);
   bool eligible(std::size_t index, double work) const;
@@ -110,7 +115,7 @@ class ThreadChooser {
   int explore(std::size_t k, std::size_t b, double work);
 
   ThreadChooserOptions options_;
-  std::vector<int> counts_;        // increasing, counts_[0] = 1
+  std::vector<int> counts_;  // increasing, counts_[0] = 1
   std::vector<Estimate> estimates_;
   long batches_ = 0;               // recorded batches
   long last_exploration_ = 0;      // batches_ when the last exploration was chosen
