@@ -10,3 +10,6 @@ target_link_libraries(marangoni_bench_hw PRIVATE marangoni::hw benchmark::benchm
 
 add_executable(marangoni_bench_tracking bench_tracking.cc)
 target_link_libraries(marangoni_bench_tracking PRIVATE marangoni::io fmt::fmt marangoni_warnings)
+add_executable(marangoni_bench_threads bench_threads.cc)
+target_link_libraries(marangoni_bench_threads PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)
+target_compile_definitions(marangoni_bench_threads PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
