@@ -115,7 +115,7 @@ MpcStats archive_mpc(const mpc::TrackingMpcController& c, io::Archive* archive) 
   double window = c.options().progress_window;
   for (std::size_t i = 2; i + 1 < pos.size(); i += 2)
     window = std::max(window, 2.0 * std::hypot(pos[i] - pos[i - 2], pos[i + 1] - pos[i - 1]));
-  mpc::ProgressTracker progress(path, window);
+  mpc::ProgressTracker progress(path, window, c.options().progress_backtrack);
   for (std::size_t i = 0; i + 1 < pos.size(); i += 2) {
     const mpc::Curvilinear xi = progress.update({pos[i], pos[i + 1]});
     s.push_back(xi.s);
@@ -242,7 +242,8 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   // The truth's tracking (not the controller's estimate): loud failures, the hold error.
   const bool hold = scenario.mpc.objective == mpc::TrackingObjective::kHold;
   std::optional<mpc::TrackingMonitor> monitor;
-  if (tracker) monitor.emplace(tracker->path(), scenario.mpc.corridor, tracker->options().progress_window);
+  if (tracker)
+    monitor.emplace(tracker->path(), scenario.mpc.corridor, scenario.mpc.progress_window, scenario.mpc.progress_backtrack);
   double hold_sum = 0.0, hold_max = 0.0;
   long hold_count = 0;
   options.observe = [&](const solvers::Plant& p) {

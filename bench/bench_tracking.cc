@@ -22,6 +22,7 @@ using namespace marangoni;
 int main(int argc, char** argv) {
   std::string filter, conditions = "nominal,mismatch+noise";
   bool with_single = false;
+  std::string write_dir;  // also write each run's scenario there (for marangoni mpc)
   double limit = 40.0, deadline = -1.0;
   std::vector<std::string> scenarios;
   for (int i = 1; i < argc; ++i) {
@@ -29,6 +30,7 @@ int main(int argc, char** argv) {
     if (a == "--filter" && i + 1 < argc) filter = argv[++i];
     else if (a == "--conditions" && i + 1 < argc) conditions = argv[++i];
     else if (a == "--single") with_single = true;
+    else if (a == "--write" && i + 1 < argc) write_dir = argv[++i];
     else if (a == "--deadline" && i + 1 < argc) deadline = std::stod(argv[++i]);
     else if (a == "--limit" && i + 1 < argc) limit = std::stod(argv[++i]);
     else scenarios.push_back(a);
@@ -59,18 +61,26 @@ int main(int argc, char** argv) {
       for (const io::TrackingCondition& cond : io::tracking_conditions()) {
         if (conditions.find(cond.name) == std::string::npos) continue;
         for (const auto& [label, scenario] : variants) {
+          if (!write_dir.empty()) {
+            const std::string out = fmt::format("{}/{}_{}_{}_{}.toml", write_dir, base.name, c.name, cond.name, label);
+            if (std::FILE* f = std::fopen(out.c_str(), "w")) {
+              std::fputs(io::to_toml(io::tracking_case_scenario(scenario, c, cond, limit)).c_str(), f);
+              std::fclose(f);
+            }
+            continue;
+          }
           const io::TrackingCaseResult r = io::run_tracking_case(scenario, c, cond, limit);
           std::printf("%s\n", fmt::format(
               R"({{"scenario": "{}", "model": "{}", "parametrisation": "{}", "case": "{}", "class": "{}", )"
               R"("condition": "{}", "passed": {}, "reached_end": {}, "left_dish": {}, "lost": {}, )"
-              R"("max_abs_n": {:.6g}, "approach_s": {:.6g}, "start_offset": {:.6g}, "time": {:.6g}, )"
+              R"("max_abs_n": {:.6g}, "approached": {}, "approach_s": {:.6g}, "start_offset": {:.6g}, "time": {:.6g}, )"
               R"("mean_speed": {:.6g}, "solves": {}, "fitted_fraction": {:.6g}, "deadline_fraction": {:.6g}, )"
               R"("median_solve": {:.6g}, "max_solve": {:.6g}, "wall_time": {:.6g}, "threads": {}}})",
               file, base.thermal_model == io::ThermalModelType::kPulseSum ? "pulse sum" : "spectral", label,
               r.name, r.path_class, r.condition, r.passed(), r.reached_end, r.left_dish, r.lost, r.max_abs_n,
-              r.approach_s, r.start_offset, r.time, r.mean_speed, r.solves, r.fitted_fraction,
+              r.approached, r.approach_s, r.start_offset, r.time, r.mean_speed, r.solves, r.fitted_fraction,
               r.deadline_fraction, r.median_solve, r.max_solve, r.wall_time,
-              scenario.mpc.threads > 0 ? scenario.mpc.threads : kernels::max_threads()).c_str());
+              r.threads).c_str());
           std::fflush(stdout);
         }
       }

@@ -600,10 +600,13 @@ void read_mpc(Section& root, Scenario& s) {
   g.deadline = m.number("deadline", Range{0.0, 1.0}, "fraction of mpc.period for the anytime stop (0: none)", 0.0);
   g.corridor = m.number("corridor", Range{1e-6, 1.0}, "m (n_max)", 1e-3);
   g.corridor_weight = m.number("corridor_weight", weight, "1/s (omega_c)", 0.0);
+  g.corridor_margin = m.number("corridor_margin", Range{0.0, g.corridor, false, true}, "m, below mpc.corridor", 0.0);
   g.speed_weight = m.number("speed_weight", weight, "s/m (omega_v)", 0.0);
   g.terminal_speed_weight = m.number("terminal_speed_weight", weight, "s^2/m (omega_N)", 0.0);
+  g.slow_weight = m.number("slow_weight", weight, "s/m (omega_u)", 0.0);
   g.heading_weight = m.number("heading_weight", weight, "s/m (omega_psi)", 0.0);
   g.progress_window = m.number("progress_window", Range{1e-6, 1.0}, "m", 2e-3);
+  g.progress_backtrack = m.number("progress_backtrack", Range{0.0, 1e3}, "m below the furthest abscissa reached", 1e-3);
   if (g.objective == mpc::TrackingObjective::kHold) {
     g.hold_point_given = m.has("hold_point");
     g.hold_point = g.hold_point_given ? m.vec2("hold_point", Range{-100.0, 100.0}, "m") : s.path.points.back();
@@ -1001,10 +1004,13 @@ static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str 
   line("deadline = " + num(m.deadline) + "  # fraction of T_MPC");
   line("corridor = " + num(m.corridor) + "  # n_max, m");
   line("corridor_weight = " + num(m.corridor_weight) + "  # omega_c, 1/s");
+  line("corridor_margin = " + num(m.corridor_margin) + "  # m");
   line("speed_weight = " + num(m.speed_weight) + "  # omega_v, s/m");
   line("terminal_speed_weight = " + num(m.terminal_speed_weight) + "  # omega_N, s^2/m");
+  line("slow_weight = " + num(m.slow_weight) + "  # omega_u, s/m");
   line("heading_weight = " + num(m.heading_weight) + "  # omega_psi, s/m");
   line("progress_window = " + num(m.progress_window) + "  # m");
+  line("progress_backtrack = " + num(m.progress_backtrack) + "  # m");
   if (m.objective == mpc::TrackingObjective::kHold) {
     if (m.hold_point_given) line("hold_point = " + vec(m.hold_point) + "  # m");
     line("hold_from = " + num(m.hold_from) + "  # s");
@@ -1274,11 +1280,14 @@ mpc::TrackingMpcOptions make_mpc_options(const Scenario& s) {
   o.deadline = m.deadline;
   o.cost.corridor = m.corridor;
   o.cost.corridor_weight = m.corridor_weight;
+  o.cost.corridor_margin = m.corridor_margin;
   o.cost.speed_weight = m.speed_weight;
   o.cost.terminal_speed_weight = m.terminal_speed_weight;
+  o.cost.slow_weight = m.slow_weight;
   o.cost.heading_weight = m.heading_weight;
   o.cost.hold_point = m.hold_point;
   o.progress_window = m.progress_window;
+  o.progress_backtrack = m.progress_backtrack;
   o.global = m.global;
   o.speed = m.speed;
   return o;

@@ -20,14 +20,14 @@ std::vector<TrackingCondition> tracking_conditions() {
 
 bool TrackingCaseResult::passed() const {
   constexpr double kMaxN = 1e-3, kRejoin = 3e-3;
-  const bool rejoined = approach_s >= 0.0 && (start_offset <= kMaxN || approach_s <= kRejoin);
+  const bool rejoined = approached && (start_offset <= kMaxN || approach_s <= kRejoin);
   return reached_end && !left_dish && !lost && max_abs_n <= kMaxN && rejoined;
 }
 
-TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& path_case,
-                                     const TrackingCondition& condition, double time_limit) {
-  const auto started = std::chrono::steady_clock::now();
+Scenario tracking_case_scenario(const Scenario& base, const mpc::PathCase& path_case,
+                                const TrackingCondition& condition, double time_limit) {
   Scenario s = base;
+  s.name = base.name + "/" + path_case.name + "/" + condition.name;
   s.path.points = path_case.waypoints;
   s.path.file.clear();
   s.path.fillet_radius = path_case.fillet_radius;
@@ -42,11 +42,17 @@ TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& 
   s.mpc.radius_scale = condition.radius_scale;
   s.mpc.position_noise = condition.position_noise;
   s.mpc.noise_seed = condition.seed;
+  return s;
+}
 
+TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& path_case,
+                                     const TrackingCondition& condition, double time_limit) {
+  const auto started = std::chrono::steady_clock::now();
+  const Scenario s = tracking_case_scenario(base, path_case, condition, time_limit);
   solvers::Plant plant = make_plant(s);
   ClosedLoop loop = make_closed_loop(s, plant);
   const mpc::ReferencePath& path = loop.tracker->path();
-  mpc::TrackingMonitor monitor(path, s.mpc.corridor, s.mpc.progress_window);
+  mpc::TrackingMonitor monitor(path, s.mpc.corridor, s.mpc.progress_window, s.mpc.progress_backtrack);
 
   TrackingCaseResult r;
   r.name = path_case.name;
@@ -66,7 +72,8 @@ TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& 
                 sum.termination == mpc::SimulationSummary::Termination::kNonFinite;
   r.lost = st.lost;
   r.max_abs_n = st.max_abs_n;
-  r.approach_s = st.approached ? st.approach_s : -1.0;
+  r.approached = st.approached;
+  r.approach_s = st.approach_s;
   r.time = sum.final_time;
   r.mean_speed = sum.final_time > 0.0 ? std::max(0.0, monitor.progress()) / sum.final_time : 0.0;
   const auto& solves = loop.tracker->solves();
@@ -85,6 +92,7 @@ TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& 
     r.fitted_fraction = double(fitted) / double(wall.size());
     r.deadline_fraction = double(cut) / double(wall.size());
   }
+  if (!solves.empty()) r.threads = solves.back().threads;
   r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   return r;
 }

@@ -241,9 +241,9 @@ std::vector<Vec2> ReferencePath::sample(double spacing) const {
   return out;
 }
 
-ProgressTracker::ProgressTracker(const ReferencePath& path, double window)
-    : path_(&path), window_(window) {
-  assert(window >= 0.0);
+ProgressTracker::ProgressTracker(const ReferencePath& path, double window, double backtrack)
+    : path_(&path), window_(window), backtrack_(backtrack) {
+  assert(window >= 0.0 && backtrack >= 0.0);
 }
 
 Curvilinear ProgressTracker::update(const Vec2& x) {
@@ -255,9 +255,11 @@ Curvilinear ProgressTracker::update(const Vec2& x) {
       xi = path_->project_near(x, 0.0, window_);
     started_ = true;
   } else {
-    xi = path_->project_near(x, s_, window_);
+    const double lo = std::min(lower(), s_), hi = upper();
+    xi = path_->project_near(x, 0.5 * (lo + hi), 0.5 * (hi - lo));
   }
   s_ = xi.s;
+  s_max_ = std::max(s_max_, s_);
   return xi;
 }
 

@@ -41,7 +41,8 @@ int TrackingMpcOptions::variables() const {
 TrackingPredictor::TrackingPredictor(const ReferencePath& path,
                                      const solvers::DropletParameters& droplet, const Box& domain,
                                      const TrackingMpcOptions& options)
-    : path_(path), droplet_(droplet), domain_(domain), options_(options) {
+    : path_(path), droplet_(droplet), domain_(domain), options_(options),
+      chooser_(kernels::ThreadChooserOptions{.max_threads = std::max(1, options.threads)}) {
   // Options are validated by the scenario; bad ones leave no speed terms.
   std::string error;
   if (!SpeedProfile::Create(path, options.speed, &speed_, &error)) speed_ = SpeedProfile();
@@ -110,13 +111,18 @@ void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const doubl
   const kernels::ScopedDenormalMode flush_denormals;
   const std::size_t nb = horizons_.size();
   // Candidates are independent: any split between threads gives the same values.
-  const int threads = forecasts_.front()->concurrent_batches() ? options_.threads : 1;
-  kernels::ParallelFor(cost.size(), 1, threads,
-                       [&](std::size_t, std::size_t begin, std::size_t end) {
-                         evaluate(laser.subspan(begin * nb, (end - begin) * nb),
-                                  fraction.empty() ? fraction : fraction.subspan(begin * nb, (end - begin) * nb),
-                                  cost.subspan(begin, end - begin), nullptr);
-                       });
+  auto range = [&](std::size_t, std::size_t begin, std::size_t end) {
+    evaluate(laser.subspan(begin * nb, (end - begin) * nb),
+             fraction.empty() ? fraction : fraction.subspan(begin * nb, (end - begin) * nb),
+             cost.subspan(begin, end - begin), nullptr);
+  };
+  if (!forecasts_.front()->concurrent_batches() || options_.threads <= 1) {
+    kernels::ParallelFor(cost.size(), 1, 1, range);
+    last_threads_ = 1;
+  } else {
+    const double work = double(cost.size()) * double(nb + (nb > 1)) * horizons_.front().steps;
+    last_threads_ = kernels::ParallelFor(cost.size(), 1, chooser_, work, range);
+  }
 }
 
 TrackingPredictor::Trajectory TrackingPredictor::trajectory(std::span<const Vec2> laser,
@@ -180,10 +186,30 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
   std::vector<double> w(n, start_.temperature), w_probe(n);
   std::vector<Curvilinear> xi(n, start_.xi);
   std::vector<double> lateral(n, 0.0), hot(n, 0.0), outside(n, 0.0), corridor(n, 0.0),
-      over(n, 0.0), sideways(n, 0.0), sdot(n, 0.0);
+      over(n, 0.0), under(n, 0.0), sideways(n, 0.0), sdot(n, 0.0);
   // An off-path start: the corridor is the distance at the solve until it is inside.
-  const double n_max = std::max(c.corridor, std::abs(start_.xi.n));
+  const double n_max = std::max(c.corridor - c.corridor_margin, std::abs(start_.xi.n));
   const Vec2 p = c.hold_point;
+  // The projection near the last abscissa, no lower than the tracker's floor
+  // (ProgressTracker's rule, so that prediction and tracking agree).
+  const double window = options_.progress_window, floor = start_.s_floor;
+  // A closed path goes on past L into its next lap (s stays unwrapped: the
+  // progress term keeps counting), not along the end tangent.
+  const double length = path_.length();
+  const bool closed = path_.closed();
+  auto project_forward = [&](double s, const Vec2& x) {
+    const double lo = std::min(s, std::max(s - window, floor)), hi = s + window;
+    Curvilinear near = path_.project_near(x, 0.5 * (lo + hi), 0.5 * (hi - lo));
+    if (closed && hi > length) {
+      Curvilinear lap = path_.project_near(x, 0.5 * (lo + hi) - length, 0.5 * (hi - lo));
+      lap.s += length;
+      if (std::abs(lap.n) < std::abs(near.n)) near = lap;
+    }
+    return near;
+  };
+  auto on_path = [&](const Curvilinear& q) {  // the abscissa on the path's geometry
+    return closed && q.s > length ? Curvilinear{q.s - length, q.n} : q;
+  };
   auto hold_error = [&p](const DropletState& d) { return (d.position - p).squaredNorm(); };
   if (record) {
     record->droplet = {start_.droplet};
@@ -218,13 +244,15 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       const Curvilinear xi_next =
           options_.curvilinear == CurvilinearUpdate::kHeun
               ? curvilinear_heun(path_, xi[i], z[i].velocity, next[i].velocity, h)
-              : path_.project_near(next[i].position, xi[i].s, options_.progress_window);
+              : project_forward(xi[i].s, next[i].position);
       lateral[i] += 0.5 * h * (xi[i].n * xi[i].n + xi_next.n * xi_next.n);  // (4.39)
       corridor[i] += h * std::max(0.0, std::abs(xi_next.n) - n_max);
-      const Eigen::Vector2d rate = path_.velocity_map(xi_next) * next[i].velocity;  // (4.33)
+      const Eigen::Vector2d rate = path_.velocity_map(on_path(xi_next)) * next[i].velocity;  // (4.33)
       sdot[i] = rate.x();
-      const double excess = std::max(0.0, rate.x() - speed_.speed(xi_next.s));
+      const double v_ref = speed_.speed(on_path(xi_next).s);
+      const double excess = std::max(0.0, rate.x() - v_ref), deficit = std::max(0.0, v_ref - rate.x());
       over[i] += h * excess * excess;
+      under[i] += h * deficit * deficit;
       sideways[i] += h * rate.y() * rate.y();
       xi[i] = xi_next;
       z[i] = next[i];
@@ -240,8 +268,9 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
     if (hold) {
       j += c.terminal_speed_weight * z[i].velocity.squaredNorm();
     } else {
-      const double terminal_excess = std::max(0.0, sdot[i] - speed_.speed(xi[i].s));
+      const double terminal_excess = std::max(0.0, sdot[i] - speed_.speed(on_path(xi[i]).s));
       j += terminal_cost(xi[i].s) + c.corridor_weight * corridor[i] + c.heading_weight * sideways[i] +
+           c.slow_weight * under[i] +
            c.terminal_speed_weight * terminal_excess * terminal_excess;
     }
     if (c.temperature_weight > 0.0) j += c.temperature_weight * hot[i];
@@ -255,7 +284,7 @@ TrackingMpcController::TrackingMpcController(const solvers::Plant& plant, const 
                                              const Box& domain, const TrackingMpcOptions& options)
     : plant_(plant), path_(path), domain_(domain), options_(options),
       predictor_(path_, plant.droplet_parameters(), domain, options),
-      tracker_(path_, options.progress_window) {
+      tracker_(path_, options.progress_window, options.progress_backtrack) {
   if (options_.parametrisation == ControlParametrisation::kBlocks &&
       options_.bounds == LaserBoundsRule::kReach) {
     // (4.48) over one block from rest: how far block j may lie from block j - 1.
@@ -297,8 +326,9 @@ Box TrackingMpcController::laser_bounds(const solvers::PlantState& state) const 
   return out;
 }
 
-TrackingMonitor::TrackingMonitor(const ReferencePath& path, double corridor, double window)
-    : path_(&path), corridor_(corridor), tracker_(path, window) {}
+TrackingMonitor::TrackingMonitor(const ReferencePath& path, double corridor, double window,
+                                 double backtrack)
+    : path_(&path), corridor_(corridor), tracker_(path, window, backtrack) {}
 
 Curvilinear TrackingMonitor::update(double t, const Vec2& droplet) {
   const Curvilinear xi = tracker_.update(droplet);
@@ -419,8 +449,8 @@ SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
   r.time = state.time;
   r.xi = track(state.droplet.position);
   r.bounds = laser_bounds(state);
-  r.threads = options_.threads;
-  predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi});
+  predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi,
+                                        tracker_.furthest() - options_.progress_backtrack});
 
   const int nb = options_.control_blocks();
   const Eigen::Index n = options_.variables();
@@ -538,6 +568,7 @@ SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
   r.objective_calls = calls;
   r.termination = deadline_hit ? PatternSearchSummary::Termination::kDeadline : best.termination;
   r.deadline_hit = deadline_hit;
+  r.threads = predictor_.threads_used();
   r.wall_time = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   r.fitted = r.wall_time <= options_.period;
   r.predicted_s = predictor_.trajectory(laser, fraction).xi.back().s;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "marangoni/kernels/parallel_for.h"
 
@@ -226,6 +227,89 @@ TEST(PatternSearch, RejectsBadInput) {
   EXPECT_EQ(pattern_search(r.objective(), v2(0, 0), kFree, kFreeUp, o).termination,
             PatternSearchSummary::Termination::kInvalidInput);
   EXPECT_EQ(r.evaluations, 0);
+}
+
+}  // namespace
+}  // namespace marangoni::mpc
+
+namespace marangoni::mpc {
+namespace {
+
+// A simulated clock: every evaluation costs `per_point` seconds and every
+// objective call `per_call` more; no wall clock is read.
+struct SimulatedClock {
+  double now = 0.0, per_point = 0.37e-3, per_call = 0.1e-3;
+};
+
+TEST(PatternSearch, AnytimeStopHonoursTheDeadline) {
+  // Rosenbrock from far away with a budget it cannot finish in 5 ms of
+  // simulated time: the search must stop by the deadline (to 1 ms) with the
+  // best point it evaluated.
+  SimulatedClock clock;
+  double best_seen = std::numeric_limits<double>::infinity();
+  const BatchObjective objective = [&](std::span<const VectorXd> x, std::span<double> f) {
+    clock.now += clock.per_call;
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      f[i] = 100 * std::pow(x[i][1] - x[i][0] * x[i][0], 2) + std::pow(1 - x[i][0], 2);
+      best_seen = std::min(best_seen, f[i]);
+      clock.now += clock.per_point;
+    }
+  };
+  PatternSearchOptions o;
+  o.complete_poll = true;
+  o.tol_mesh = 0.0;
+  o.tol_x = 0.0;
+  o.tol_fun = 0.0;
+  o.max_function_evaluations = 100000;
+  o.clock = [&clock] { return clock.now; };
+  o.deadline = 5e-3;
+  const auto s = pattern_search(objective, v2(-1.9, 2.5), v2(-5, -5), v2(5, 5), o);
+  EXPECT_EQ(s.termination, PatternSearchSummary::Termination::kDeadline);
+  EXPECT_TRUE(s.deadline_hit);
+  EXPECT_LE(clock.now, o.deadline + 1e-3);
+  // It used the time: within one batch (4 points and a call) of the deadline.
+  EXPECT_GT(clock.now, o.deadline - 4 * clock.per_point - clock.per_call);
+  EXPECT_EQ(s.f, best_seen);
+  EXPECT_GT(s.function_evaluations, 5);
+}
+
+TEST(PatternSearch, DeadlineAlreadyPastStillGivesAnIncumbent) {
+  SimulatedClock clock;
+  clock.now = 1.0;
+  Recorder r{[](const VectorXd& x) { return x.squaredNorm(); }};
+  PatternSearchOptions o;
+  o.clock = [&clock] { return clock.now; };
+  o.deadline = 0.5;
+  const std::vector<VectorXd> starts{v2(0.5, 0.5)};
+  const auto s = pattern_search(r.objective(), v2(2, 2), v2(-5, -5), v2(5, 5), o, starts);
+  EXPECT_EQ(s.termination, PatternSearchSummary::Termination::kDeadline);
+  EXPECT_EQ(r.evaluations, 2);  // the start points only
+  EXPECT_EQ(s.f, 0.5);
+}
+
+TEST(PatternSearch, KnownEvaluationTimeSizesTheFirstBatch) {
+  // With 1 ms per point known beforehand and 2.5 ms left, a poll of 4 is cut to 2.
+  SimulatedClock clock;
+  clock.per_point = 1e-3;
+  clock.per_call = 0.0;
+  std::vector<std::size_t> sizes;
+  const BatchObjective objective = [&](std::span<const VectorXd> x, std::span<double> f) {
+    sizes.push_back(x.size());
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      f[i] = std::pow(x[i][0] - 3, 2) + std::pow(x[i][1] - 3, 2);
+      clock.now += clock.per_point;
+    }
+  };
+  PatternSearchOptions o;
+  o.complete_poll = true;
+  o.clock = [&clock] { return clock.now; };
+  o.deadline = 3.5e-3;
+  o.evaluation_seconds = 1e-3;
+  pattern_search(objective, v2(0, 0), v2(-5, -5), v2(5, 5), o);
+  ASSERT_GE(sizes.size(), 2u);
+  EXPECT_EQ(sizes[0], 1u);  // x0
+  EXPECT_EQ(sizes[1], 2u);  // 2.5 ms left: two of the four poll points
+  EXPECT_LE(clock.now, o.deadline + 1e-12);
 }
 
 }  // namespace

@@ -429,3 +429,41 @@ TEST(SpeedProfile, RejectsInvalidOptions) {
 
 }  // namespace
 }  // namespace marangoni::mpc
+
+namespace marangoni::mpc {
+namespace {
+
+// At an acute corner (a 150 degree turn) a droplet that overshoots and comes
+// back along the branch it came by is on that branch (|n| ~ 0) for a tracker
+// without a floor; with backtrack = 1 mm the abscissa never drops more than
+// 1 mm below the furthest reached, and the droplet is reported off the path.
+TEST(ProgressTracker, BacktrackFloorAtAnAcuteCorner) {
+  const double turn = 150.0 * M_PI / 180.0;
+  const Vec2 corner(10 * mm, 3 * mm);
+  const Vec2 leg2 = corner + 8 * mm * Vec2(std::cos(turn), std::sin(turn));
+  ReferencePath path;
+  std::string error;
+  ASSERT_TRUE(ReferencePath::Create(std::vector<Vec2>{{2 * mm, 3 * mm}, corner, leg2}, 0.0, &path, &error));
+  ProgressTracker free(path, 2 * mm), floored(path, 2 * mm, 1 * mm);
+  auto walk = [&](const Vec2& x) {
+    free.update(x);
+    return floored.update(x);
+  };
+  for (int i = 0; i <= 170; ++i) walk({(2 + 0.05 * i) * mm, 3 * mm});  // to 0.5 mm past the corner
+  Curvilinear a{}, b{};
+  for (int i = 0; i <= 90; ++i) {
+    b = walk({(10.5 - 0.05 * i) * mm, 3 * mm});  // back to x = 6 mm
+    EXPECT_GE(floored.s(), floored.furthest() - 1 * mm - 1e-12);
+  }
+  a = path.project_near({6 * mm, 3 * mm}, free.s(), 0.0);
+  EXPECT_NEAR(free.s(), 4 * mm, 1e-9);  // followed back down the first leg
+  EXPECT_NEAR(std::abs(a.n), 0.0, 1e-12);
+  // Floored: 4 mm before the corner the admissible points are the first leg
+  // from s = 7 mm (3 mm away) and the second leg (4 sin 30 deg = 2 mm away).
+  EXPECT_GE(std::abs(b.n), 2 * mm - 1e-9);
+  EXPECT_LE(std::abs(b.n), 3 * mm + 1e-9);
+  EXPECT_GE(floored.s(), 7 * mm - 1e-9);
+}
+
+}  // namespace
+}  // namespace marangoni::mpc

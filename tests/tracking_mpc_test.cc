@@ -201,3 +201,209 @@ TEST(TrackingMpc, ClosedLoopOnAStraightPathPushesTheDropletForward) {
 
 }  // namespace
 }  // namespace marangoni::mpc
+
+namespace marangoni::mpc {
+namespace {
+
+// Move blocking: the superposition of one forecast per block minus the free
+// responses equals stepping a copy of the state with the laser at block j's
+// position during block j (the models are linear in the laser).
+TEST(Blocks, PredictionEqualsSteppingACopiedPlant) {
+  for (Model which : {Model::kPulseSum, Model::kSpectral}) {
+    auto model = make_model(which);
+    ASSERT_TRUE(model);
+    for (int k = 0; k < 30; ++k)
+      model->step(0.01, {(2 + 0.05 * k) * mm, 2.5 * mm}, {(2 + 0.05 * (k + 1)) * mm, 2.5 * mm}, 0.3, 0.3);
+    const ReferencePath path = corner_path();
+    TrackingMpcOptions o;
+    o.horizon = 0.6;
+    o.step = 0.03;
+    o.power = 0.3;
+    o.parametrisation = ControlParametrisation::kBlocks;
+    o.blocks = 3;
+    o.curvilinear = CurvilinearUpdate::kProjection;
+    TrackingPredictor predictor(path, droplet(), kDomain, o);
+    ASSERT_EQ(predictor.blocks(), 3);
+    ASSERT_EQ(o.block_steps(), 7);  // ceil(20 / 3)
+    TrackingPredictor::Start start;
+    start.droplet = {{5 * mm, 3.4 * mm}, {0.5 * mm, 0.1 * mm}};
+    model->probe(start.droplet.position, &start.temperature, &start.gradient);
+    start.xi = path.project(start.droplet.position);
+    predictor.prepare(*model, start);
+    const std::vector<Vec2> plan{{4.2 * mm, 3.1 * mm}, {4.9 * mm, 2.6 * mm}, {6.5 * mm, 3.9 * mm}};
+    const std::vector<double> fraction{1.0, 0.5, 0.8};
+    const auto predicted = predictor.trajectory(plan, fraction);
+    auto copy = model->clone();
+    solvers::DropletState z = start.droplet;
+    Vec2 g = start.gradient;
+    for (int k = 1; k <= o.steps(); ++k) {
+      const std::size_t j = std::size_t((k - 1) / o.block_steps());
+      const double p = fraction[j] * o.power;
+      copy->step(o.step, plan[j], plan[j], p, p);
+      const auto& field = *copy;
+      z = solvers::droplet_step(droplet(), o.integrator, z, o.step, g,
+                                [&field](const Vec2& x) { return field.gradient_at(x); });
+      g = copy->gradient_at(z.position);
+      const auto& zp = predicted.droplet[std::size_t(k)];
+      ASSERT_NEAR((zp.position - z.position).norm(), 0.0, 1e-9 * (z.position - start.droplet.position).norm() + 1e-15)
+          << "model " << int(which) << " step " << k;
+    }
+  }
+}
+
+solvers::Plant straight_plant(bool gantry_dynamics, Vec2 droplet_at = {3 * mm, 6 * mm}) {
+  solvers::PlantOptions po;
+  po.step = 0.01;
+  po.gantry_dynamics = gantry_dynamics;
+  solvers::PlantState initial;
+  initial.droplet = {droplet_at, {0, 0}};
+  initial.gantry.position = droplet_at;  // the laser starts on the droplet
+  initial.laser_target = initial.gantry.position;
+  return solvers::Plant(po, solvers::GantryParameters{}, droplet(), make_model(Model::kPulseSum), initial);
+}
+
+ReferencePath straight_path() {
+  ReferencePath path;
+  std::string error;
+  EXPECT_TRUE(ReferencePath::Create(std::vector<Vec2>{{2 * mm, 6 * mm}, {15 * mm, 6 * mm}}, 0.0, &path, &error));
+  return path;
+}
+
+TrackingMpcOptions suite_like_options() {
+  TrackingMpcOptions o;
+  o.horizon = 1.0;
+  o.step = 0.04;
+  o.period = 0.04;
+  o.laser_on = 0.04;
+  o.power = 0.003;
+  o.search.initial_mesh_size = 0.5 * mm;
+  o.search.tol_x = 0.05 * mm;
+  o.search.tol_mesh = 1e-9;
+  o.search.max_function_evaluations = 200;
+  o.search.complete_poll = true;
+  return o;
+}
+
+// The failure mode of the seed's start at the droplet: with the laser on a
+// droplet at rest, grad w = 0 there and the pattern search stays. The global
+// stage must find what a brute-force grid over the bounds finds (to the
+// pattern search's tolerance), and never do worse than the local search.
+TEST(GlobalStage, FindsTheGridMinimumFromTheDroplet) {
+  solvers::Plant plant = straight_plant(false);
+  const ReferencePath path = straight_path();
+  TrackingMpcOptions o = suite_like_options();
+  o.bounds = LaserBoundsRule::kDomain;
+  TrackingMpcController local(plant, path, kDomain, o);
+  const SolveRecord l = local.solve(plant.state());
+  o.global.enabled = true;
+  TrackingMpcController global(plant, path, kDomain, o);
+  const SolveRecord g = global.solve(plant.state());
+  EXPECT_GT(g.global_evaluations, 48);
+  EXPECT_LE(g.cost, l.cost);
+
+  // Brute force: every 0.1 mm over a 6 mm square around the droplet.
+  TrackingPredictor predictor(path, droplet(), kDomain, o);
+  const solvers::PlantState& st = plant.state();
+  predictor.prepare(plant.thermal(), {st.droplet, st.gradient, st.temperature, path.project(st.droplet.position)});
+  std::vector<Vec2> grid;
+  for (int i = -30; i <= 30; ++i)
+    for (int j = -30; j <= 30; ++j) grid.push_back(st.droplet.position + Vec2(i, j) * 0.1 * mm);
+  std::vector<double> cost(grid.size());
+  predictor.costs(grid, {}, cost);
+  const double grid_min = *std::min_element(cost.begin(), cost.end());
+  const double at_droplet = cost[grid.size() / 2];
+  ASSERT_LT(grid_min, at_droplet);  // the laser on the droplet is not the optimum
+  // The global solve reaches the grid's minimum (within 2 % of the gain over
+  // leaving the laser on the droplet); the local one, started there, does not.
+  EXPECT_LE(g.cost, grid_min + 0.02 * (at_droplet - grid_min));
+  EXPECT_GT(l.cost, g.cost);
+}
+
+// With gantry dynamics and the reach rule each block lies within the reach
+// (4.48) over one block of the block before, and block 0 in the solve's box.
+TEST(Blocks, PlanRespectsTheReachChain) {
+  solvers::Plant plant = straight_plant(true);
+  const ReferencePath path = straight_path();
+  TrackingMpcOptions o = suite_like_options();
+  o.parametrisation = ControlParametrisation::kBlocks;
+  o.blocks = 4;
+  o.bounds = LaserBoundsRule::kReach;
+  o.global.enabled = true;
+  TrackingMpcController mpc(plant, path, kDomain, o);
+  const SolveRecord r = mpc.solve(plant.state());
+  ASSERT_EQ(r.plan.size(), 4u);
+  const solvers::Box reach = solvers::reachable_box(plant.gantry_parameters(), solvers::GantryState{},
+                                                    o.block_steps() * o.step);
+  EXPECT_TRUE(r.bounds.contains(r.plan[0]));
+  for (std::size_t j = 1; j < r.plan.size(); ++j) {
+    const Vec2 d = r.plan[j] - r.plan[j - 1];
+    EXPECT_TRUE(reach.contains(d) || (d.cwiseAbs().array() <= reach.upper.array() + 1e-15).all())
+        << "block " << j << " moves " << d.transpose() / mm << " mm";
+  }
+  EXPECT_EQ(r.laser, r.plan[0]);
+}
+
+// The anytime stop on the controller's clock: a simulated clock that charges
+// every candidate; the solve stops by deadline * T_MPC to 1 ms.
+TEST(GlobalStage, SolveStopsAtTheDeadline) {
+  solvers::Plant plant = straight_plant(false);
+  const ReferencePath path = straight_path();
+  TrackingMpcOptions o = suite_like_options();
+  o.global.enabled = true;
+  o.search.max_function_evaluations = 100000;
+  o.search.max_iterations = 100000;
+  o.search.tol_x = 0.0;
+  o.search.tol_mesh = 0.0;
+  o.search.tol_fun = 0.0;
+  o.deadline = 0.5;  // 20 ms of the 40 ms period
+  double now = 0.0;
+  o.clock = [&now] {
+    now += 0.2e-3;  // every reading stands for 0.2 ms of work
+    return now;
+  };
+  TrackingMpcController mpc(plant, path, kDomain, o);
+  now = 0.0;
+  const SolveRecord r = mpc.solve(plant.state());
+  EXPECT_TRUE(r.deadline_hit);
+  EXPECT_EQ(r.termination, PatternSearchSummary::Termination::kDeadline);
+  EXPECT_LE(now, 0.5 * o.period + 1e-3);
+  EXPECT_GT(r.evaluations, r.global_evaluations);
+}
+
+// Holding a point: the droplet pushed 2 mm to the point, braked and kept
+// there; the RMS error over the last 2 s (the seed's scales: 1 mm spot).
+TEST(Hold, BringsTheDropletToThePointAndKeepsIt) {
+  solvers::Plant plant = straight_plant(false, {6 * mm, 6 * mm});
+  const ReferencePath path = straight_path();
+  TrackingMpcOptions o = suite_like_options();
+  o.horizon = 2.0;
+  o.parametrisation = ControlParametrisation::kBlocks;
+  o.blocks = 3;
+  o.global.enabled = true;
+  o.cost.objective = TrackingObjective::kHold;
+  o.cost.hold_point = {8 * mm, 6.5 * mm};
+  o.cost.lateral_weight = 3.33e4;
+  o.cost.speed_weight = 1000.0;
+  o.cost.terminal_speed_weight = 100.0;
+  TrackingMpcController mpc(plant, path, kDomain, o);
+  SimulationOptions so;
+  so.duration = 6.0;
+  double sum = 0.0, worst = 0.0;
+  int count = 0;
+  so.observe = [&](const solvers::Plant& p) {
+    if (p.state().time < 4.0) return;
+    const double e = (p.state().droplet.position - o.cost.hold_point).norm();
+    sum += e * e;
+    worst = std::max(worst, e);
+    ++count;
+  };
+  so.droplet_bounds = kDomain;
+  const auto summary = simulate(plant, mpc, so);
+  EXPECT_EQ(summary.termination, SimulationSummary::Termination::kCompleted);
+  ASSERT_GT(count, 0);
+  EXPECT_LT(std::sqrt(sum / count), 0.3 * mm);
+  EXPECT_LT(worst, 0.5 * mm);
+}
+
+}  // namespace
+}  // namespace marangoni::mpc

@@ -102,13 +102,16 @@ struct MpcSpec {
   double deadline = 0.0;            // fraction of T_MPC (0: none)
   double corridor = 1e-3;           // n_max, m
   double corridor_weight = 0.0;     // omega_c, 1/s
+  double corridor_margin = 0.0;     // m
   double speed_weight = 0.0;        // omega_v, s/m
   double terminal_speed_weight = 0.0;  // omega_N, s^2/m
+  double slow_weight = 0.0;         // omega_u, s/m
   double heading_weight = 0.0;      // omega_psi, s/m
   Vec2 hold_point = Vec2::Zero();   // m (objective = "hold"; default the path's end)
   bool hold_point_given = false;
   double hold_from = -1.0;          // s, start of the reported hold interval (< 0: duration / 2)
   double progress_window = 2e-3;    // m
+  double progress_backtrack = 1e-3;  // m
   mpc::GlobalStageOptions global;   // [mpc.global]
   mpc::SpeedProfileOptions speed;   // [mpc.speed]
   // [mpc.mismatch]: the controller's model against the plant, and the camera.

@@ -32,7 +32,8 @@ struct TrackingCaseResult {
   bool left_dish = false;
   bool lost = false;          // |n| > mpc.corridor after the approach
   double max_abs_n = 0.0;     // m, after the approach
-  double approach_s = -1.0;   // m, abscissa where |n| <= corridor first held (-1: never)
+  bool approached = false;    // |n| <= corridor held once
+  double approach_s = 0.0;    // m, the abscissa then
   double start_offset = 0.0;  // m, |n| at the start
   double time = 0.0;          // s simulated (to the end when reached)
   double mean_speed = 0.0;    // m/s along the path
@@ -41,6 +42,7 @@ struct TrackingCaseResult {
   double deadline_fraction = 0.0;  // solves the deadline stopped
   double median_solve = 0.0, max_solve = 0.0;  // s
   double wall_time = 0.0;     // s
+  int threads = 1;            // prediction threads of the last solve
   // Passed: reached the end, never left the dish, max |n| <= 1 mm after the
   // approach, and (an off-path start) the approach over within 3 mm of path.
   bool passed() const;
@@ -51,5 +53,8 @@ struct TrackingCaseResult {
 // path or `time_limit` seconds.
 TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& path_case,
                                      const TrackingCondition& condition, double time_limit);
+// The scenario run_tracking_case runs (for `marangoni mpc` and its archive and plots).
+Scenario tracking_case_scenario(const Scenario& base, const mpc::PathCase& path_case,
+                                const TrackingCondition& condition, double time_limit);
 
 }  // namespace marangoni::io

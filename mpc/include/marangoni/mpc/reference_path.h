@@ -21,6 +21,8 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <algorithm>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -103,15 +105,26 @@ class ReferencePath {
 // must outlive the tracker.
 class ProgressTracker {
  public:
-  explicit ProgressTracker(const ReferencePath& path, double window = 2e-3);
+  // `backtrack` (m): how far below the furthest abscissa reached the search may
+  // go. At an acute corner (or where two branches run close) a droplet that
+  // overshoots and comes back stays nearer the branch it came along; without
+  // this floor the tracker would follow it back there. Infinite: no floor.
+  explicit ProgressTracker(const ReferencePath& path, double window = 2e-3,
+                           double backtrack = std::numeric_limits<double>::infinity());
   Curvilinear update(const Vec2& x);
   double s() const { return s_; }  // the last abscissa, m (0 before the first update)
+  double furthest() const { return s_max_; }  // the furthest abscissa reached, m
   bool started() const { return started_; }
+  // The search interval [lo, hi] of the next update (after the first).
+  double lower() const { return std::max(s_ - window_, s_max_ - backtrack_); }
+  double upper() const { return s_ + window_; }
 
  private:
   const ReferencePath* path_;
   double window_;
+  double backtrack_;
   double s_ = 0.0;
+  double s_max_ = -std::numeric_limits<double>::infinity();
   bool started_ = false;
 };
 

@@ -25,8 +25,9 @@
 //   z_k = droplet step of the plant's integrator with grad w(t_k) from the batch,
 //   xi_k = Heun (4.37)-(4.38) on the reference path (or the projection near s_k),
 //   J = M(s_N) + omega_n h/2 sum_k (n_k^2 + n_{k+1}^2)                        (4.39)
-//       + omega_c h sum_k max(0, |n_k| - n_max)           corridor (exact penalty)
+//       + omega_c h sum_k max(0, |n_k| - (n_max - margin))  corridor (exact penalty)
 //       + omega_v h sum_k max(0, sdot_k - v_ref(s_k))^2   speed reference
+//       + omega_u h sum_k max(0, v_ref(s_k) - sdot_k)^2   pace
 //       + omega_N max(0, sdot_N - v_ref(s_N))^2           terminal speed
 //       + omega_psi h sum_k ndot_k^2                      heading (lateral speed)
 //       + omega_T h sum_k max(0, w_k - w_max)^2 + omega_D h sum_k d_out(z_k)^2,
@@ -49,6 +50,7 @@
 #include <span>
 #include <vector>
 
+#include "marangoni/kernels/parallel_for.h"
 #include "marangoni/mpc/controller.h"
 #include "marangoni/mpc/pattern_search.h"
 #include "marangoni/mpc/reference_path.h"
@@ -98,10 +100,15 @@ struct TrackingCostOptions {
   // its distance at the solve, so the approach may never widen it.
   double corridor = 1e-3;
   double corridor_weight = 0.0;
+  // m: the penalty starts this much inside n_max, a margin for model error.
+  double corridor_margin = 0.0;
   // Speed above the reference v_ref(s) (SpeedProfile): omega_v, s/m, and at the
   // horizon's end omega_N, s^2/m. kHold: on |v|^2 instead.
   double speed_weight = 0.0;
   double terminal_speed_weight = 0.0;
+  // Speed below the reference: omega_u, s/m (progress at the reference pace,
+  // where -s_N alone is outweighed by the lateral term on a curved path).
+  double slow_weight = 0.0;
   // Lateral speed ndot^2 (the droplet's heading against the path's): omega_psi, s/m.
   double heading_weight = 0.0;
   Vec2 hold_point = Vec2::Zero();  // kHold: p, m
@@ -143,7 +150,9 @@ struct TrackingMpcOptions {
   // solution and the current laser position are tried in the first batch too.
   bool warm_start = true;
   PatternSearchOptions search;
-  int threads = 1;  // prediction threads (candidates split between them)
+  // The most prediction threads (candidates split between them); the count
+  // used per batch is chosen adaptively up to it (kernels::ThreadChooser).
+  int threads = 1;
 
   ControlParametrisation parametrisation = ControlParametrisation::kSingle;
   int blocks = 3;              // N_c (kBlocks)
@@ -156,6 +165,9 @@ struct TrackingMpcOptions {
   double deadline = 0.0;
   std::function<double()> clock;
   double progress_window = 2e-3;  // m, ProgressTracker's window (closed, self-crossing paths)
+  // m, how far below the furthest abscissa reached s may go back (acute
+  // corners; ProgressTracker), in the tracker and in the predictions.
+  double progress_backtrack = std::numeric_limits<double>::infinity();
 
   int steps() const;     // N_MPC
   int on_steps() const;  // horizon steps with the laser on (kSingle)
@@ -174,6 +186,7 @@ class TrackingPredictor {
     Vec2 gradient = Vec2::Zero();  // grad w(t0, z0^x), K/m
     double temperature = 0.0;      // K
     Curvilinear xi;
+    double s_floor = -std::numeric_limits<double>::infinity();  // m, the tracker's floor
   };
   struct Trajectory {
     std::vector<solvers::DropletState> droplet;  // k = 0..N
@@ -199,6 +212,8 @@ class TrackingPredictor {
   const SpeedProfile& speed_profile() const { return speed_; }
   double target() const;
   int blocks() const { return int(horizons_.size()); }
+  // The threads the last batch used.
+  int threads_used() const { return last_threads_; }
 
  private:
   void evaluate(std::span<const Vec2> laser, std::span<const double> fraction,
@@ -213,6 +228,10 @@ class TrackingPredictor {
   std::vector<std::unique_ptr<solvers::Forecast>> forecasts_;
   std::unique_ptr<solvers::Forecast> free_;  // the free response (blocks > 1)
   Start start_;
+  // Threads per batch, chosen from the timings of past batches (never slower
+  // than one thread on a busy host; results/threads.md); one for the run.
+  mutable kernels::ThreadChooser chooser_;
+  mutable int last_threads_ = 1;
 };
 
 // One MPC solve, as archived.
@@ -253,7 +272,8 @@ struct TrackingStatus {
 // |n| <= n_max once it has first been inside: the loud-failure check of a run.
 class TrackingMonitor {
  public:
-  TrackingMonitor(const ReferencePath& path, double corridor, double window = 2e-3);
+  TrackingMonitor(const ReferencePath& path, double corridor, double window = 2e-3,
+                  double backtrack = std::numeric_limits<double>::infinity());
   // The droplet at time t (call every step: the window must exceed a step's travel).
   Curvilinear update(double t, const Vec2& droplet);
   const TrackingStatus& status() const { return status_; }

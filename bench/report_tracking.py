@@ -1,0 +1,129 @@
+#!/usr/bin/python3
+"""results/tracking.md from marangoni_bench_tracking's JSON lines.
+
+usage: report_tracking.py out.md hold.txt run.jsonl [busy.jsonl]
+run.jsonl: the suite without a deadline (reproducible tracking figures);
+busy.jsonl: the suite with the anytime deadline while a CPU-bound process
+runs on one core (the timing figures). hold.txt: `marangoni mpc` output of
+scenarios/hold_pulse_sum.toml.
+"""
+import datetime, json, platform, re, subprocess, sys
+from collections import OrderedDict
+
+
+def load(path):
+    return [json.loads(l) for l in open(path) if l.strip().startswith('{')]
+
+
+def cpu():
+    for line in open('/proc/cpuinfo'):
+        if line.startswith('model name'):
+            return line.split(':', 1)[1].strip()
+    return platform.processor()
+
+
+def isa():
+    flags = open('/proc/cpuinfo').read()
+    for f in ('avx512f', 'avx2', 'sse4_2'):
+        if re.search(r'\b%s\b' % f, flags):
+            return f.upper().replace('_', '.')
+    return 'baseline'
+
+
+def compiler():
+    try:
+        return subprocess.run(['c++', '--version'], capture_output=True, text=True).stdout.splitlines()[0]
+    except Exception:
+        return '?'
+
+
+def table(rows, timing):
+    groups = OrderedDict()
+    for r in rows:
+        groups.setdefault((r['model'], r['condition'], r['parametrisation'], r['class']), []).append(r)
+    out = ['| model | condition | parametrisation | class | cases | reached the end | max \\|n\\| after the approach [mm] | rejoined by s [mm] | time to the end [s] | mean speed [mm/s] |' +
+           (' solves within T_MPC | stopped by the deadline | median / max solve [ms] |' if timing else ''),
+           '|---|---|---|---|---|---|---|---|---|---|' + ('---|---|---|' if timing else '')]
+    for (model, cond, par, cls), rs in groups.items():
+        ok = sum(1 for r in rs if r['passed'])
+        reached = sum(1 for r in rs if r['reached_end'] and not r['left_dish'])
+        n = max(r['max_abs_n'] for r in rs) * 1e3
+        off = [r for r in rs if r['start_offset'] > 1e-3]
+        rejoin = '%.2f' % (max(r['approach_s'] for r in off) * 1e3) if off else '-'
+        t = max(r['time'] for r in rs)
+        v = sum(r['mean_speed'] for r in rs) / len(rs) * 1e3
+        line = '| %s | %s | %s | %s | %d | %s%d/%d%s | %s%.2f%s | %s | %.1f | %.2f |' % (
+            model, cond, par, cls, len(rs), '' if reached == len(rs) else '**', reached, len(rs),
+            '' if reached == len(rs) else '**', '**' if n > 1.0 else '', n, '**' if n > 1.0 else '', rejoin, t, v)
+        if timing:
+            fit = sum(r['fitted_fraction'] * r['solves'] for r in rs) / max(1, sum(r['solves'] for r in rs))
+            cut = sum(r['deadline_fraction'] * r['solves'] for r in rs) / max(1, sum(r['solves'] for r in rs))
+            med = sorted(r['median_solve'] for r in rs)[len(rs) // 2] * 1e3
+            mx = max(r['max_solve'] for r in rs) * 1e3
+            line += ' %.1f %% | %.1f %% | %.2f / %.2f |' % (100 * fit, 100 * cut, med, mx)
+        out.append(line)
+    return out
+
+
+def summary(rows):
+    out = []
+    keys = OrderedDict()
+    for r in rows:
+        keys.setdefault((r['model'], r['condition'], r['parametrisation']), []).append(r)
+    out.append('| model | condition | parametrisation | passed | worst max \\|n\\| [mm] |')
+    out.append('|---|---|---|---|---|')
+    for (m, c, p), rs in keys.items():
+        ok = sum(r['passed'] for r in rs)
+        out.append('| %s | %s | %s | %s%d/%d%s | %.2f |' % (m, c, p, '' if ok == len(rs) else '**', ok, len(rs),
+                                                         '' if ok == len(rs) else '**', max(r['max_abs_n'] for r in rs) * 1e3))
+    return out
+
+
+def main():
+    out_md, hold_txt, runs = sys.argv[1], sys.argv[2], sys.argv[3]
+    busy = sys.argv[4] if len(sys.argv) > 4 else None
+    rows = load(runs)
+    lines = ['# Path following: the path suite', '',
+             'Machine: %s, %s (%s), %s, date %s. Produced by `./run bench` '
+             '(bench/bench_tracking.cc, bench/report_tracking.py).' % (
+                 platform.machine(), cpu(), isa(), compiler(), datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')),
+             '',
+             'Every case of `mpc/path_library.h` (`path_suite(dish, 1)`: 24 paths in 8 classes, 6 of them starting 1-2 mm off the path) '
+             'in closed loop on the base scenarios `scenarios/track_pulse_sum.toml` and `scenarios/track_spectral.toml`. '
+             '*nominal*: the controller\'s model is the plant, full state feedback. *mismatch+noise*: the controller predicts with '
+             'b_D x 0.8, c_D x 1.2 and r_L x 1.2 (the plant pushes 25 % harder, brakes 17 % less and heats a narrower spot than '
+             'it thinks) and sees the droplet through a camera with sigma = 0.05 mm per axis, behind an alpha-beta observer '
+             '(`mpc/observed_controller.h`). *blocks*: move blocking, N_c = 3 positions over the horizon (this issue); *single*: '
+             'the seed\'s one x_L per solve, on for T_MPC (4.50)-(4.51), with the same global stage and costs. '
+             'A case passes when the droplet reaches the path\'s end, never leaves the dish, keeps max |n| <= 1 mm once the '
+             'approach is over, and (a start more than 1 mm off) rejoins within the first 3 mm of path. Figures are from the truth.',
+             '']
+    lines += ['## Summary', ''] + summary(rows) + ['']
+    lines += ['## Tracking, without a deadline (reproducible: each solve bounded by the evaluation budget)', ''] + table(rows, False) + ['']
+    if busy:
+        brows = load(busy)
+        lines += ['## On a busy host: the anytime deadline (0.8 T_MPC) while a CPU-bound process runs on one core', '',
+                  'The same cases with the wall-clock deadline, the default thread count (chosen per batch by '
+                  '`kernels::ThreadChooser`) and `sh -c "while :; do :; done"` pinned to core 0 throughout.', ''] + \
+                 summary(brows) + [''] + table(brows, True) + ['']
+    lis = [r for r in rows if r['class'] == 'lissajous' and r['parametrisation'] == 'blocks']
+    hold = open(hold_txt).read()
+    m = re.search(r'RMS ([0-9.]+) mm, max ([0-9.]+) mm', hold)
+    lines += ['## Against the best published closed-loop laser propulsion', '',
+              'A vision-based adaptive laser propulsor of floating objects (2025) reports a Lissajous trajectory error below '
+              '0.4 mm, position holding within 0.48 mm and speeds up to 13.9 mm/s.', '',
+              '| figure | published | this suite |', '|---|---|---|']
+    if lis:
+        lines.append('| Lissajous: max lateral error [mm] | < 0.4 | %s |' % ', '.join(
+            '%.2f (%s, %s)' % (r['max_abs_n'] * 1e3, r['model'], r['condition']) for r in lis))
+        lines.append('| Lissajous: mean speed [mm/s] | up to 13.9 | %s |' % ', '.join(
+            '%.1f' % (r['mean_speed'] * 1e3) for r in lis))
+    if m:
+        lines.append('| holding a point: RMS / max error [mm] | within 0.48 | %s / %s (`scenarios/hold_pulse_sum.toml`, pulse sum, nominal) |' % (m.group(1), m.group(2)))
+    lines += ['', 'Our figures are in simulation (the seed\'s Tab. 3.4 droplet, 3 mW), theirs on a rig; the speed reference '
+              '(`[mpc.speed]`: 8 mm/s, a_lat 5 mm/s^2, a_brake 3 mm/s^2) trades speed for the 1 mm corridor.', '']
+    open(out_md, 'w').write('\n'.join(lines))
+
+
+if __name__ == '__main__':
+    main()
