@@ -7,7 +7,7 @@ busy.jsonl: the suite with the anytime deadline while a CPU-bound process
 runs on one core (the timing figures). hold.txt: `marangoni mpc` output of
 scenarios/hold_pulse_sum.toml.
 """
-import datetime, json, platform, re, subprocess, sys
+import datetime, json, os, platform, re, subprocess, sys
 from collections import OrderedDict
 
 
@@ -102,9 +102,10 @@ def main():
     lines += ['## Tracking, without a deadline (reproducible: each solve bounded by the evaluation budget)', ''] + table(rows, False) + ['']
     if busy:
         brows = load(busy)
+        note = os.environ.get('BUSY_NOTE', '`sh -c "while :; do :; done"` pinned to core 0 throughout')
         lines += ['## On a busy host: the anytime deadline (0.8 T_MPC) while a CPU-bound process runs on one core', '',
                   'The same cases with the wall-clock deadline, the default thread count (chosen per batch by '
-                  '`kernels::ThreadChooser`) and `sh -c "while :; do :; done"` pinned to core 0 throughout.', ''] + \
+                  '`kernels::ThreadChooser`) and %s. T_MPC is 40 ms (pulse sum) and 30 ms (spectral).' % note, ''] + \
                  summary(brows) + [''] + table(brows, True) + ['']
     lis = [r for r in rows if r['class'] == 'lissajous' and r['parametrisation'] == 'blocks']
     hold = open(hold_txt).read()

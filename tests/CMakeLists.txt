@@ -41,6 +41,10 @@ set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROP
 add_test(NAME e2e_make_dir COMMAND ${CMAKE_COMMAND} -E make_directory ${E2E_DIR})
 set_tests_properties(e2e_make_dir PROPERTIES FIXTURES_SETUP e2e_dir)
 set_tests_properties(e2e_simulate_appA e2e_simulate_csv e2e_simulate_gantry PROPERTIES FIXTURES_REQUIRED e2e_dir)
+add_test(NAME e2e_require_tracking
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_require_tracking.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}
+          ${E2E_DIR}/require_tracking)
+set_tests_properties(e2e_require_tracking PROPERTIES FIXTURES_REQUIRED e2e_dir LABELS no_sanitize TIMEOUT 600)
 add_test(NAME h5py_archive_check
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_archive.py
           ${E2E_DIR}/appA.h5 ${E2E_DIR}/exp1.h5 ${E2E_DIR}/gantry.h5)
