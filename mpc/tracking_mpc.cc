@@ -247,9 +247,10 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
               : project_forward(xi[i].s, next[i].position);
       lateral[i] += 0.5 * h * (xi[i].n * xi[i].n + xi_next.n * xi_next.n);  // (4.39)
       corridor[i] += h * std::max(0.0, std::abs(xi_next.n) - n_max);
-      const Eigen::Vector2d rate = path_.velocity_map(on_path(xi_next)) * next[i].velocity;  // (4.33)
+      const Curvilinear geometry = on_path(xi_next);
+      const Eigen::Vector2d rate = path_.velocity_map(geometry) * next[i].velocity;  // (4.33)
       sdot[i] = rate.x();
-      const double v_ref = speed_.speed(on_path(xi_next).s);
+      const double v_ref = speed_.speed(geometry.s);
       const double excess = std::max(0.0, rate.x() - v_ref), deficit = std::max(0.0, v_ref - rate.x());
       over[i] += h * excess * excess;
       under[i] += h * deficit * deficit;
