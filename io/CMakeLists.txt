@@ -6,7 +6,7 @@ set_target_properties(marangoni_io PROPERTIES EXPORT_NAME io OUTPUT_NAME marango
 target_include_directories(marangoni_io PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(marangoni_io PUBLIC marangoni::mpc
+target_link_libraries(marangoni_io PUBLIC marangoni::mpc marangoni::estimation
   PRIVATE hdf5::hdf5 tomlplusplus::tomlplusplus fmt::fmt $<BUILD_INTERFACE:marangoni_warnings>)
 install(TARGETS marangoni_io EXPORT marangoniTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})

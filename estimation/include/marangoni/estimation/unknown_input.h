@@ -150,8 +150,11 @@ class DropletFilter {
   DropletFilter() = default;
   DropletFilterOptions options_;
   solvers::DropletParameters droplet_;
-  Estimate full_;
-  DropletEstimate last_;
+  Estimate full_;             // the filter state at anchor_time_
+  double anchor_time_ = 0.0;  // the last frame the state was advanced to
+  Eigen::Vector2d input_ = Eigen::Vector2d::Zero();  // kFree: the last d^ and P^d
+  Eigen::Matrix2d input_covariance_ = Eigen::Matrix2d::Zero();
+  DropletEstimate last_;      // the last record (a prediction after a dropped frame)
 };
 
 // ---- The discrete droplet model the filters use (pure; tested alone) --------

@@ -1,0 +1,171 @@
+// Droplet dual estimation, Algorithm 4 (seed §3.4), with the parameter
+// measurement fed by a thermal model's gradient (dual.h says why).
+#include <cmath>
+
+#include "marangoni/estimation/dual.h"
+
+namespace marangoni::estimation {
+
+namespace {
+
+using Eigen::Matrix2d;
+using Eigen::Vector2d;
+using Eigen::Vector4d;
+
+bool positive_finite(double x) { return std::isfinite(x) && x > 0.0; }
+
+Matrix diagonal(const Vector2d& v) {
+  Matrix D = Matrix::Zero(2, 2);
+  D(0, 0) = v(0);
+  D(1, 1) = v(1);
+  return D;
+}
+
+// -drag(v): -|v| v (quadratic) or -v (linear), the regressor of c/m.
+Vector2d drag_regressor(solvers::DragLaw law, const Vector2d& v) {
+  return law == solvers::DragLaw::kQuadratic ? Vector2d(-v.norm() * v) : Vector2d(-v);
+}
+
+// (3.48) in the semi-implicit form: z_k = [x + dt v; v] + [dt^2; dt] [-drag(v), g] p~.
+// Returns the position and velocity rows' regressors (2 x 2 each) and D.
+void parameter_regression(solvers::DragLaw law, const Vector4d& z, const Vector2d& g, double dt,
+                          Eigen::Matrix<double, 4, 2>* Cp, Vector4d* D) {
+  Matrix2d phi;
+  phi.col(0) = drag_regressor(law, z.tail<2>());
+  phi.col(1) = g;
+  Cp->topRows<2>() = dt * dt * phi;
+  Cp->bottomRows<2>() = dt * phi;
+  *D << z.head<2>() + dt * z.tail<2>(), z.tail<2>();
+}
+
+}  // namespace
+
+std::unique_ptr<DropletDualEstimator> DropletDualEstimator::Create(
+    const DropletDualOptions& options, const solvers::DropletParameters& droplet,
+    const DropletPrior& prior, const Vector2d& parameter_sigma, double t0, GradientAt gradient_at,
+    std::string* error) {
+  auto fail = [&](const std::string& why) {
+    if (error) *error = why;
+    return std::unique_ptr<DropletDualEstimator>();
+  };
+  if (options.filter.discretisation != DropletDiscretisation::kSemiImplicitEuler) {
+    return fail("droplet dual estimation needs the semi-implicit discretisation: with (3.31) the "
+                "parameters reach the position one step late (C C_p = 0)");
+  }
+  if (!gradient_at) return fail("droplet dual estimation needs a thermal model's gradient");
+  if (!(parameter_sigma.array() > 0.0).all() || !parameter_sigma.allFinite()) {
+    return fail("parameter standard deviations must be > 0");
+  }
+  if (!options.parameter_noise.allFinite() || (options.parameter_noise.array() < 0.0).any()) {
+    return fail("parameter_noise must be >= 0");
+  }
+  std::unique_ptr<DropletDualEstimator> e(new DropletDualEstimator);
+  e->filter_ = DropletFilter::Create(options.filter, droplet, prior, t0, error);
+  if (!e->filter_) return nullptr;
+  if (!positive_finite(droplet.mass)) return fail("droplet mass must be > 0");
+  e->options_ = options;
+  e->droplet_ = droplet;
+  e->gradient_at_ = std::move(gradient_at);
+  const Vector2d p0(droplet.drag / droplet.mass, droplet.thermal_gain / droplet.mass);
+  e->parameters_ = {p0, Matrix(parameter_sigma.array().square().matrix().asDiagonal())};
+  e->joint_.mean = Vector(6);
+  e->joint_.mean << prior.state.position, prior.state.velocity, p0;
+  e->joint_.covariance = Matrix::Zero(6, 6);
+  e->joint_.covariance.topLeftCorner(4, 4) = e->filter_->last().covariance;
+  e->joint_.covariance.bottomRightCorner(2, 2) = e->parameters_.covariance;
+  e->last_.droplet = e->filter_->last();
+  e->last_.parameters = p0;
+  e->last_.parameter_covariance = e->parameters_.covariance;
+  return e;
+}
+
+const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vector2d& position) {
+  const DropletEstimate before = filter_->last();
+  const double dt = t - before.time;
+  const bool missing = position.array().isNaN().any();
+  const Matrix R =
+      options_.filter.position_noise * options_.filter.position_noise * Matrix::Identity(2, 2);
+  const double t_prev = before.time;
+  const Vector4d z_prev = filter_->full_estimate().mean.head<4>();
+  const Matrix P_prev = filter_->full_estimate().covariance.topLeftCorner(4, 4);
+  Innovation parameter_innovation;
+  StepStatus parameter_status = StepStatus::kMissing;
+  if (std::isfinite(t) && dt > 0.0 && !missing && position.allFinite()) {
+    // The gradient acting over [t_{k-1}, t_k] from the model, at x^_{k-1}.
+    const Vector2d g = gradient_at_(t_prev, z_prev.head<2>());
+    if (!g.allFinite()) {
+      last_.status = StepStatus::kNonFinite;
+      return last_;
+    }
+    const double q = options_.filter.acceleration_noise * dt;
+    Eigen::Matrix<double, 4, 2> N;
+    N << dt * Matrix2d::Identity(), Matrix2d::Identity();
+    if (options_.mode == DualMode::kSeparate) {
+      // Alg. 4 lines 4-6: m_k = C (D_p + C_p p~) + noise, with R^p = R plus
+      // the predicted position's uncertainty from the state estimate.
+      Eigen::Matrix<double, 4, 2> Cp;
+      Vector4d D;
+      parameter_regression(droplet_.drag_law, z_prev, g, dt, &Cp, &D);
+      Eigen::Matrix4d A;
+      Eigen::Matrix<double, 4, 2> B;
+      droplet_transition(droplet_, DropletDiscretisation::kSemiImplicitEuler, z_prev, dt, &A, &B);
+      const Matrix P_pred = A * P_prev * A.transpose() + q * N * N.transpose();
+      const Matrix Rp = R + P_pred.topLeftCorner(2, 2);
+      KalmanFilter kf(options_.filter.kalman,
+                      {parameters_.mean, parameters_.covariance +
+                                             diagonal(options_.parameter_noise) * dt});
+      parameter_status = kf.update(position, Cp.topRows<2>(), D.head<2>(), Rp, &parameter_innovation);
+      if (advanced(parameter_status)) parameters_ = kf.estimate();
+    } else {
+      // One EKF on (x, v, c/m, b/m) with the model's gradient as a known input.
+      const auto f = [&](const Vector& s, Matrix* J) {
+        Eigen::Matrix<double, 4, 2> Cp;
+        Vector4d D;
+        parameter_regression(droplet_.drag_law, s.head<4>(), g, dt, &Cp, &D);
+        solvers::DropletParameters p = droplet_;
+        p.drag = s(4) * droplet_.mass;
+        p.thermal_gain = s(5) * droplet_.mass;
+        Eigen::Matrix4d A;
+        Eigen::Matrix<double, 4, 2> B;
+        const Vector4d fz =
+            droplet_transition(p, DropletDiscretisation::kSemiImplicitEuler, s.head<4>(), dt, &A, &B);
+        Vector out(6);
+        out << fz + B * g, s.tail<2>();
+        J->setIdentity(6, 6);
+        J->topLeftCorner(4, 4) = A;
+        J->topRightCorner(4, 2) = Cp;
+        return out;
+      };
+      Matrix Q = Matrix::Zero(6, 6);
+      Q.topLeftCorner(4, 4) = q * N * N.transpose();
+      Q.bottomRightCorner(2, 2) = diagonal(options_.parameter_noise) * dt;
+      KalmanFilter ekf(options_.filter.kalman, joint_);
+      parameter_status = ekf.predict(f, Q);
+      if (advanced(parameter_status)) {
+        Matrix C = Matrix::Zero(2, 6);
+        C.leftCols(2).setIdentity();
+        parameter_status = ekf.update(position, C, Vector::Zero(2), R, &parameter_innovation);
+        if (advanced(parameter_status)) joint_ = ekf.estimate();
+      }
+      parameters_ = {Vector(joint_.mean.tail(2)), Matrix(joint_.covariance.bottomRightCorner(2, 2))};
+    }
+  }
+  // Alg. 4 lines 1-3: the state and the gradient, with the parameters before this frame's update.
+  const DropletEstimate& estimate = filter_->add_frame(t, position);
+  if (!advanced(estimate.status)) {
+    last_.status = estimate.status;
+    return last_;
+  }
+  solvers::DropletParameters p = droplet_;
+  p.drag = parameters_.mean(0) * droplet_.mass;
+  p.thermal_gain = parameters_.mean(1) * droplet_.mass;
+  if (p.drag >= 0.0 && p.thermal_gain != 0.0) filter_->set_parameters(p);
+  last_.droplet = estimate;
+  last_.parameters = parameters_.mean;
+  last_.parameter_covariance = parameters_.covariance;
+  last_.parameter_innovation = parameter_innovation;
+  last_.status = estimate.status;
+  return last_;
+}
+
+}  // namespace marangoni::estimation
