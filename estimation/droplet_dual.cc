@@ -73,6 +73,7 @@ std::unique_ptr<DropletDualEstimator> DropletDualEstimator::Create(
   e->joint_.covariance = Matrix::Zero(6, 6);
   e->joint_.covariance.topLeftCorner(4, 4) = e->filter_->last().covariance;
   e->joint_.covariance.bottomRightCorner(2, 2) = e->parameters_.covariance;
+  e->joint_time_ = t0;
   e->last_.droplet = e->filter_->last();
   e->last_.parameters = p0;
   e->last_.parameter_covariance = e->parameters_.covariance;
@@ -80,19 +81,25 @@ std::unique_ptr<DropletDualEstimator> DropletDualEstimator::Create(
 }
 
 const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vector2d& position) {
-  const DropletEstimate before = filter_->last();
-  const double dt = t - before.time;
   const bool missing = position.array().isNaN().any();
   const Matrix R =
       options_.filter.position_noise * options_.filter.position_noise * Matrix::Identity(2, 2);
-  const double t_prev = before.time;
+  // Each half steps from the time its own state refers to: a dropped frame
+  // leaves the free-input filter at the frame before it.
+  const double t_prev = options_.mode == DualMode::kJoint ? joint_time_ : filter_->anchor_time();
+  const double dt = t - t_prev;
   const Vector4d z_prev = filter_->full_estimate().mean.head<4>();
   const Matrix P_prev = filter_->full_estimate().covariance.topLeftCorner(4, 4);
   Innovation parameter_innovation;
   StepStatus parameter_status = StepStatus::kMissing;
-  if (std::isfinite(t) && dt > 0.0 && !missing && position.allFinite()) {
+  const bool step_joint = options_.mode == DualMode::kJoint && std::isfinite(t) && dt > 0.0 &&
+                          (missing || position.allFinite());
+  if (std::isfinite(t) && dt > 0.0 && (step_joint || (!missing && position.allFinite()))) {
     // The gradient acting over [t_{k-1}, t_k] from the model, at x^_{k-1}.
-    const Vector2d g = gradient_at_(t_prev, z_prev.head<2>());
+    // The joint filter linearises at its own estimate, the separate one at the UI-EKF's.
+    const Vector2d x_lin = options_.mode == DualMode::kJoint ? Vector2d(joint_.mean.head<2>())
+                                                             : Vector2d(z_prev.head<2>());
+    const Vector2d g = gradient_at_(t_prev, x_lin);
     if (!g.allFinite()) {
       last_.status = StepStatus::kNonFinite;
       return last_;
@@ -117,7 +124,19 @@ const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vecto
       parameter_status = kf.update(position, Cp.topRows<2>(), D.head<2>(), Rp, &parameter_innovation);
       if (advanced(parameter_status)) parameters_ = kf.estimate();
     } else {
-      // One EKF on (x, v, c/m, b/m) with the model's gradient as a known input.
+      // One EKF on (x, v, c/m, b/m) with the model's gradient as a known
+      // input; its Jacobian carries d(grad w)/dx (central differences over
+      // 10 um, far below the beam's 1 mm scale), without which a position
+      // error would not count as an acceleration error.
+      Eigen::Matrix2d hessian;
+      for (int j = 0; j < 2; ++j) {
+        const double h = 1e-5;
+        Vector2d hi = x_lin, lo = x_lin;
+        hi(j) += h;
+        lo(j) -= h;
+        hessian.col(j) = (gradient_at_(t_prev, hi) - gradient_at_(t_prev, lo)) / (2.0 * h);
+      }
+      if (!hessian.allFinite()) hessian.setZero();
       const auto f = [&](const Vector& s, Matrix* J) {
         Eigen::Matrix<double, 4, 2> Cp;
         Vector4d D;
@@ -133,6 +152,7 @@ const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vecto
         out << fz + B * g, s.tail<2>();
         J->setIdentity(6, 6);
         J->topLeftCorner(4, 4) = A;
+        J->topLeftCorner(4, 2) += B * hessian;
         J->topRightCorner(4, 2) = Cp;
         return out;
       };
@@ -144,8 +164,12 @@ const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vecto
       if (advanced(parameter_status)) {
         Matrix C = Matrix::Zero(2, 6);
         C.leftCols(2).setIdentity();
+        // A dropped frame (NaN) is a prediction only.
         parameter_status = ekf.update(position, C, Vector::Zero(2), R, &parameter_innovation);
-        if (advanced(parameter_status)) joint_ = ekf.estimate();
+        if (advanced(parameter_status)) {
+          joint_ = ekf.estimate();
+          joint_time_ = t;
+        }
       }
       parameters_ = {Vector(joint_.mean.tail(2)), Matrix(joint_.covariance.bottomRightCorner(2, 2))};
     }

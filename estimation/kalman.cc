@@ -79,8 +79,31 @@ void kalman_correct_naive(const Vector& x_prior, const Matrix& P_prior, const Ve
 KalmanFilter::KalmanFilter(const KalmanOptions& options, const Estimate& initial)
     : options_(options), estimate_(initial) {}
 
+// Smallest eigenvalue of the correlation matrix D^-1/2 P D^-1/2: scale free,
+// so rounding shows as about -1e-16 whatever the units of the state.
+double smallest_correlation_eigenvalue(const Matrix& P) {
+  const Vector d = P.diagonal();
+  if (!(d.array() > 0.0).all()) return -1.0;
+  const Vector inv_sqrt = d.array().rsqrt();
+  const Matrix correlation = inv_sqrt.asDiagonal() * (0.5 * (P + P.transpose())) * inv_sqrt.asDiagonal();
+  return Eigen::SelfAdjointEigenSolver<Matrix>(correlation, Eigen::EigenvaluesOnly).eigenvalues()(0);
+}
+
 StepStatus KalmanFilter::accept(Matrix* P) {
   if (is_covariance(*P)) return StepStatus::kOk;
+  // A state measured to 1e-6 beside parameters known to 1 leaves P with a
+  // condition number near 1e16, and the Cholesky test can fail on rounding
+  // alone. Eigenvalues of the correlation matrix above -rounding_tolerance
+  // are rounding: clipped at zero plus min_eigenvalue, and not reported.
+  if (P->allFinite() && smallest_correlation_eigenvalue(*P) > -kRoundingTolerance) {
+    const Vector d = P->diagonal();
+    const Vector sqrt_d = d.array().sqrt();
+    Matrix correlation = sqrt_d.cwiseInverse().asDiagonal() * (*P) * sqrt_d.cwiseInverse().asDiagonal();
+    correlation = repair_covariance(correlation, 1e-14);
+    *P = sqrt_d.asDiagonal() * correlation * sqrt_d.asDiagonal();
+    *P = 0.5 * (*P + P->transpose());
+    if (is_covariance(*P)) return StepStatus::kOk;
+  }
   if (options_.covariance_policy == CovariancePolicy::kRefuse || !P->allFinite()) {
     return StepStatus::kNotPositiveDefinite;
   }

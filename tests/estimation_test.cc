@@ -385,7 +385,7 @@ PushedDroplet pushed_droplet(double duration, double frame_dt) {
   ms::PlantOptions options;
   options.step = 0.005;
   ms::PlantState initial;
-  initial.laser_power = 0.3;
+  initial.laser_power = 0.003;
   initial.droplet.position = Vector2d(0.0, 0.0);
   initial.gantry.position = Vector2d(-2.5e-3, 0.0);
   initial.laser_target = initial.gantry.position;
@@ -406,7 +406,7 @@ PushedDroplet pushed_droplet(double duration, double frame_dt) {
       const double heading = 0.7 * std::sin(0.4 * plant.state().time);
       const Vector2d target = plant.state().droplet.position -
                               2.5e-3 * Vector2d(std::cos(heading), std::sin(heading));
-      plant.step({target, 0.3});
+      plant.step({target, 0.003});
     }
   }
   return out;

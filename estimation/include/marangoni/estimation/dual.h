@@ -142,6 +142,7 @@ class DropletDualEstimator {
   solvers::DropletParameters droplet_;
   std::unique_ptr<DropletFilter> filter_;
   Estimate parameters_, joint_;
+  double joint_time_ = 0.0;  // the time joint_ refers to
   GradientAt gradient_at_;
   DropletDualEstimate last_;
 };

@@ -38,6 +38,11 @@ enum class CovariancePolicy {
   kRepair,  // symmetrised and its eigenvalues clipped at min_eigenvalue; reported kRepaired
 };
 
+// A covariance whose correlation matrix has no eigenvalue below
+// -kRoundingTolerance is positive semidefinite up to rounding: it is clipped
+// (in the correlation scale) without being reported.
+inline constexpr double kRoundingTolerance = 1e-10;
+
 struct KalmanOptions {
   CovarianceUpdate update = CovarianceUpdate::kJoseph;
   // A measurement is rejected (the step stays a prediction) when its

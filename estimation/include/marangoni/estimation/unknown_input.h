@@ -143,8 +143,11 @@ class DropletFilter {
   // The parameters the model uses (a dual estimator replaces them).
   void set_parameters(const solvers::DropletParameters& droplet) { droplet_ = droplet; }
   const solvers::DropletParameters& parameters() const { return droplet_; }
-  // The full filter state: (x, v) for kFree, (x, v, d) for kRandomWalk.
+  // The full filter state: (x, v) for kFree, (x, v, d) for kRandomWalk, at
+  // anchor_time() (the last frame for kFree; the last frame or dropped frame
+  // for kRandomWalk, which predicts through it).
   const Estimate& full_estimate() const { return full_; }
+  double anchor_time() const { return anchor_time_; }
 
  private:
   DropletFilter() = default;

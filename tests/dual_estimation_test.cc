@@ -1,0 +1,234 @@
+// Dual estimation (Algorithms 2 and 4) on truths the estimators did not
+// make: the gantry by solvers::gantry_step (4.43), the droplet by the plant
+// (Heun steps of 5 ms through a pulse-sum field) seen by an 8 fps camera.
+// Each Monte Carlo run draws new measurement noise; the parameters must lie
+// within their reported 2 sigma in >= 90 % of runs.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <random>
+
+#include "marangoni/estimation/dual.h"
+#include "marangoni/solvers/gantry.h"
+#include "marangoni/solvers/plant.h"
+#include "marangoni/solvers/pulse_sum_model.h"
+
+namespace {
+
+namespace me = marangoni::estimation;
+namespace ms = marangoni::solvers;
+using Eigen::Vector2d;
+using Eigen::Vector4d;
+
+struct Rng {
+  explicit Rng(std::uint64_t seed) : engine(seed) {}
+  double uniform() { return (double(engine() >> 11) + 0.5) * 0x1p-53; }
+  double normal() {
+    const double r = std::sqrt(-2.0 * std::log(uniform())), a = 2.0 * M_PI * uniform();
+    return r * std::cos(a);
+  }
+  std::mt19937_64 engine;
+};
+
+TEST(GantryDual, TrapezoidStepIsThePlantsGantryStep) {
+  const ms::GantryParameters g;  // Tab. 4.1
+  ms::GantryState s;
+  s.position = Vector2d(1e-3, -2e-3);
+  s.velocity = Vector2d(0.01, 0.02);
+  s.current = Vector2d(0.1, -0.2);
+  const Vector2d next(0.3, 0.05);
+  const ms::GantryState t = ms::gantry_step(g, s, next, 0.01);
+  Vector4d y;
+  y << s.position, s.velocity;
+  const Vector4d z = me::gantry_trapezoid_step(y, Vector2d(g.friction / g.mass, g.gain / g.mass),
+                                               s.current, next, 0.01);
+  EXPECT_LT((z.head<2>() - t.position).norm(), 1e-15);
+  EXPECT_LT((z.tail<2>() - t.velocity).norm(), 1e-15);
+}
+
+struct Coverage {
+  int runs = 0, covered[2] = {0, 0};
+  double sigma[2] = {0, 0}, error[2] = {0, 0}, bias[2] = {0, 0};
+};
+
+Coverage gantry_monte_carlo(me::DualMode mode, int runs) {
+  const ms::GantryParameters g;  // m 1 kg, c 2 N s/m, b 10 N/A
+  const Vector2d truth(g.friction / g.mass, g.gain / g.mass);
+  const double dt = 0.01;
+  const int steps = 1000, every = 5;  // 10 s, reports at 20 Hz
+  Coverage c;
+  c.runs = runs;
+  for (int run = 0; run < runs; ++run) {
+    Rng rng(900 + run);
+    me::GantryDualOptions options;
+    options.mode = mode;
+    // The separate filters need force noise: it absorbs the state model's
+    // error while p~ is wrong (without it the state filter diverges).
+    options.acceleration_noise = mode == me::DualMode::kJoint ? 0.0 : 1e-6;
+    options.position_noise = 2e-6;
+    me::GantryPrior prior;
+    prior.parameters = Vector2d(3.0, 7.0);
+    prior.parameter_sigma = Vector2d(2.0, 5.0);
+    prior.position_sigma = 1e-5;
+    prior.velocity_sigma = 1e-4;
+    auto estimator = me::GantryDualEstimator::Create(options, prior, 0.0, nullptr);
+    ms::GantryState s;
+    for (int k = 1; k <= steps; ++k) {
+      const double t = k * dt;
+      const Vector2d current(0.05 * std::sin(2.0 * t) + 0.02 * std::sin(7.0 * t),
+                             0.04 * std::cos(3.0 * t));
+      s = ms::gantry_step(g, s, current, dt);
+      estimator->advance(dt, current);
+      if (k % every == 0) {
+        const Vector2d m = s.position + options.position_noise * Vector2d(rng.normal(), rng.normal());
+        const me::GantryDualEstimate& e = estimator->measure(m);
+        EXPECT_TRUE(me::advanced(e.status)) << me::to_string(e.status);
+      }
+    }
+    const me::GantryDualEstimate& e = estimator->last();
+    for (int i = 0; i < 2; ++i) {
+      const double sigma = std::sqrt(e.parameter_covariance(i, i));
+      c.covered[i] += std::abs(e.parameters(i) - truth(i)) <= 2.0 * sigma;
+      c.sigma[i] += sigma / runs;
+      c.error[i] += std::abs(e.parameters(i) - truth(i)) / runs;
+    }
+  }
+  return c;
+}
+
+TEST(GantryDual, RecoversFrictionAndGainRatiosWithinTwoSigma) {
+  for (auto mode : {me::DualMode::kSeparate, me::DualMode::kJoint}) {
+    const Coverage c = gantry_monte_carlo(mode, 100);
+    for (int i = 0; i < 2; ++i) {
+      EXPECT_GE(c.covered[i], 90) << "mode " << int(mode) << " parameter " << i << " mean sigma "
+                                  << c.sigma[i] << " mean |error| " << c.error[i];
+      // And the data taught it something: the posterior is far tighter than the prior.
+      EXPECT_LT(c.sigma[i], (i == 0 ? 2.0 : 5.0) / 20.0);
+    }
+    std::printf("gantry %s: c/m sigma %.3g |err| %.3g covered %d%%; b/m sigma %.3g |err| %.3g covered %d%%\n",
+                mode == me::DualMode::kJoint ? "joint" : "separate", c.sigma[0], c.error[0],
+                c.covered[0], c.sigma[1], c.error[1], c.covered[1]);
+  }
+}
+
+// The pushed droplet of estimation_test, kept with the field at every frame
+// (a clone of the plant's thermal model) for the dual's gradient_at.
+struct PushedRun {
+  std::vector<double> t;
+  std::vector<ms::DropletState> truth;
+  std::map<long, std::unique_ptr<ms::ThermalModel>> field;  // by frame index
+  double frame_dt = 0.125;
+};
+
+ms::DropletParameters seed_droplet() { return {}; }
+
+PushedRun pushed_run(double duration) {
+  ms::PlantOptions options;
+  options.step = 0.005;
+  ms::PlantState initial;
+  initial.laser_power = 0.003;
+  initial.gantry.position = Vector2d(-2.5e-3, 0.0);
+  initial.laser_target = initial.gantry.position;
+  ms::PulseSumOptions pulse;
+  pulse.compression_tolerance = 1e-6;
+  ms::Plant plant(options, {}, seed_droplet(),
+                  std::make_unique<ms::PulseSumModel>(ms::LiquidProperties{}, ms::LaserBeam{}, pulse),
+                  initial);
+  PushedRun run;
+  const int per_frame = int(std::lround(run.frame_dt / options.step));
+  const int frames = int(std::lround(duration / run.frame_dt));
+  for (int f = 0; f <= frames; ++f) {
+    run.t.push_back(plant.state().time);
+    run.field[f] = plant.thermal().clone();
+    run.truth.push_back(plant.state().droplet);
+    for (int s = 0; s < per_frame; ++s) {
+      const double heading = 0.7 * std::sin(0.4 * plant.state().time);
+      // Power on for 4 s, off for 2 s: coasting phases show the drag.
+      const double power = std::fmod(plant.state().time, 6.0) < 4.0 ? 0.003 : 0.0;
+      const Vector2d target = plant.state().droplet.position -
+                              2.5e-3 * Vector2d(std::cos(heading), std::sin(heading));
+      plant.step({target, power});
+    }
+  }
+  return run;
+}
+
+Coverage droplet_monte_carlo(const PushedRun& data, me::DualMode mode, me::InputModel input,
+                             int runs) {
+  const ms::DropletParameters p = seed_droplet();
+  const Vector2d truth(p.drag / p.mass, p.thermal_gain / p.mass);
+  Coverage c;
+  c.runs = runs;
+  for (int run = 0; run < runs; ++run) {
+    Rng rng(300 + run);
+    me::DropletDualOptions options;
+    options.mode = mode;
+    options.filter.input_model = input;
+    options.filter.input_noise = 0.5;
+    me::DropletPrior prior;
+    prior.state = data.truth[0];
+    prior.velocity_sigma = 1e-3;
+    prior.gradient_sigma = 2.0;
+    ms::DropletParameters start = p;  // start 40 % off in both ratios
+    start.drag *= 1.4;
+    start.thermal_gain *= 0.6;
+    const Vector2d sigma(0.5 * truth(0), 0.5 * std::abs(truth(1)));
+    const auto gradient_at = [&](double t, const Vector2d& x) {
+      const long frame = std::lround(t / data.frame_dt);
+      return Vector2d(data.field.at(frame)->gradient_at(x));
+    };
+    auto estimator =
+        me::DropletDualEstimator::Create(options, start, prior, sigma, 0.0, gradient_at, nullptr);
+    EXPECT_NE(estimator, nullptr);
+    if (!estimator) return c;
+    for (std::size_t k = 1; k < data.t.size(); ++k) {
+      const bool drop = rng.uniform() < 0.05;
+      const Vector2d y = data.truth[k].position +
+                         options.filter.position_noise * Vector2d(rng.normal(), rng.normal());
+      const me::DropletDualEstimate& e =
+          estimator->add_frame(data.t[k], drop ? Vector2d::Constant(std::nan("")) : y);
+      EXPECT_TRUE(me::advanced(e.status)) << me::to_string(e.status);
+    }
+    const me::DropletDualEstimate& e = estimator->last();
+    for (int i = 0; i < 2; ++i) {
+      const double s = std::sqrt(e.parameter_covariance(i, i));
+      c.covered[i] += std::abs(e.parameters(i) - truth(i)) <= 2.0 * s;
+      c.sigma[i] += s / std::abs(truth(i)) / runs;
+      c.error[i] += std::abs(e.parameters(i) - truth(i)) / std::abs(truth(i)) / runs;
+      c.bias[i] += (e.parameters(i) - truth(i)) / truth(i) / runs;
+    }
+  }
+  return c;
+}
+
+TEST(DropletDual, RecoversDragAndGainRatiosWithinTwoSigma) {
+  const PushedRun data = pushed_run(30.0);
+  std::printf("pushed droplet: %.2f mm travelled, final speed %.2f mm/s\n",
+              1e3 * (data.truth.back().position - data.truth.front().position).norm(),
+              1e3 * data.truth.back().velocity.norm());
+  for (auto mode : {me::DualMode::kSeparate, me::DualMode::kJoint}) {
+    for (auto input : {me::InputModel::kRandomWalk, me::InputModel::kFree}) {
+      const Coverage c = droplet_monte_carlo(data, mode, input, 100);
+      std::printf("droplet %s/%s: c/m rel sigma %.3g rel |err| %.3g covered %d%%; b/m rel sigma "
+                  "%.3g rel |err| %.3g covered %d%%; rel bias %.3g %.3g\n",
+                  mode == me::DualMode::kJoint ? "joint" : "separate",
+                  input == me::InputModel::kFree ? "free" : "random-walk", c.sigma[0], c.error[0],
+                  c.covered[0], c.sigma[1], c.error[1], c.covered[1], c.bias[0], c.bias[1]);
+      for (int i = 0; i < 2; ++i) EXPECT_GE(c.covered[i], 90) << "parameter " << i;
+      if (mode == me::DualMode::kJoint) {
+        // b/m is learnt: the posterior is several times tighter than the
+        // prior (0.5); c/m is not, in 30 s (drag changes the speed by ~1 %).
+        EXPECT_LT(c.sigma[1], 0.25);
+        EXPECT_LT(std::abs(c.bias[1]), 0.05);
+      } else {
+        // Algorithm 4's one-step regression cannot pile up evidence: each
+        // frame's second difference (dt^2 b g/m ~ 1e-6 m) is far below the
+        // camera's 0.19 mm, and the posterior stays at the prior (README).
+        EXPECT_GT(c.sigma[1], 0.4);
+      }
+    }
+  }
+}
+
+}  // namespace
