@@ -86,6 +86,7 @@ add_custom_target(marangoni_git_commit ALL
 include(GNUInstallDirs)
 add_subdirectory(kernels)
 add_subdirectory(solvers)
+add_subdirectory(estimation)
 add_subdirectory(mpc)
 add_subdirectory(io)
 add_subdirectory(hw)

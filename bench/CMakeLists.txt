@@ -13,3 +13,5 @@ target_link_libraries(marangoni_bench_tracking PRIVATE marangoni::io fmt::fmt ma
 add_executable(marangoni_bench_threads bench_threads.cc)
 target_link_libraries(marangoni_bench_threads PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)
 target_compile_definitions(marangoni_bench_threads PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_executable(bench_estimation_liquid bench_estimation_liquid.cc)
+target_link_libraries(bench_estimation_liquid PRIVATE marangoni::estimation benchmark::benchmark marangoni_warnings)

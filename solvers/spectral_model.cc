@@ -272,6 +272,70 @@ Vec2 SpectralThermalModel::gradient(std::span<const double> a, const Vec2& x) co
                                                      : mesh_.gradient_with(w, x);
 }
 
+namespace {
+// The nodal accessor of the field that is 1 at node (i, j) and 0 elsewhere.
+struct NodeIndicator {
+  std::size_t i, j;
+  double operator()(std::size_t a, std::size_t b) const { return a == i && b == j ? 1.0 : 0.0; }
+};
+}  // namespace
+
+std::vector<double> SpectralThermalModel::eigenvalues() const {
+  std::vector<double> lambda(px_ * py_);
+  for (std::size_t q = 0; q < py_; ++q)
+    for (std::size_t p = 0; p < px_; ++p) lambda[q * px_ + p] = lambda_x_[p] + lambda_y_[q];
+  return lambda;
+}
+
+void SpectralThermalModel::value_functional(const Vec2& x, std::span<double> c) const {
+  std::fill(c.begin(), c.end(), 0.0);
+  std::size_t ei, ej;
+  double u, v;
+  if (!mesh_.locate(x, &ei, &ej, &u, &v)) return;
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  // The field at x is the bilinear blend of its element's four nodes, each
+  // node value sum_pq phi_p(i) phi_q(j) a_pq.
+  for (std::size_t di = 0; di < 2; ++di)
+    for (std::size_t dj = 0; dj < 2; ++dj) {
+      const std::size_t i = ei + di, j = ej + dj;
+      if (i == 0 || j == 0 || i >= nx || j >= ny) continue;
+      const double weight = mesh_.value_with(NodeIndicator{i, j}, x);
+      if (weight == 0.0) continue;
+      for (std::size_t q = 0; q < py_; ++q) {
+        const double wy = weight * phi_y_[q * (ny - 1) + (j - 1)];
+        for (std::size_t p = 0; p < px_; ++p) c[q * px_ + p] += wy * phi_x_[p * (nx - 1) + (i - 1)];
+      }
+    }
+}
+
+void SpectralThermalModel::gradient_functional(const Vec2& x, std::span<double> c_x,
+                                               std::span<double> c_y) const {
+  std::fill(c_x.begin(), c_x.end(), 0.0);
+  std::fill(c_y.begin(), c_y.end(), 0.0);
+  std::size_t ei, ej;
+  double u, v;
+  if (!mesh_.locate(x, &ei, &ej, &u, &v)) return;
+  const std::size_t nx = mesh_.nx(), ny = mesh_.ny();
+  const std::size_t i0 = ei > 0 ? ei - 1 : 0, j0 = ej > 0 ? ej - 1 : 0;
+  // Both gradient rules read only the 4 x 4 nodes from (ei - 1, ej - 1) on.
+  for (std::size_t i = i0; i < i0 + 4; ++i)
+    for (std::size_t j = j0; j < j0 + 4; ++j) {
+      if (i == 0 || j == 0 || i >= nx || j >= ny) continue;
+      const NodeIndicator node{i, j};
+      const Vec2 g = options_.gradient == FeGradient::kRecovered ? mesh_.recovered_gradient_with(node, x)
+                                                                 : mesh_.gradient_with(node, x);
+      if (g.x() == 0.0 && g.y() == 0.0) continue;
+      for (std::size_t q = 0; q < py_; ++q) {
+        const double phy = phi_y_[q * (ny - 1) + (j - 1)];
+        for (std::size_t p = 0; p < px_; ++p) {
+          const double shape = phi_x_[p * (nx - 1) + (i - 1)] * phy;
+          c_x[q * px_ + p] += g.x() * shape;
+          c_y[q * px_ + p] += g.y() * shape;
+        }
+      }
+    }
+}
+
 double SpectralThermalModel::temperature_at(const Vec2& x) const { return value(a_, x); }
 Vec2 SpectralThermalModel::gradient_at(const Vec2& x) const { return gradient(a_, x); }
 

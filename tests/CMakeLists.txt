@@ -100,3 +100,8 @@ endforeach()
 add_test(NAME hostile_corpus
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/hostile_corpus.py $<TARGET_FILE:marangoni> --jobs 2)
 set_tests_properties(hostile_corpus PROPERTIES LABELS "no_sanitize;hostile" TIMEOUT 600 RUN_SERIAL TRUE)
+
+# ---- Liquid dual estimation (Algorithm 5) on the modal and nodal bases ---------
+add_executable(liquid_dual_test liquid_dual_test.cc)
+target_link_libraries(liquid_dual_test PRIVATE marangoni::estimation GTest::gtest GTest::gtest_main marangoni_warnings)
+gtest_discover_tests(liquid_dual_test DISCOVERY_TIMEOUT 60)

@@ -94,6 +94,17 @@ class SpectralThermalModel final : public ThermalModel {
   // Probes of any modal field (same layout as modes()).
   double value_of_modes(std::span<const double> a, const Vec2& x) const { return value(a, x); }
   Vec2 gradient_of_modes(std::span<const double> a, const Vec2& x) const { return gradient(a, x); }
+  // The same probes as linear functionals of the modes: rows with
+  //   value_of_modes(a, x) = c . a,  gradient_of_modes(a, x) = (c_x . a, c_y . a)
+  // (zero outside the domain), built from the <= 4 x 4 nodes the probe reads:
+  // O(16 modes). A Kalman filter's measurement rows C (1/m and 1/m^2 per K m).
+  void value_functional(const Vec2& x, std::span<double> c) const;
+  void gradient_functional(const Vec2& x, std::span<double> c_x, std::span<double> c_y) const;
+  // lambda_pq = lambda_p + lambda_q of each kept mode (Kbar phi = lambda Mbar phi),
+  // 1/m^2, in the layout of modes(): the step's rate is alpha lambda_pq.
+  std::vector<double> eigenvalues() const;
+  const LiquidProperties& liquid() const { return liquid_; }
+  const SpectralOptions& options() const { return options_; }
 
  private:
   SpectralThermalModel() = default;
