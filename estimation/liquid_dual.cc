@@ -211,8 +211,6 @@ class ModalBasis final : public LiquidBasis {
   StepStatus correct(const MatrixXd& Ct, const VectorXd& s, const MatrixXd& R, MatrixXd* S,
                      MatrixXd* gain_out, std::string* message) override {
     MatrixXd& K = *gain_out;
-    const Index m = mean.size();
-    U_.resize(m, Ct.cols());
     predict_covariance(Ct);
     if (!gain(U_, Ct, R, S, &K)) {
       *message = "innovation covariance C P^- C^T + R not positive definite: prediction only";
@@ -257,7 +255,6 @@ class ModalBasis final : public LiquidBasis {
     noise_sum_.setZero();
   }
   MatrixXd project(const MatrixXd& Ct) override {
-    U_.resize(mean.size(), Ct.cols());
     predict_covariance(Ct);
     return Ct.transpose() * U_;
   }
@@ -265,6 +262,7 @@ class ModalBasis final : public LiquidBasis {
  private:
   // Applies the accumulated prediction (one O(m^2 r) pass) and sets U_ = P^- Ct.
   void predict_covariance(const MatrixXd& Ct) {
+    U_.resize(mean.size(), Ct.cols());
     modal_covariance_predict(P_, decay_product_, noise_sum_, Ct, U_);
     decay_product_.setOnes();
     noise_sum_.setZero();

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <cstdio>
@@ -284,12 +285,12 @@ TEST(LiquidDual, RobustnessNaNMissingAndIndefiniteCovariance) {
     o.covariance_policy = policy;
     auto f = LiquidDualEstimator::CreateModal(*basis, o, prior, &error);
     MatrixXd indefinite = 1e-6 * MatrixXd::Identity(Eigen::Index(n), Eigen::Index(n));
-    indefinite(n - 1, n - 2) = indefinite(n - 2, n - 1) = 1e-3;  // a 2x2 minor < 0, far from the probe's rows
+    indefinite(n - 1, n - 2) = indefinite(n - 2, n - 1) = 1.001e-6;  // a 2x2 minor < 0: eigenvalue -1e-9
     f->set_state_covariance(indefinite);
     const auto& s = f->update(z);
     if (policy == CovariancePolicy::kRefuse) {
       EXPECT_EQ(s.status, StepStatus::kNotPositiveDefinite) << s.message;
-      EXPECT_EQ(f->state_covariance()(Eigen::Index(n) - 1, Eigen::Index(n) - 2), 1e-3);
+      EXPECT_EQ(f->state_covariance()(Eigen::Index(n) - 1, Eigen::Index(n) - 2), 1.001e-6);
     } else {
       EXPECT_EQ(s.status, StepStatus::kRepaired) << s.message;
       EXPECT_EQ(Eigen::LLT<MatrixXd>(f->state_covariance()).info(), Eigen::Success);
@@ -305,7 +306,12 @@ TEST(LiquidDual, RobustnessNaNMissingAndIndefiniteCovariance) {
 // Monte Carlo: truth = the real SpectralThermalModel with the true liquid,
 // the filter starts from wrong parameters; each parameter's final estimate
 // must lie within its reported 2 sigma in >= 90 % of the runs.
-TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
+struct Coverage {
+  int inside[2];
+  double bias[2];
+};
+
+Coverage monte_carlo(ParameterSensitivity sensitivity) {
   const solvers::Box domain{Vec2(0.0, 0.0), Vec2(16e-3, 12e-3)};
   const double h = 1e-3;
   const std::size_t px = 12, py = 9;  // truncated: truth and filter keep the same modes
@@ -317,11 +323,12 @@ TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
   const double power = 0.42;    // W, Tab. 3.1
   LiquidDualOptions o;
   o.process_noise = 1e-9;
+  o.sensitivity = sensitivity;
   std::mt19937 rng(2024);
   std::normal_distribution<double> normal;
   std::uniform_real_distribution<double> uniform(-1.0, 1.0);
   int inside[2] = {0, 0}, nees_count = 0;
-  double nees_sum = 0.0, bias[2] = {0, 0}, max_gradient = 0.0, min_gradient = 1e30;
+  double nees_sum = 0.0, bias[2] = {0, 0}, max_gradient = 0.0, min_gradient = 1e30, z2[2] = {0, 0};
   for (int run = 0; run < runs; ++run) {
     auto truth = spectral(domain, h, px, py);
     // Wrong start: up to +-30 % on each, prior sigma 30 % of the true value.
@@ -331,7 +338,8 @@ TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
     prior.state_sigma = 1e-6;
     std::string error;
     auto filter = LiquidDualEstimator::CreateModal(*truth0, o, prior, &error);
-    ASSERT_TRUE(filter) << error;
+    EXPECT_TRUE(filter) << error;
+    if (!filter) return {};
     const double phase = 6.283 * uniform(rng);
     auto laser = [&](double t) {
       return Vec2(8e-3 + 3e-3 * std::cos(0.9 * t + phase), 6e-3 + 2.5e-3 * std::sin(0.9 * t + phase));
@@ -349,12 +357,13 @@ TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
       z.gradient = g + sigma_g * Vec2(normal(rng), normal(rng));
       z.gradient_covariance = sigma_g * sigma_g * Eigen::Matrix2d::Identity();
       const auto& summary = filter->update(z);
-      ASSERT_EQ(summary.status, StepStatus::kOk) << summary.message;
+      EXPECT_EQ(summary.status, StepStatus::kOk) << summary.message;
     }
     const Eigen::Vector2d e = filter->parameters() - p_true;
     for (int i = 0; i < 2; ++i) {
       if (std::abs(e[i]) <= 2.0 * std::sqrt(filter->parameter_covariance()(i, i))) ++inside[i];
       bias[i] += e[i] / p_true[i] / runs;
+      z2[i] += e[i] * e[i] / filter->parameter_covariance()(i, i) / runs;
     }
     // NEES of the modal state, dof = m.
     VectorXd ea = filter->state() - Eigen::Map<const VectorXd>(truth->modes().data(), Eigen::Index(truth->modes().size()));
@@ -362,13 +371,34 @@ TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
     nees_sum += ea.dot(Eigen::LLT<MatrixXd>(P).solve(ea));
     ++nees_count;
   }
-  std::printf("[liquid MC] %d runs, %d frames: alpha within 2 sigma %d %%, beta/(rho c_p) %d %%; "
+  std::printf("[liquid MC, %s] %d runs, %d frames: alpha within 2 sigma %d %%, beta/(rho c_p) %d %%; "
               "mean relative error alpha %+.3e, beta/(rho c_p) %+.3e; mean NEES %.1f (dof %zu); "
               "|grad w| at the droplet (run 0) %.3g..%.3g K/m\n",
-              runs, frames, inside[0], inside[1], bias[0], bias[1], nees_sum / nees_count, px * py,
+              sensitivity == ParameterSensitivity::kOneStep ? "one-step (Alg. 5)" : "trajectory", runs,
+              frames, inside[0], inside[1], bias[0], bias[1], nees_sum / nees_count, px * py,
               min_gradient, max_gradient);
-  EXPECT_GE(inside[0], 90);
-  EXPECT_GE(inside[1], 90);
+  std::printf("[liquid MC] rms normalised parameter error: alpha %.2f, beta/(rho c_p) %.2f (1 if consistent)\n",
+              std::sqrt(z2[0]), std::sqrt(z2[1]));
+  return {{inside[0], inside[1]}, {bias[0], bias[1]}};
+}
+
+TEST(LiquidDual, MonteCarloRecoversParametersWithinTwoSigma) {
+  const Coverage c = monte_carlo(ParameterSensitivity::kOneStep);
+  EXPECT_GE(c.inside[0], 90);
+  EXPECT_GE(c.inside[1], 90);
+  EXPECT_LE(std::abs(c.bias[0]), 0.03);
+  EXPECT_LE(std::abs(c.bias[1]), 0.03);
+}
+
+// The trajectory sensitivities: less bias; their coverage is printed (the
+// separate filters' neglected cross-covariance makes it fall short of 90 %
+// for beta/(rho c_p), see ParameterSensitivity).
+TEST(LiquidDual, MonteCarloTrajectorySensitivities) {
+  const Coverage c = monte_carlo(ParameterSensitivity::kTrajectory);
+  EXPECT_GE(c.inside[0], 80);
+  EXPECT_GE(c.inside[1], 75);
+  EXPECT_LE(std::abs(c.bias[0]), 0.01);
+  EXPECT_LE(std::abs(c.bias[1]), 0.01);
 }
 
 }  // namespace
