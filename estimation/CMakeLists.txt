@@ -1,5 +1,5 @@
 add_library(marangoni_estimation kalman.cc unknown_input.cc droplet_filter.cc gantry_dual.cc
-  droplet_dual.cc)
+  droplet_dual.cc liquid_dual.cc)
 add_library(marangoni::estimation ALIAS marangoni_estimation)
 set_target_properties(marangoni_estimation PROPERTIES EXPORT_NAME estimation OUTPUT_NAME marangoni_estimation)
 target_include_directories(marangoni_estimation PUBLIC
