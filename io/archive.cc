@@ -125,7 +125,7 @@ void create_parent_groups(hid_t file, const std::string& path) {
   bool allowed = false;
   for (const char* g : kDatasetGroups) allowed = allowed || top == g;
   if (!allowed || slash == std::string::npos || path.back() == '/')
-    throw H5Failure("dataset path " + path + " is not under one of the groups mpc/, hw/");
+    throw H5Failure("dataset path " + path + " is not under one of the groups mpc/, hw/, estimation/");
   std::size_t at = 0;
   for (std::size_t next; (next = path.find('/', at)) != std::string::npos; at = next + 1) {
     const std::string group = path.substr(0, next);
@@ -557,6 +557,13 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
   return true;
 }
 
+bool dataset_allows_nan(const std::string& name) {
+  for (const char* n : {"estimation/measured", "estimation/innovation", "estimation/innovation_covariance",
+                        "estimation/nis"})
+    if (name == n) return true;
+  return false;
+}
+
 bool validate_archive(const Archive& a, std::string* error) {
   auto fail = [error](const std::string& what) {
     *error = what;
@@ -604,7 +611,10 @@ bool validate_archive(const Archive& a, std::string* error) {
     for (std::size_t k : d.shape) count *= double(k);
     if (d.shape.empty() || count != double(d.values.size()))
       return fail(fmt::format("/{} has {} values for its shape", name, d.values.size()));
-    if (!finite(d.values)) return fail(fmt::format("/{} holds NaN or infinite values", name));
+    const bool ok = dataset_allows_nan(name)
+                        ? std::none_of(d.values.begin(), d.values.end(), [](double x) { return std::isinf(x); })
+                        : finite(d.values);
+    if (!ok) return fail(fmt::format("/{} holds NaN or infinite values", name));
   }
   const bool mpc = std::any_of(a.datasets.begin(), a.datasets.end(),
                                [](const auto& d) { return d.first.rfind("mpc/", 0) == 0; });
