@@ -2,6 +2,7 @@
 // 2 bad input (scenario, data file, CLI argument).
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,29 @@ struct VerifyArgs {
   bool no_plots = false;
 };
 int run_verify(const VerifyArgs& args);
+
+struct EstimateArgs {
+  std::string data;      // tracked CSV or archive (.h5)
+  std::string scenario;  // empty: the archive's /scenario/text
+  std::string estimator = "droplet";          // droplet, droplet-dual
+  std::string input_model = "random-walk";    // random-walk, free
+  std::string discretisation = "semi-implicit";  // semi-implicit, explicit-euler, central
+  double position_noise = -1.0;      // m; < 0: the camera's (sampled archive) or 1 px
+  double gate = 0.0;                 // chi-square gate probability; 0: off
+  double acceleration_noise = -1.0;  // m^2/s^3; < 0: the filter's default
+  double input_noise = -1.0;         // (K/m)^2/s; < 0: the filter's default
+  // The synthetic camera on a simulate/mpc archive.
+  double camera_noise = 90e-3 / 480.0;  // m
+  double frame_rate = 8.0;              // fps
+  std::uint64_t seed = 1;
+  double drop = 0.0;                    // probability of a dropped frame
+  std::string frames_csv;  // also write the frames fed to the estimator (tracked CSV)
+  std::string output;      // empty: <data stem>_estimate.h5
+  bool force = false;      // replace an existing output
+  bool quiet = false;
+};
+// `estimate`: a state estimator over tracked frames, archived (HDF5).
+int run_estimate(const EstimateArgs& args, const std::string& command_line);
 
 struct BudgetArgs {
   std::string scenario;

@@ -33,7 +33,7 @@ CLI::Validator finite_range(double lo, double hi) {
       fmt::format("FINITE in [{} - {}]", lo, hi));
 }
 
-const char* const kCommands[] = {"simulate", "mpc", "budget", "gantry", "plot", "verify"};
+const char* const kCommands[] = {"simulate", "mpc", "estimate", "budget", "gantry", "plot", "verify"};
 
 }  // namespace
 
@@ -72,6 +72,40 @@ int main(int argc, char** argv) {
   mpc->add_flag("--require-tracking", closed.require_tracking,
                 "Exit 1 when tracking failed (left the corridor mpc.corridor or the dish, or did not reach "
                 "the path's end; hold: an error above mpc.corridor); the archive is still written");
+
+  EstimateArgs estimate;
+  auto* esti = app.add_subcommand("estimate", "Estimate droplet state and thermal gradient from tracked frames (Kalman filters)");
+  esti->add_option("data", estimate.data,
+                   "Tracked CSV (t,laser_x,laser_y,laser_on,droplet_x,droplet_y) or an archive (.h5) of "
+                   "simulate, mpc or gantry run")->required();
+  esti->add_option("--scenario", estimate.scenario,
+                   "Scenario (TOML): the droplet's parameters and (dual) the thermal model (default: the archive's)");
+  esti->add_option("--estimator", estimate.estimator, "droplet (state and gradient) or droplet-dual (also c/m, b/m)")
+      ->check(CLI::IsMember({"droplet", "droplet-dual"}))->capture_default_str();
+  esti->add_option("--input-model", estimate.input_model, "The gradient: random-walk (EKF) or free (unknown input)")
+      ->check(CLI::IsMember({"random-walk", "free"}))->capture_default_str();
+  esti->add_option("--discretisation", estimate.discretisation, "semi-implicit, explicit-euler or central")
+      ->check(CLI::IsMember({"semi-implicit", "explicit-euler", "central"}))->capture_default_str();
+  esti->add_option("--position-noise", estimate.position_noise,
+                   "m: the filter's camera noise per axis (default: --camera-noise on an archive, else 1 px = 0.1875 mm)")
+      ->check(finite_range(0.0, 1.0));
+  esti->add_option("--gate", estimate.gate, "Reject measurements whose NIS exceeds the chi-square quantile of P (0: off)")
+      ->check(finite_range(0.0, 0.999999999))->capture_default_str();
+  esti->add_option("--acceleration-noise", estimate.acceleration_noise, "m^2/s^3: white force noise of the droplet")
+      ->check(finite_range(0.0, 1e6));
+  esti->add_option("--input-noise", estimate.input_noise, "(K/m)^2/s: the gradient's random walk")
+      ->check(finite_range(0.0, 1e12));
+  esti->add_option("--camera-noise", estimate.camera_noise, "m: the synthetic camera's noise on a simulate archive")
+      ->check(finite_range(0.0, 1.0))->capture_default_str();
+  esti->add_option("--frame-rate", estimate.frame_rate, "fps: the synthetic camera's rate")
+      ->check(finite_range(0.01, 1e4))->capture_default_str();
+  esti->add_option("--seed", estimate.seed, "The synthetic camera's random seed")->capture_default_str();
+  esti->add_option("--drop", estimate.drop, "The synthetic camera's probability of a dropped frame")
+      ->check(finite_range(0.0, 0.99))->capture_default_str();
+  esti->add_option("--frames-csv", estimate.frames_csv, "Also write the frames fed to the estimator as a tracked CSV");
+  esti->add_option("-o,--output", estimate.output, "Archive to write (default: <data>_estimate.h5)");
+  esti->add_flag("--force", estimate.force, "Replace an existing output file");
+  esti->add_flag("-q,--quiet", estimate.quiet, "Print nothing but errors");
 
   BudgetArgs budget;
   auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");
@@ -142,8 +176,8 @@ int main(int argc, char** argv) {
   if (argc > 1 && argv[1][0] != '-' &&
       std::none_of(std::begin(kCommands), std::end(kCommands),
                    [&](const char* c) { return std::string(argv[1]) == c; })) {
-    fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, budget, "
-               "gantry, plot, verify\nRun 'marangoni --help' for the commands and their options.\n",
+    fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, estimate, "
+               "budget, gantry, plot, verify\nRun 'marangoni --help' for the commands and their options.\n",
                argv[1]);
     return kExitBadInput;
   }
@@ -165,6 +199,7 @@ int main(int argc, char** argv) {
   try {
     if (sim->parsed()) return run_simulate(simulate, command_line);
     if (mpc->parsed()) return run_simulate(closed, command_line);
+    if (esti->parsed()) return run_estimate(estimate, command_line);
     if (bud->parsed()) return run_budget(budget);
     if (gan->parsed()) {
       for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run})

@@ -9,7 +9,12 @@ MPC archive (/mpc) adds, like the seed's Figs 4.8-4.15: mpc_paths.png
 mpc_hysteresis.png (laser-droplet distance against droplet speed),
 mpc_target.png (the laser target, the laser and the bounds on x_L per axis),
 mpc_solves.png (solve wall time against T_MPC, evaluations) and
-mpc_overview.png.
+mpc_overview.png. An estimation archive (/estimation, `marangoni estimate`)
+adds estimation_position.png (the position error per axis against the truth,
+or the measurement residual without one, with the filter's +-2 sigma),
+estimation_velocity.png (estimate +-2 sigma and truth), estimation_gradient.png
+(the gradient estimate +-2 sigma against the truth) and estimation_nis.png
+(the NIS with its per-frame 95 % chi-square band and the band of its mean).
 """
 import argparse
 import os
@@ -36,7 +41,79 @@ def load(path):
             mpc = {k: f["mpc"][k][()] for k in f["mpc"] if isinstance(f["mpc"][k], h5py.Dataset)}
             mpc["solves"] = {k: f["mpc/solves"][k][()] for k in f["mpc/solves"]}
             mpc["period"] = float(np.median(np.diff(mpc["solves"]["t"]))) if mpc["solves"]["t"].size > 1 else 0.0
-    return ts, snaps, name, mpc
+        estimation = None
+        if "estimation" in f:
+            estimation = {}
+            f["estimation"].visititems(
+                lambda k, v: estimation.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+            estimation["summary"] = {k: float(v) for k, v in f["summary"].attrs.items()}
+    return ts, snaps, name, mpc, estimation
+
+
+def _sigma2(cov, i):
+    """2 sigma of component i from an N x 2 x 2 covariance."""
+    return 2.0 * np.sqrt(np.maximum(cov[:, i, i], 0.0))
+
+
+def panel_estimation_vector(axes, e, key, cov_key, truth_key, scale, unit, what):
+    t = e["t"]
+    for i, ax in enumerate(axes):
+        est = scale * e[key][:, i]
+        band = scale * _sigma2(e[cov_key], i)
+        ax.fill_between(t, est - band, est + band, color="tab:blue", alpha=0.25, lw=0, label="estimate +-2 sigma")
+        ax.plot(t, est, color="tab:blue", lw=1.0, label="estimate")
+        if truth_key in e:
+            ax.plot(t, scale * e[truth_key][:, i], color="k", lw=0.9, ls="--", label="truth")
+        ax.set_ylabel(f"{what} {'xy'[i]} [{unit}]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+
+
+def panel_estimation_position(axes, e):
+    t = e["t"]
+    truth = e.get("truth/position")
+    for i, ax in enumerate(axes):
+        band = 1e3 * _sigma2(e["position_covariance"], i)
+        ax.fill_between(t, -band, band, color="tab:blue", alpha=0.25, lw=0, label="+-2 sigma (filter)")
+        if truth is not None:
+            ax.plot(t, 1e3 * (e["position"][:, i] - truth[:, i]), color="tab:blue", lw=1.0,
+                    label="estimate - truth")
+            ax.plot(t, 1e3 * (e["measured"][:, i] - truth[:, i]), ".", color="0.5", ms=2,
+                    label="measured - truth")
+        else:
+            ax.plot(t, 1e3 * (e["measured"][:, i] - e["position"][:, i]), ".", color="tab:blue", ms=2,
+                    label="measured - estimate")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(f"position error {'xy'[i]} [mm]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[0].set_title("position error and the filter's 2 sigma")
+    axes[-1].set_xlabel("t [s]")
+
+
+def panel_estimation_nis(ax, e):
+    s = e["summary"]
+    t, nis = e["t"], e["nis"]
+    used = np.isfinite(nis)
+    gated = e["status"] == 2
+    ax.semilogy(t[used], nis[used], ".", color="tab:blue", ms=3, label="NIS")
+    if gated.any():
+        ax.semilogy(t[gated & used], nis[gated & used], "x", color="tab:red", ms=4, label="gated")
+    if "nis_band_low" in s:
+        ax.axhspan(s["nis_band_low"], s["nis_band_high"], color="tab:green", alpha=0.15,
+                   label=f"95% chi-square({int(s['nis_dof'])}) band")
+        ax.axhline(s["mean_nis"], color="tab:orange", lw=1.2, label=f"mean {s['mean_nis']:.3g}")
+        ax.axhspan(s["mean_nis_band_low"], s["mean_nis_band_high"], color="tab:orange", alpha=0.3,
+                   label="95% band of the mean")
+    else:
+        ax.text(0.5, 0.5, "no NIS: the free-input filter leaves no innovation", transform=ax.transAxes,
+                ha="center")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("NIS")
+    ax.set_title("normalised innovation squared")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="best", fontsize=8)
 
 
 def panel_mpc_paths(ax, ts, mpc):
@@ -168,7 +245,7 @@ def main():
     p.add_argument("--output-dir", required=True)
     p.add_argument("--final-dir", help="where the figures end up (printed); default: --output-dir")
     a = p.parse_args()
-    ts, snaps, name, mpc = load(a.archive)
+    ts, snaps, name, mpc, estimation = load(a.archive)
     os.makedirs(a.output_dir, exist_ok=True)
     has_snap = snaps["t"].size > 0
     written = []
@@ -232,6 +309,23 @@ def main():
         panel_mpc_target([axes[1, 1], axes[1, 2]], ts, mpc)
         fig.suptitle(f"marangoni MPC: {os.path.basename(a.archive)} ({name})")
         save(fig, "mpc_overview")
+    if estimation is not None:
+        e = estimation
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        panel_estimation_position(axes, e)
+        save(fig, "estimation_position")
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        panel_estimation_vector(axes, e, "velocity", "velocity_covariance", "truth/velocity", 1e3, "mm/s", "velocity")
+        axes[0].set_title("velocity")
+        save(fig, "estimation_velocity")
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        panel_estimation_vector(axes, e, "gradient", "gradient_covariance", "truth/gradient_at_input_time", 1.0, "K/m",
+                                "gradient")
+        axes[0].set_title("thermal gradient at the droplet (at input_time)")
+        save(fig, "estimation_gradient")
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        panel_estimation_nis(ax, e)
+        save(fig, "estimation_nis")
     for w in written:
         print(os.path.join(a.final_dir, os.path.basename(w)) if a.final_dir else w)
 

@@ -83,6 +83,7 @@ bool sample_camera(const TrackedData& dense, const CameraOptions& o, TrackedData
   out.source = TrackedSource::kSynthetic;
   out.file = dense.file;
   out.scenario_text = dense.scenario_text;
+  out.scenario_path = dense.scenario_path;
   out.laser_power_in_watts = dense.laser_power_in_watts;
   PortableRandom rng(o.seed);
   for (long k = std::lround(std::ceil(t0 * o.frame_rate - 1e-9));; ++k) {

@@ -373,6 +373,7 @@ bool read_tracked_archive(const std::string& path, TrackedData* data, std::strin
   if (!ok) return false;
   d.file = path;
   d.scenario_text = a.provenance.scenario_text;
+  d.scenario_path = a.provenance.scenario_path;
   *data = std::move(d);
   return true;
 }

@@ -55,6 +55,40 @@ add_test(NAME plot_archive
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni> ${E2E_DIR}/appA.h5 ${E2E_DIR}/appA_plots)
 set_tests_properties(h5py_archive_check plot_archive PROPERTIES FIXTURES_REQUIRED "e2e_archives;e2e_dir")
 
+# ---- marangoni estimate: a committed tracked CSV, a filmed simulate archive ----
+# tests/data/exp1_frames.csv was made by the synthetic camera (its first line says how):
+#   marangoni simulate scenarios/exp1_tracked.toml -o exp1.h5
+#   marangoni estimate exp1.h5 --drop 0.05 --seed 3 --frames-csv tests/data/exp1_frames.csv
+add_test(NAME e2e_estimate_csv
+  COMMAND $<TARGET_FILE:marangoni> estimate ${CMAKE_CURRENT_SOURCE_DIR}/data/exp1_frames.csv
+          --scenario ${CMAKE_SOURCE_DIR}/scenarios/exp1_tracked.toml --gate 0.999 -o ${E2E_DIR}/estimate_csv.h5 --force)
+add_test(NAME e2e_estimate_simulation
+  COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/exp1.h5 --drop 0.05 --seed 3
+          -o ${E2E_DIR}/estimate_sim.h5 --force)
+add_test(NAME e2e_estimate_free_input
+  COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/exp1.h5 --input-model free --seed 4
+          -o ${E2E_DIR}/estimate_free.h5 --force)
+add_test(NAME e2e_estimate_dual
+  COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/exp1.h5 --estimator droplet-dual --seed 5
+          -o ${E2E_DIR}/estimate_dual.h5 --force)
+set_tests_properties(e2e_estimate_csv e2e_estimate_simulation e2e_estimate_free_input e2e_estimate_dual PROPERTIES
+  FIXTURES_SETUP e2e_estimates FIXTURES_REQUIRED "e2e_archives;e2e_dir")
+add_test(NAME h5py_estimate_check
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py --better-than-camera
+          ${E2E_DIR}/estimate_sim.h5 ${E2E_DIR}/estimate_dual.h5)
+add_test(NAME h5py_estimate_check_free
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py
+          ${E2E_DIR}/estimate_free.h5 ${E2E_DIR}/estimate_csv.h5)
+add_test(NAME estimate_bad_input
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_bad.sh $<TARGET_FILE:marangoni>
+          ${CMAKE_CURRENT_SOURCE_DIR}/data/exp1_frames.csv ${E2E_DIR}/exp1.h5 ${E2E_DIR}/estimate_bad)
+add_test(NAME plot_estimate_archive
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni>
+          ${E2E_DIR}/estimate_sim.h5 ${E2E_DIR}/estimate_plots estimation)
+set_tests_properties(h5py_estimate_check h5py_estimate_check_free plot_estimate_archive PROPERTIES
+  FIXTURES_REQUIRED "e2e_estimates;e2e_dir")
+set_tests_properties(estimate_bad_input PROPERTIES FIXTURES_REQUIRED "e2e_archives;e2e_dir")
+
 # ---- The closed loop: marangoni mpc on the presets, checked independently ------
 foreach(preset sec4_4_pulse_sum_mpc sec4_5_spectral_mpc sec4_5_fe_mpc_gantry)
   add_test(NAME e2e_mpc_${preset}

@@ -29,6 +29,7 @@ struct TrackedData {
   TrackedSource source = TrackedSource::kCsv;
   std::string file;           // where it was read from (messages)
   std::string scenario_text;  // an archive's /scenario/text (empty for a CSV)
+  std::string scenario_path;  // and its /scenario path attribute (anchors a CSV program)
   std::vector<double> time;                       // s, N strictly increasing frame times
   std::vector<solvers::Vec2> laser_position;      // m, N
   // W, N; a CSV only says on (1) or off (0): laser_power_in_watts is then false.
