@@ -136,7 +136,7 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
     fmt::print(stderr, "{}: runtime failure: the archive would be invalid: {}; nothing written\n", kWho, error);
     return kExitFailure;
   }
-  if (!args.frames_csv.empty() && !io::write_tracked_csv(args.frames_csv, data, &error)) {
+  if (!args.frames_csv.empty() && !io::write_tracked_csv(args.frames_csv, data, &error, "made by: " + command_line)) {
     fmt::print(stderr, "{}: {}\n", kWho, error);
     return kExitFailure;
   }

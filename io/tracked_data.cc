@@ -326,14 +326,17 @@ bool read_tracked_csv(const std::string& path, TrackedData* data, CsvError* erro
   return true;
 }
 
-bool write_tracked_csv(const std::string& path, const TrackedData& data, std::string* error) {
+bool write_tracked_csv(const std::string& path, const TrackedData& data, std::string* error,
+                       const std::string& comment) {
   std::string why;
   if (!validate_tracked(data, &why)) {
     *error = fmt::format("{}: not written: {}", path, why);
     return false;
   }
-  std::string out = fmt::format("# {} frames from a {}{}\n{}\n", data.size(), to_string(data.source),
-                                data.file.empty() ? "" : " (" + data.file + ")", kHeader);
+  std::string out = fmt::format("# {} frames from a {}{}\n", data.size(), to_string(data.source),
+                                data.file.empty() ? "" : " (" + data.file + ")");
+  if (!comment.empty()) out += "# " + comment.substr(0, std::min(comment.find('\n'), kMaxCsvLine - 2)) + "\n";
+  out += std::string(kHeader) + "\n";
   for (std::size_t i = 0; i < data.size(); ++i) {
     const Vec2& x = data.droplet_position[i];
     out += fmt::format("{:.17g},{:.17g},{:.17g},{},", data.time[i], data.laser_position[i].x(),

@@ -64,9 +64,12 @@ inline constexpr std::size_t kMinTrackedFrames = 3;
 bool read_tracked_csv(const std::string& path, TrackedData* data, CsvError* error);
 
 // Writes `data` in that format (laser_on = power > 0; positions with 17
-// significant digits, so that reading it back gives the same doubles). False
+// significant digits, so that reading it back gives the same doubles), after
+// a '#' line naming the source and, when given, a '#' line of `comment`
+// (e.g. the command that made it). Written to PATH.partial and renamed. False
 // with *error naming the file on failure.
-bool write_tracked_csv(const std::string& path, const TrackedData& data, std::string* error);
+bool write_tracked_csv(const std::string& path, const TrackedData& data, std::string* error,
+                       const std::string& comment = "");
 
 // Reads the frames of an archive of simulate/mpc (every recorded step a
 // frame, truth attached) or of gantry run (/hw/camera). Validates what it
