@@ -114,7 +114,8 @@ std::vector<Vec2> double_differenced_gradient(const TrackedData& d, const solver
     const double h1 = d.time[i] - d.time[i - 1], h2 = d.time[i + 1] - d.time[i];
     const Vec2 &x0 = d.droplet_position[i - 1], &x1 = d.droplet_position[i], &x2 = d.droplet_position[i + 1];
     const Vec2 a = 2.0 * ((x2 - x1) / h2 - (x1 - x0) / h1) / (h1 + h2);
-    const Vec2 v = (x2 - x0) / (h1 + h2);
+    // The three-point derivative at t_i (exact for a quadratic on uneven frames).
+    const Vec2 v = (h1 * (x2 - x1) / h2 + h2 * (x1 - x0) / h1) / (h1 + h2);
     g[i] = (p.mass * a + drag_force(p, v)) / p.thermal_gain;
   }
   return g;

@@ -13,6 +13,7 @@
 #include <limits>
 
 #include "marangoni/io/archive.h"
+#include "marangoni/io/estimate.h"
 #include "marangoni/io/scenario.h"
 #include "marangoni/io/synthetic_experiment.h"
 #include "marangoni/io/tracked_data.h"
@@ -425,6 +426,49 @@ TEST(SyntheticGantry, ReportsAreTheTruthQuantisedToAMicrometre) {
   ASSERT_TRUE(mio::load_scenario(MARANGONI_SOURCE_DIR "/scenarios/exp3_fixed_spot.toml", &no_gantry, &se));
   EXPECT_FALSE(mio::synthesize_gantry(no_gantry, o, &g, &error));
   EXPECT_NE(error.find("no gantry dynamics"), std::string::npos) << error;
+}
+
+// ---- The estimate run (io/estimate.h) ---------------------------------------
+
+// Divided differences are exact for a quadratic: x = v0 t + a t^2 / 2 on
+// uneven frames, linear drag, so g_k = (m a + c (v0 + a t_k)) / b exactly.
+TEST(DoubleDifferencedGradient, IsExactForAQuadraticPath) {
+  marangoni::solvers::DropletParameters p;
+  p.drag_law = marangoni::solvers::DragLaw::kLinear;
+  p.drag = 2.187e-5;
+  const Vec2 v0(1e-3, -2e-4), a(3e-4, 1e-4);
+  mio::TrackedData d;
+  const double times[] = {0.0, 0.125, 0.3, 0.375, 0.5, 0.7};
+  for (double t : times) {
+    d.time.push_back(t);
+    d.laser_position.emplace_back(0.0, 0.0);
+    d.laser_power.push_back(1.0);
+    d.droplet_position.push_back(v0 * t + 0.5 * a * t * t);
+  }
+  d.droplet_position[4] = Vec2(kNaN, kNaN);  // frames 3, 4 and 5 lack a neighbour
+  const std::vector<Vec2> g = mio::double_differenced_gradient(d, p);
+  ASSERT_EQ(g.size(), 6u);
+  for (std::size_t k : {0u, 3u, 4u, 5u}) EXPECT_TRUE(std::isnan(g[k].x())) << k;
+  for (std::size_t k : {1u, 2u}) {
+    const Vec2 want = (p.mass * a + p.drag * (v0 + a * d.time[k])) / p.thermal_gain;
+    EXPECT_NEAR(g[k].x(), want.x(), 1e-9 * want.norm()) << k;
+    EXPECT_NEAR(g[k].y(), want.y(), 1e-9 * want.norm()) << k;
+  }
+}
+
+TEST(RunEstimate, RefusesARankDeficientSetupAndADualWithoutScenario) {
+  mio::TrackedData d = small_data();
+  mio::EstimateOptions o;
+  o.filter.input_model = marangoni::estimation::InputModel::kFree;
+  o.filter.discretisation = marangoni::estimation::DropletDiscretisation::kExplicitEuler;
+  mio::Archive a;
+  std::string report, error;
+  EXPECT_EQ(mio::run_estimate(d, nullptr, o, &a, &report, &error), mio::EstimateOutcome::kBadInput);
+  EXPECT_TRUE(a.datasets.empty());
+  o = {};
+  o.estimator = mio::EstimatorKind::kDropletDual;
+  EXPECT_EQ(mio::run_estimate(d, nullptr, o, &a, &report, &error), mio::EstimateOutcome::kBadInput);
+  EXPECT_NE(error.find("needs a scenario"), std::string::npos) << error;
 }
 
 }  // namespace
