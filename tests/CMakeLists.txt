@@ -78,7 +78,7 @@ add_test(NAME h5py_estimate_check
           ${E2E_DIR}/estimate_sim.h5 ${E2E_DIR}/estimate_dual.h5)
 add_test(NAME h5py_estimate_check_free
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py
-          ${E2E_DIR}/estimate_free.h5 ${E2E_DIR}/estimate_csv.h5)
+          ${E2E_DIR}/estimate_csv.h5 ${E2E_DIR}/estimate_free.h5 --same-as ${E2E_DIR}/estimate_sim.h5)
 add_test(NAME estimate_bad_input
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_bad.sh $<TARGET_FILE:marangoni>
           ${CMAKE_CURRENT_SOURCE_DIR}/data/exp1_frames.csv ${E2E_DIR}/exp1.h5 ${E2E_DIR}/estimate_bad)

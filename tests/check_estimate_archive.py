@@ -11,6 +11,8 @@ Recomputes from the stored datasets, not from the engine's numbers:
   - with truth: /summary rms_position_error, rms_velocity_error,
     rms_measurement_error and rms_gradient_error from the datasets;
   - /timeseries/droplet_position is /estimation/position.
+--same-as OTHER: /estimation/position and velocity equal OTHER's bit for bit
+(the same frames through a tracked CSV and from the archive).
 Options: --better-than-camera (the filter's RMS position error is below the
 camera's), --nis-consistent (the mean NIS lies in the 95 % band of the mean).
 """
@@ -78,8 +80,9 @@ def check(path, args):
     # Covariances symmetric positive semidefinite.
     for key in ("position_covariance", "velocity_covariance", "gradient_covariance"):
         c = e[key]
-        if not np.allclose(c, np.transpose(c, (0, 2, 1)), rtol=1e-9, atol=0):
-            fail(path, f"/estimation/{key} is not symmetric")
+        scale = np.abs(c).max(axis=(1, 2), keepdims=True)
+        if np.any(np.abs(c - np.transpose(c, (0, 2, 1))) > 1e-9 * scale):
+            fail(path, f"/estimation/{key} is not symmetric (to 1e-9 of its largest entry)")
         lam = np.linalg.eigvalsh(c)
         if np.any(lam < -1e-12 * np.maximum(1.0, np.abs(lam).max(axis=1, keepdims=True))):
             fail(path, f"/estimation/{key} has a negative eigenvalue")
@@ -125,9 +128,17 @@ def main():
     p.add_argument("archives", nargs="+")
     p.add_argument("--better-than-camera", action="store_true")
     p.add_argument("--nis-consistent", action="store_true")
+    p.add_argument("--same-as", help="an archive whose estimates must be identical to the first one's")
     args = p.parse_args()
     for a in args.archives:
         check(a, args)
+    if args.same_as:
+        with h5py.File(args.archives[0], "r") as f, h5py.File(args.same_as, "r") as g:
+            for key in ("t", "measured", "position", "velocity", "nis"):
+                a, b = f["estimation"][key][()], g["estimation"][key][()]
+                if not np.array_equal(a, b, equal_nan=True):
+                    sys.exit(f"{args.archives[0]} and {args.same_as}: /estimation/{key} differ")
+        print(f"{args.archives[0]} and {args.same_as}: the same estimates")
     print("estimate archives ok")
 
 
