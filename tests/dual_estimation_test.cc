@@ -232,3 +232,62 @@ TEST(DropletDual, RecoversDragAndGainRatiosWithinTwoSigma) {
 }
 
 }  // namespace
+
+namespace {
+
+// The UI-EKF's gradient against the plant's true grad w at the droplet, in
+// the same runs as differentiating the camera's positions twice (three-point
+// second difference, the drag term added back; computed here).
+TEST(DropletFilterOnThePlant, RandomWalkGradientBeatsDoubleDifferencedPositions) {
+  const PushedRun data = pushed_run(30.0);
+  const ms::DropletParameters p = seed_droplet();
+  double filter_sq = 0, free_sq = 0, diff_sq = 0, truth_sq = 0;
+  int n_filter = 0, n_diff = 0;
+  for (int run = 0; run < 30; ++run) {
+    Rng rng(70 + run);
+    std::vector<Vector2d> y(data.t.size());
+    me::DropletFilterOptions options;
+    for (auto& m : y) m = Vector2d(rng.normal(), rng.normal()) * options.position_noise;
+    for (std::size_t k = 0; k < y.size(); ++k) y[k] += data.truth[k].position;
+    me::DropletPrior prior;
+    prior.state = data.truth[0];
+    prior.velocity_sigma = 1e-3;
+    prior.gradient_sigma = 2.0;
+    for (auto model : {me::InputModel::kRandomWalk, me::InputModel::kFree}) {
+      options.input_model = model;
+      auto filter = me::DropletFilter::Create(options, p, prior, 0.0, nullptr);
+      for (std::size_t k = 1; k < y.size(); ++k) {
+        const me::DropletEstimate& e = filter->add_frame(data.t[k], y[k]);
+        if (data.t[k] < 2.0) continue;  // the prior's transient
+        const long frame = std::lround(e.input_time / data.frame_dt);
+        const Vector2d truth = data.field.at(frame)->gradient_at(data.truth[frame].position);
+        const double sq = (e.gradient - truth).squaredNorm();
+        if (model == me::InputModel::kRandomWalk) {
+          filter_sq += sq;
+          truth_sq += truth.squaredNorm();
+          ++n_filter;
+        } else {
+          free_sq += sq;
+        }
+      }
+    }
+    const double dt = data.frame_dt, c = p.drag / p.mass, b = p.thermal_gain / p.mass;
+    for (std::size_t k = 1; k + 1 < y.size(); ++k) {
+      if (data.t[k] < 2.0) continue;
+      const Vector2d a = (y[k + 1] - 2.0 * y[k] + y[k - 1]) / (dt * dt);
+      const Vector2d v = (y[k + 1] - y[k - 1]) / (2.0 * dt);
+      const Vector2d g = (a + c * v.norm() * v) / b;
+      diff_sq += (g - data.field.at(long(k))->gradient_at(data.truth[k].position)).squaredNorm();
+      ++n_diff;
+    }
+  }
+  const double filter_rms = std::sqrt(filter_sq / n_filter), free_rms = std::sqrt(free_sq / n_filter);
+  const double diff_rms = std::sqrt(diff_sq / n_diff), truth_rms = std::sqrt(truth_sq / n_filter);
+  std::printf("gradient RMS error: random walk %.3g, free %.3g, double difference %.3g K/m "
+              "(truth RMS %.3g K/m)\n", filter_rms, free_rms, diff_rms, truth_rms);
+  EXPECT_LT(filter_rms, 0.5 * diff_rms);
+  // The free input is the double difference with the model's drag: as noisy.
+  EXPECT_NEAR(free_rms / diff_rms, 1.0, 0.25);
+}
+
+}  // namespace
