@@ -45,7 +45,12 @@ int run_verify(const VerifyArgs& args);
 struct EstimateArgs {
   std::string data;      // tracked CSV or archive (.h5)
   std::string scenario;  // empty: the archive's /scenario/text
-  std::string estimator = "droplet";          // droplet, droplet-dual
+  std::string estimator = "droplet";          // droplet, droplet-dual, gantry-dual, liquid-dual
+  std::string dual_mode;                      // separate, joint; empty: joint
+  double prior_scale = 1.0;                   // the duals' prior on p~: the scenario's times this
+  double report_rate = 10.0;                  // gantry-dual: Hz of the synthetic GRBL reports
+  double report_noise = 0.0;                  // gantry-dual: m per axis, before quantising to 0.001 mm
+  std::size_t modes = 32;                     // liquid-dual: modes x modes kept
   std::string input_model = "random-walk";    // random-walk, free
   std::string discretisation = "semi-implicit";  // semi-implicit, explicit-euler, central
   double position_noise = -1.0;      // m; < 0: the camera's (sampled archive) or 1 px

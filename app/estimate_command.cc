@@ -29,7 +29,24 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
   namespace est = marangoni::estimation;
   // ---- Options (CLI11 has checked their ranges and names) ----
   io::EstimateOptions options;
-  options.estimator = args.estimator == "droplet-dual" ? io::EstimatorKind::kDropletDual : io::EstimatorKind::kDroplet;
+  options.estimator = args.estimator == "droplet-dual" ? io::EstimatorKind::kDropletDual
+                      : args.estimator == "gantry-dual" ? io::EstimatorKind::kGantryDual
+                      : args.estimator == "liquid-dual" ? io::EstimatorKind::kLiquidDual
+                                                        : io::EstimatorKind::kDroplet;
+  const bool gantry = options.estimator == io::EstimatorKind::kGantryDual;
+  const bool liquid = options.estimator == io::EstimatorKind::kLiquidDual;
+  // Joint by default: for the droplet the one-step regression of Algorithm 4
+  // learns little at camera noise; for the gantry the separate filters of
+  // Algorithm 2 (no cross-covariance) diverged on the MPC archive's saturated
+  // currents (README "marangoni estimate").
+  const std::string dual_mode = args.dual_mode.empty() ? "joint" : args.dual_mode;
+  options.dual_mode = dual_mode == "separate" ? est::DualMode::kSeparate : est::DualMode::kJoint;
+  options.prior_scale = args.prior_scale;
+  options.report_rate = args.report_rate;
+  options.report_noise = args.report_noise;
+  options.seed = args.seed;
+  options.modes = args.modes;
+  if (gantry && args.acceleration_noise >= 0.0) options.gantry_acceleration_noise = args.acceleration_noise;
   options.filter.input_model = args.input_model == "free" ? est::InputModel::kFree : est::InputModel::kRandomWalk;
   options.filter.discretisation = args.discretisation == "explicit-euler" ? est::DropletDiscretisation::kExplicitEuler
                                   : args.discretisation == "central"      ? est::DropletDiscretisation::kCentral
@@ -45,7 +62,15 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
     fmt::print(stderr, "{}: {}\n", kWho, error);
     return kExitBadInput;
   }
-  const bool sampled = data.source == io::TrackedSource::kSimulation;
+  if ((gantry || liquid) && data.source != io::TrackedSource::kSimulation) {
+    fmt::print(stderr, "{}: {}: --estimator {} needs an archive of marangoni simulate or mpc (its plant steps and "
+               "truth); this is {}; nothing written\n", kWho, args.data, args.estimator, io::to_string(data.source));
+    return kExitBadInput;
+  }
+  // Every recorded plant step (gantry-dual runs on them, liquid-dual's model is driven by their laser).
+  io::TrackedData dense;
+  if (gantry || liquid) dense = data;
+  const bool sampled = data.source == io::TrackedSource::kSimulation && !gantry;
   if (sampled) {
     // Every plant step of a simulation: film it at the camera's rate, truth kept.
     io::CameraOptions camera;
@@ -107,6 +132,15 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
     fmt::print(stderr, "{}: --output {}: exists; --force replaces it\n", kWho, output);
     return kExitBadInput;
   }
+  if ((gantry || liquid) && !have_scenario) {
+    fmt::print(stderr, "{}: --estimator {} needs a scenario (--scenario, or an archive's /scenario/text); nothing "
+               "written\n", kWho, args.estimator);
+    return kExitBadInput;
+  }
+  if (gantry && !args.frames_csv.empty()) {
+    fmt::print(stderr, "{}: --frames-csv: gantry-dual films no frames; nothing written\n", kWho);
+    return kExitBadInput;
+  }
   if (!args.frames_csv.empty()) {
     inputs.push_back(output);
     if (!io::check_output_path(args.frames_csv, inputs, &error)) {
@@ -119,7 +153,9 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
   io::Archive archive;
   std::string report;
   const io::EstimateOutcome outcome =
-      io::run_estimate(data, have_scenario ? &scenario : nullptr, options, &archive, &report, &error);
+      gantry   ? io::run_gantry_estimate(dense, scenario, options, &archive, &report, &error)
+      : liquid ? io::run_liquid_estimate(data, dense, scenario, options, &archive, &report, &error)
+               : io::run_estimate(data, have_scenario ? &scenario : nullptr, options, &archive, &report, &error);
   if (outcome != io::EstimateOutcome::kOk) {
     fmt::print(stderr, "{}: {}{}\n", kWho, error, "; nothing written");
     return outcome == io::EstimateOutcome::kBadInput ? kExitBadInput : kExitFailure;
@@ -149,9 +185,12 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
                sampled ? fmt::format(", filmed at {:.4g} fps, noise {:.4g} mm, drop {:.3g}, seed {}", args.frame_rate,
                                      1e3 * args.camera_noise, args.drop, args.seed)
                        : "");
-    fmt::print("estimator       {} ({}, {}), position noise {:.4g} mm{}\n", args.estimator, args.input_model,
-               args.discretisation, 1e3 * options.filter.position_noise,
-               args.gate > 0.0 ? fmt::format(", gate {:.4g}", args.gate) : "");
+    if (gantry)
+      fmt::print("estimator       gantry-dual ({}), prior {} x the scenario's\n", dual_mode, args.prior_scale);
+    else
+      fmt::print("estimator       {} ({}, {}{}), position noise {:.4g} mm{}\n", args.estimator, args.input_model,
+                 args.discretisation, args.estimator == "droplet-dual" ? ", " + dual_mode : "",
+                 1e3 * options.filter.position_noise, args.gate > 0.0 ? fmt::format(", gate {:.4g}", args.gate) : "");
     fmt::print("{}", report);
     if (!args.frames_csv.empty()) fmt::print("frames          {}\n", args.frames_csv);
     fmt::print("archive         {}\n", output);

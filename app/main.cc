@@ -80,8 +80,24 @@ int main(int argc, char** argv) {
                    "simulate, mpc or gantry run")->required();
   esti->add_option("--scenario", estimate.scenario,
                    "Scenario (TOML): the droplet's parameters and (dual) the thermal model (default: the archive's)");
-  esti->add_option("--estimator", estimate.estimator, "droplet (state and gradient) or droplet-dual (also c/m, b/m)")
-      ->check(CLI::IsMember({"droplet", "droplet-dual"}))->capture_default_str();
+  esti->add_option("--estimator", estimate.estimator,
+                   "droplet (state and gradient), droplet-dual (also c/m, b/m), gantry-dual (Alg. 2: the gantry's "
+                   "c_L/m_L, b_L/m_L) or liquid-dual (Alg. 5 on the droplet filter's gradient: alpha, beta/(rho c_p))")
+      ->check(CLI::IsMember({"droplet", "droplet-dual", "gantry-dual", "liquid-dual"}))->capture_default_str();
+  esti->add_option("--dual-mode", estimate.dual_mode,
+                   "droplet-dual, gantry-dual: separate (Algorithms 4, 2 as printed) or joint (one EKF on state and "
+                   "parameters)")
+      ->check(CLI::IsMember({"separate", "joint"}))->default_str("joint");
+  esti->add_option("--prior-scale", estimate.prior_scale,
+                   "gantry-dual, liquid-dual: the prior parameters are the scenario's times this (sigma: half the prior)")
+      ->check(finite_range(1e-3, 1e3))->capture_default_str();
+  esti->add_option("--report-rate", estimate.report_rate, "Hz: gantry-dual's synthetic GRBL position reports")
+      ->check(finite_range(0.01, 1e4))->capture_default_str();
+  esti->add_option("--report-noise", estimate.report_noise,
+                   "m: gantry-dual's report noise per axis, added before quantising to 0.001 mm")
+      ->check(finite_range(0.0, 1.0))->capture_default_str();
+  esti->add_option("--modes", estimate.modes, "liquid-dual: keep the lowest N x N modes of the scenario's mesh")
+      ->check(CLI::Range(std::size_t(1), std::size_t(1000000)))->capture_default_str();
   esti->add_option("--input-model", estimate.input_model, "The gradient: random-walk (EKF) or free (unknown input)")
       ->check(CLI::IsMember({"random-walk", "free"}))->capture_default_str();
   esti->add_option("--discretisation", estimate.discretisation, "semi-implicit, explicit-euler or central")
@@ -91,7 +107,7 @@ int main(int argc, char** argv) {
       ->check(finite_range(0.0, 1.0));
   esti->add_option("--gate", estimate.gate, "Reject measurements whose NIS exceeds the chi-square quantile of P (0: off)")
       ->check(finite_range(0.0, 0.999999999))->capture_default_str();
-  esti->add_option("--acceleration-noise", estimate.acceleration_noise, "m^2/s^3: white force noise of the droplet")
+  esti->add_option("--acceleration-noise", estimate.acceleration_noise, "m^2/s^3: white force noise of the droplet (gantry-dual: of the gantry)")
       ->check(finite_range(0.0, 1e6));
   esti->add_option("--input-noise", estimate.input_noise, "(K/m)^2/s: the gradient's random walk")
       ->check(finite_range(0.0, 1e12));
@@ -99,7 +115,7 @@ int main(int argc, char** argv) {
       ->check(finite_range(0.0, 1.0))->capture_default_str();
   esti->add_option("--frame-rate", estimate.frame_rate, "fps: the synthetic camera's rate")
       ->check(finite_range(0.01, 1e4))->capture_default_str();
-  esti->add_option("--seed", estimate.seed, "The synthetic camera's random seed")->capture_default_str();
+  esti->add_option("--seed", estimate.seed, "The synthetic camera's (gantry-dual: reports') random seed")->capture_default_str();
   esti->add_option("--drop", estimate.drop, "The synthetic camera's probability of a dropped frame")
       ->check(finite_range(0.0, 0.99))->capture_default_str();
   esti->add_option("--frames-csv", estimate.frames_csv, "Also write the frames fed to the estimator as a tracked CSV");

@@ -10,11 +10,13 @@ mpc_hysteresis.png (laser-droplet distance against droplet speed),
 mpc_target.png (the laser target, the laser and the bounds on x_L per axis),
 mpc_solves.png (solve wall time against T_MPC, evaluations) and
 mpc_overview.png. An estimation archive (/estimation, `marangoni estimate`)
-adds estimation_position.png (the position error per axis against the truth,
+adds (droplet filters) estimation_position.png (the position error per axis against the truth,
 or the measurement residual without one, with the filter's +-2 sigma),
 estimation_velocity.png (estimate +-2 sigma and truth), estimation_gradient.png
 (the gradient estimate +-2 sigma against the truth) and estimation_nis.png
-(the NIS with its per-frame 95 % chi-square band and the band of its mean).
+(the NIS with its per-frame 95 % chi-square band and the band of its mean);
+gantry-dual adds estimation_gantry.png and liquid-dual estimation_liquid.png
+(the parameter estimates +-2 sigma over time against the truth).
 """
 import argparse
 import os
@@ -114,6 +116,25 @@ def panel_estimation_nis(ax, e):
     ax.set_title("normalised innovation squared")
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="best", fontsize=8)
+
+
+def panel_dual_parameters(axes, e, group, labels, scales):
+    """A dual's parameter estimates +-2 sigma over time against the truth (/estimation/GROUP)."""
+    t = e[group + "/t"]
+    p = e[group + "/parameters"]
+    cov = e[group + "/parameter_covariance"]
+    truth = e.get(group + "/truth/parameters")
+    for i, ax in enumerate(axes):
+        s = scales[i]
+        ax.plot(t, s * p[:, i], color="tab:blue", label="estimate")
+        ax.fill_between(t, s * (p[:, i] - _sigma2(cov, i)), s * (p[:, i] + _sigma2(cov, i)), color="tab:blue",
+                        alpha=0.2, label="+-2 sigma")
+        if truth is not None:
+            ax.axhline(s * truth[i], color="k", ls="--", label="truth")
+        ax.set_ylabel(labels[i])
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
 
 
 def panel_mpc_paths(ax, ts, mpc):
@@ -309,7 +330,18 @@ def main():
         panel_mpc_target([axes[1, 1], axes[1, 2]], ts, mpc)
         fig.suptitle(f"marangoni MPC: {os.path.basename(a.archive)} ({name})")
         save(fig, "mpc_overview")
-    if estimation is not None:
+    if estimation is not None and "gantry/t" in estimation:
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        panel_dual_parameters(axes, estimation, "gantry", ["c_L/m_L [1/s]", "b_L/m_L [N/(A kg)]"], [1.0, 1.0])
+        axes[0].set_title("gantry dual (Algorithm 2): parameters +-2 sigma against the truth")
+        save(fig, "estimation_gantry")
+    if estimation is not None and "liquid/t" in estimation:
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        panel_dual_parameters(axes, estimation, "liquid", ["alpha [1e-7 m^2/s]", "beta/(rho c_p) [1e-5 m^2 K/J]"],
+                              [1e7, 1e5])
+        axes[0].set_title("liquid dual (Algorithm 5): parameters +-2 sigma against the truth")
+        save(fig, "estimation_liquid")
+    if estimation is not None and "position" in estimation:
         e = estimation
         fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
         panel_estimation_position(axes, e)

@@ -1,5 +1,5 @@
 add_library(marangoni_io scenario.cc resources.cc csv.cc archive.cc tracking_suite.cc tracked_data.cc
-  synthetic_experiment.cc estimate.cc ${MARANGONI_GENERATED_DIR}/git_commit.cc)
+  synthetic_experiment.cc estimate.cc estimate_dual.cc ${MARANGONI_GENERATED_DIR}/git_commit.cc)
 add_dependencies(marangoni_io marangoni_git_commit)
 set_source_files_properties(${MARANGONI_GENERATED_DIR}/git_commit.cc PROPERTIES GENERATED TRUE)
 add_library(marangoni::io ALIAS marangoni_io)

@@ -559,7 +559,9 @@ bool read_archive(const std::string& path, Archive* archive, std::string* error)
 
 bool dataset_allows_nan(const std::string& name) {
   for (const char* n : {"estimation/measured", "estimation/innovation", "estimation/innovation_covariance",
-                        "estimation/nis"})
+                        "estimation/nis", "estimation/gantry/innovation", "estimation/gantry/innovation_covariance",
+                        "estimation/gantry/nis", "estimation/liquid/measured", "estimation/liquid/innovation",
+                        "estimation/liquid/innovation_covariance", "estimation/liquid/nis"})
     if (name == n) return true;
   return false;
 }

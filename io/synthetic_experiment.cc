@@ -172,6 +172,14 @@ bool synthesize_experiment(const Scenario& scenario, const SyntheticOptions& opt
   return true;
 }
 
+Vec2 gantry_report(const Vec2& truth, const GantryReportOptions& options, PortableRandom* rng) {
+  const double nx = rng->normal();  // x first: the order is part of the portable sequence
+  const double ny = rng->normal();
+  Vec2 y = truth + options.position_noise * Vec2(nx, ny);
+  if (options.quantum > 0.0) y = (y / options.quantum).array().round().matrix() * options.quantum;
+  return y;
+}
+
 bool synthesize_gantry(const Scenario& scenario, const GantryReportOptions& options, GantryExperiment* out,
                        std::string* error) {
   if (!scenario.gantry_dynamics) {
@@ -198,11 +206,9 @@ bool synthesize_gantry(const Scenario& scenario, const GantryReportOptions& opti
     g.velocity.push_back(s.velocity);
     g.current.push_back(s.current);
     if (k % std::size_t(options.report_every) != 0) return;
-    Vec2 y = s.position + options.position_noise * Vec2(rng.normal(), rng.normal());
-    if (options.quantum > 0.0) y = (y / options.quantum).array().round().matrix() * options.quantum;
     g.report_step.push_back(k);
     g.report_time.push_back(p.state().time);
-    g.report_position.push_back(y);
+    g.report_position.push_back(gantry_report(s.position, options, &rng));
   };
   const mpc::SimulationSummary summary = mpc::simulate(plant, *controller, o);
   if (summary.termination == mpc::SimulationSummary::Termination::kNonFinite) {

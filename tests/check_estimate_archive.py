@@ -11,8 +11,21 @@ Recomputes from the stored datasets, not from the engine's numbers:
   - with truth: /summary rms_position_error, rms_velocity_error,
     rms_measurement_error and rms_gradient_error from the datasets;
   - /timeseries/droplet_position is /estimation/position.
+gantry-dual (/estimation/gantry) and liquid-dual (/estimation/liquid):
+  - the true parameters stored (truth/parameters) against the scenario's own
+    TOML (/scenario/text, read here with tomllib): c_L/m_L, b_L/m_L from
+    [gantry]; alpha = k/(rho c_p), beta/(rho c_p) from [liquid];
+  - the NIS from the stored innovation and its covariance, and the summary's
+    mean NIS; the final parameters, their sigma and the "within 2 sigma"
+    flags of /summary from the last row; covariances symmetric PSD;
+  - gantry: every report within half a quantum of the true position (noise
+    0) and on the 0.001 mm grid, the RMS position error from the datasets;
+  - liquid: its measurement is the droplet filter's gradient (rows at
+    /estimation/input_time), the RMS gradient error from the datasets.
 --same-as OTHER: /estimation/position and velocity equal OTHER's bit for bit
 (the same frames through a tracked CSV and from the archive).
+--truth-within-2sigma: the duals' final parameters lie within 2 sigma of the truth;
+--learned F: and their final sigma is at most F times the prior's (row 0).
 Options: --better-than-camera (the filter's RMS position error is below the
 camera's), --nis-consistent (the mean NIS lies in the 95 % band of the mean).
 """
@@ -31,7 +44,113 @@ def close(a, b, rel=1e-9, abs_=0.0):
     return abs(a - b) <= rel * max(abs(a), abs(b)) + abs_
 
 
+def check_spd(path, key, c):
+    scale = np.abs(c).max(axis=(1, 2), keepdims=True)
+    if np.any(np.abs(c - np.transpose(c, (0, 2, 1))) > 1e-9 * scale):
+        fail(path, f"/estimation/{key} is not symmetric (to 1e-9 of its largest entry)")
+    lam = np.linalg.eigvalsh(c)
+    if np.any(lam < -1e-12 * np.maximum(1.0, np.abs(lam).max(axis=1, keepdims=True))):
+        fail(path, f"/estimation/{key} has a negative eigenvalue")
+
+
+def check_dual(path, args, e, s, scenario, group, names, truth):
+    """The parameter group /estimation/GROUP of gantry-dual or liquid-dual."""
+    g = {k[len(group) + 1:]: v for k, v in e.items() if k.startswith(group + "/")}
+    n = g["t"].shape[0]
+    for k, v in g.items():
+        if k != "truth/parameters" and v.shape[0] != n:
+            fail(path, f"/estimation/{group}/{k} has {v.shape[0]} rows, /estimation/{group}/t {n}")
+    if not np.all(np.diff(g["t"]) >= 0):
+        fail(path, f"/estimation/{group}/t decreases")
+    if not np.allclose(g["truth/parameters"], truth, rtol=1e-12, atol=0):
+        fail(path, f"/estimation/{group}/truth/parameters {g['truth/parameters']} but the scenario gives {truth}")
+    # NIS from the innovations.
+    used = np.isfinite(g["nis"])
+    for k in range(n):
+        if used[k]:
+            sk, Sk = g["innovation"][k], g["innovation_covariance"][k]
+            nis = sk @ np.linalg.solve(Sk, sk)
+            if not close(nis, g["nis"][k], rel=1e-8):
+                fail(path, f"/estimation/{group} row {k}: NIS {g['nis'][k]} stored, {nis} recomputed")
+        elif np.any(np.isfinite(g["innovation"][k])):
+            fail(path, f"/estimation/{group} row {k}: an innovation without a NIS")
+    mean = float(np.mean(g["nis"][used])) if used.any() else float("nan")
+    if used.any() and not close(mean, s[f"{group}_mean_nis"]):
+        fail(path, f"/summary {group}_mean_nis {s[f'{group}_mean_nis']} but the rows give {mean}")
+    for key in ("parameter_covariance",) + (("state_covariance",) if group == "gantry" else ("gradient_covariance",)):
+        check_spd(path, f"{group}/{key}", g[key])
+    # The final parameters and the summary's flags.
+    p, cov = g["parameters"][-1], g["parameter_covariance"][-1]
+    inside = []
+    for i, name in enumerate(names):
+        sigma = float(np.sqrt(cov[i, i]))
+        if not close(p[i], s[f"{group}_final_{name}"]) or not close(sigma, s[f"{group}_{name}_sigma"]):
+            fail(path, f"/summary {group}_final_{name} / _sigma disagree with the last row")
+        within = abs(p[i] - truth[i]) <= 2.0 * sigma
+        if within != bool(s[f"{group}_{name}_within_2sigma"]):
+            fail(path, f"/summary {group}_{name}_within_2sigma {s[f'{group}_{name}_within_2sigma']} but "
+                       f"|{p[i]:.6g} - {truth[i]:.6g}| vs 2 sigma {2 * sigma:.3g} says {within}")
+        if args.learned is not None and not sigma <= args.learned * np.sqrt(g["parameter_covariance"][0][i, i]):
+            fail(path, f"{group} {name}: the final sigma {sigma:.3g} is not below {args.learned} x the prior's")
+        if args.truth_within_2sigma and not within:
+            fail(path, f"{group} {name}: {p[i]:.6g} is not within 2 sigma ({2 * sigma:.3g}) of the truth {truth[i]:.6g}")
+        inside.append(f"{name} {p[i]:.5g} +- {sigma:.2g} (truth {truth[i]:.5g}, prior {g['parameters'][0][i]:.5g})")
+    if group == "gantry":
+        err = g["measured"][1:] - g["truth/position"][1:]
+        q = s["gantry_report_quantum"]
+        if s["gantry_report_noise"] == 0.0 and q > 0.0:
+            if np.abs(err).max() > 0.5 * q * (1 + 1e-6):
+                fail(path, f"a report is {np.abs(err).max():.3g} m from the truth, more than half a quantum")
+            if np.abs(g["measured"] / q - np.round(g["measured"] / q)).max() > 1e-6:
+                fail(path, "a report is not on the quantum's grid")
+        rms = float(np.sqrt(np.mean(np.sum((g["position"][1:] - g["truth/position"][1:]) ** 2, axis=1))))
+        if not close(rms, s["gantry_rms_position_error"]):
+            fail(path, f"/summary gantry_rms_position_error {s['gantry_rms_position_error']} but the datasets give {rms}")
+        print(f"{path}: gantry {n - 1} reports; {'; '.join(inside)}; mean NIS {mean:.3f}; RMS position "
+              f"{1e6 * rms:.3f} um")
+    else:
+        if not np.array_equal(g["t"], e["input_time"]):
+            fail(path, "/estimation/liquid/t is not the droplet filter's input_time")
+        meas = np.isfinite(g["measured"][:, 0])
+        if not np.array_equal(g["measured"][meas], e["gradient"][meas]):
+            fail(path, "/estimation/liquid/measured is not the droplet filter's gradient")
+        if not np.all(meas[1:] == np.isin(e["status"][1:], (0, 3))):
+            fail(path, "the liquid filter's measurements are not the droplet filter's measured rows")
+        if "truth/gradient_at_droplet" in g:
+            err = g["gradient_at_droplet"][1:] - g["truth/gradient_at_droplet"][1:]
+            rms = float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
+            if not close(rms, s["liquid_rms_gradient_error"]):
+                fail(path, f"/summary liquid_rms_gradient_error {s['liquid_rms_gradient_error']} but the "
+                           f"datasets give {rms}")
+        print(f"{path}: liquid {int(meas.sum())} updates; {'; '.join(inside)}; mean NIS {mean:.3f}")
+
+
+def scenario_truth(path, text):
+    import tomllib
+    sc = tomllib.loads(text)
+    gantry = sc.get("gantry", {})
+    liquid = sc.get("liquid", {})
+    out = {}
+    if gantry:
+        m = gantry.get("mass", 1.0)
+        out["gantry"] = np.array([gantry.get("friction", 2.0) / m, gantry.get("gain", 10.0) / m])
+    if liquid:
+        rc = liquid["density"] * liquid["specific_heat"]
+        out["liquid"] = np.array([liquid["conductivity"] / rc, liquid["absorption"] / rc])
+    return out
+
+
 def check(path, args):
+    with h5py.File(path, "r") as f:
+        if "estimation" in f and "gantry" in f["estimation"] and "t" not in f["estimation"]:
+            e = {}
+            f["estimation"].visititems(lambda k, v: e.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+            s = {k: float(v) for k, v in f["summary"].attrs.items()}
+            text = f["scenario/text"][()]
+            text = text.decode() if isinstance(text, bytes) else str(text)
+            check_dual(path, args, e, s, text, "gantry", ("drag_ratio", "gain_ratio"),
+                       scenario_truth(path, text)["gantry"])
+            return
     with h5py.File(path, "r") as f:
         if "estimation" not in f:
             fail(path, "no /estimation group")
@@ -45,6 +164,8 @@ def check(path, args):
         f["estimation"].visititems(visit)
         s = {k: float(v) for k, v in f["summary"].attrs.items()}
         ts_pos = f["timeseries/droplet_position"][()]
+        text = f["scenario/text"][()] if "scenario/text" in f else b""
+        text = text.decode() if isinstance(text, bytes) else str(text)
     for k, u in units.items():
         if u is None:
             fail(path, f"/estimation/{k} has no units attribute")
@@ -52,7 +173,7 @@ def check(path, args):
     if n < 3:
         fail(path, f"only {n} rows")
     for k, v in e.items():
-        if v.shape[0] != n:
+        if not k.startswith("liquid/") and v.shape[0] != n:
             fail(path, f"/estimation/{k} has {v.shape[0]} rows, /estimation/t {n}")
     if not np.all(np.diff(e["t"]) > 0):
         fail(path, "/estimation/t does not increase")
@@ -121,6 +242,9 @@ def check(path, args):
               f"mean NIS {s.get('mean_nis', float('nan')):.3f}")
     else:
         print(f"{path}: {n} rows (no truth); mean NIS {s.get('mean_nis', float('nan')):.3f}")
+    if "liquid/t" in e:
+        check_dual(path, args, e, s, text, "liquid", ("diffusivity", "heating_gain"),
+                   scenario_truth(path, text)["liquid"])
 
 
 def main():
@@ -128,6 +252,8 @@ def main():
     p.add_argument("archives", nargs="+")
     p.add_argument("--better-than-camera", action="store_true")
     p.add_argument("--nis-consistent", action="store_true")
+    p.add_argument("--truth-within-2sigma", action="store_true")
+    p.add_argument("--learned", type=float, help="the duals' final sigma at most this times the prior's")
     p.add_argument("--same-as", help="an archive whose estimates must be identical to the first one's")
     args = p.parse_args()
     for a in args.archives:

@@ -76,6 +76,16 @@ expect "--gate" "$bin" estimate "$good" --gate nan
 expect "--estimator" "$bin" estimate "$good" --estimator kalman
 expect "refuses this setup" "$bin" estimate "$good" --input-model free --discretisation explicit-euler
 expect "needs a scenario" "$bin" estimate "$good" --estimator droplet-dual
+# The gantry and liquid duals: an archive without gantry currents (the laser
+# placed instantly), a CSV (no plant steps), bad modes and modes past the cap
+# (exp1's 90 mm dish at 0.3 mm: 299 x 299 modes), a bad --dual-mode.
+expect "$archive: /timeseries/gantry_current is zero at every step" "$bin" estimate "$archive" --estimator gantry-dual
+expect "needs an archive of marangoni simulate or mpc" "$bin" estimate "$good" --estimator gantry-dual
+expect "needs an archive of marangoni simulate or mpc" "$bin" estimate "$good" --estimator liquid-dual
+expect "exceed the liquid filter's limit of 4096" "$bin" estimate "$archive" --estimator liquid-dual --modes 100
+expect "--modes" "$bin" estimate "$archive" --estimator liquid-dual --modes 0
+expect "--dual-mode" "$bin" estimate "$archive" --estimator droplet-dual --dual-mode both
+expect "--prior-scale" "$bin" estimate "$archive" --estimator gantry-dual --prior-scale 0
 sum_before=$(sha256sum "$good")
 set +e; "$bin" estimate "$good" -o "$good" 2> "$dir/log"; rc=$?; set -e
 [ $rc -eq 2 ] && grep -qF "is the input" "$dir/log" && [ "$(sha256sum "$good")" = "$sum_before" ] ||

@@ -8,6 +8,8 @@ rm -rf "$out"
 figures="paths distance speed thermal snapshot overview"
 [ "$kind" = mpc ] && figures="$figures mpc_paths mpc_curvilinear mpc_hysteresis mpc_target mpc_solves mpc_overview"
 [ "$kind" = estimation ] && figures="paths distance speed thermal overview estimation_position estimation_velocity estimation_gradient estimation_nis"
+[ "$kind" = gantry ] && figures="paths distance speed thermal overview estimation_gantry"
+[ "$kind" = liquid ] && figures="paths distance speed thermal overview estimation_position estimation_velocity estimation_gradient estimation_nis estimation_liquid"
 for f in $figures; do
   png="$out/$f.png"
   [ -s "$png" ] || { echo "missing $png"; exit 1; }

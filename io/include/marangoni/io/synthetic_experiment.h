@@ -99,6 +99,11 @@ struct GantryExperiment {
   std::vector<solvers::Vec2> report_position;
 };
 
+// One GRBL-like report of the true position: truth + position_noise N(0, 1)
+// per axis (two normals from rng, x then y), rounded to the nearest multiple
+// of quantum (none if 0).
+solvers::Vec2 gantry_report(const solvers::Vec2& truth, const GantryReportOptions& options, PortableRandom* rng);
+
 // Needs [gantry] dynamics = true. False with *error otherwise.
 bool synthesize_gantry(const Scenario& scenario, const GantryReportOptions& options, GantryExperiment* out,
                        std::string* error);
