@@ -51,6 +51,7 @@ struct EstimateArgs {
   double report_rate = 10.0;                  // gantry-dual: Hz of the synthetic GRBL reports
   double report_noise = 0.0;                  // gantry-dual: m per axis, before quantising to 0.001 mm
   std::size_t modes = 32;                     // liquid-dual: modes x modes kept
+  double process_noise = -1.0;                // liquid-dual: (K m)^2/s on the modes; < 0: the default
   std::string input_model = "random-walk";    // random-walk, free
   std::string discretisation = "semi-implicit";  // semi-implicit, explicit-euler, central
   double position_noise = -1.0;      // m; < 0: the camera's (sampled archive) or 1 px

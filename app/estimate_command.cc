@@ -46,6 +46,7 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
   options.report_noise = args.report_noise;
   options.seed = args.seed;
   options.modes = args.modes;
+  if (args.process_noise >= 0.0) options.liquid_process_noise = args.process_noise;
   if (gantry && args.acceleration_noise >= 0.0) options.gantry_acceleration_noise = args.acceleration_noise;
   options.filter.input_model = args.input_model == "free" ? est::InputModel::kFree : est::InputModel::kRandomWalk;
   options.filter.discretisation = args.discretisation == "explicit-euler" ? est::DropletDiscretisation::kExplicitEuler

@@ -96,6 +96,9 @@ int main(int argc, char** argv) {
   esti->add_option("--report-noise", estimate.report_noise,
                    "m: gantry-dual's report noise per axis, added before quantising to 0.001 mm")
       ->check(finite_range(0.0, 1.0))->capture_default_str();
+  esti->add_option("--process-noise", estimate.process_noise,
+                   "(K m)^2/s: liquid-dual's white heating-rate noise on the modes")
+      ->check(finite_range(0.0, 1e6));
   esti->add_option("--modes", estimate.modes, "liquid-dual: keep the lowest N x N modes of the scenario's mesh")
       ->check(CLI::Range(std::size_t(1), std::size_t(1000000)))->capture_default_str();
   esti->add_option("--input-model", estimate.input_model, "The gradient: random-walk (EKF) or free (unknown input)")

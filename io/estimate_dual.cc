@@ -372,7 +372,7 @@ EstimateOutcome run_liquid_estimate(const TrackedData& frames, const TrackedData
   est::LiquidDualOptions lo;
   // The truncated basis and (pulse-sum data) an unbounded liquid are model
   // errors: a little white heating noise keeps P from collapsing.
-  lo.process_noise = 1e-9;
+  lo.process_noise = options.liquid_process_noise;
   est::LiquidPrior prior;
   prior.parameters = options.prior_scale * truth;
   prior.parameter_sigma = options.parameter_relative_sigma * prior.parameters;
@@ -499,6 +499,9 @@ EstimateOutcome run_liquid_estimate(const TrackedData& frames, const TrackedData
     return it == sum.end() ? std::string("-") : fmt::format("{:.4g}", scale * it->second);
   };
   std::string r = droplet_report;
+  if (scenario.thermal_model == ThermalModelType::kPulseSum)
+    r += "note            the data's thermal model is the pulse sum (an unbounded liquid); the modal basis is 0 on "
+         "the domain's edge: expect a bias near it\n";
   r += fmt::format("liquid          {} x {} = {} modes of the {:.3g} mm mesh, {} updates\n",
                    basis->modes_x(), basis->modes_y(), m, 1e3 * so.element_size, used);
   for (int i = 0; i < 2; ++i) {

@@ -100,29 +100,34 @@ add_test(NAME e2e_estimate_gantry_dual_separate
 add_test(NAME e2e_estimate_gantry_dual_mpc
   COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/sec4_5_fe_mpc_gantry.h5 --estimator gantry-dual
           --prior-scale 1.5 -o ${E2E_DIR}/estimate_gantry_mpc.h5 --force)
-set_tests_properties(e2e_estimate_gantry_dual_mpc PROPERTIES
-  FIXTURES_SETUP e2e_dual_estimates_mpc FIXTURES_REQUIRED "e2e_mpc;e2e_dir")
+# liquid-dual on the FE closed loop (its model is the basis's, all but the
+# truncation to 32 x 32 modes) through a 20 um camera, the liquid 1.5x off.
 add_test(NAME e2e_estimate_liquid_dual
-  COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/gantry.h5 --estimator liquid-dual --prior-scale 1.5
-          --seed 6 -o ${E2E_DIR}/estimate_liquid.h5 --force)
-set_tests_properties(e2e_estimate_gantry_dual e2e_estimate_gantry_dual_separate e2e_estimate_liquid_dual PROPERTIES
+  COMMAND $<TARGET_FILE:marangoni> estimate ${E2E_DIR}/sec4_5_fe_mpc_gantry.h5 --estimator liquid-dual
+          --prior-scale 1.5 --camera-noise 2e-5 --seed 6 -o ${E2E_DIR}/estimate_liquid.h5 --force)
+set_tests_properties(e2e_estimate_gantry_dual_mpc e2e_estimate_liquid_dual PROPERTIES
+  FIXTURES_SETUP e2e_dual_estimates_mpc FIXTURES_REQUIRED "e2e_mpc;e2e_dir")
+set_tests_properties(e2e_estimate_gantry_dual e2e_estimate_gantry_dual_separate PROPERTIES
   FIXTURES_SETUP e2e_dual_estimates FIXTURES_REQUIRED "e2e_archives;e2e_dir")
 add_test(NAME h5py_estimate_check_dual
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py --truth-within-2sigma
-          ${E2E_DIR}/estimate_gantry.h5 ${E2E_DIR}/estimate_gantry_separate.h5 ${E2E_DIR}/estimate_liquid.h5)
-# The closed loop excites the gantry: both ratios learnt to 1 % of the prior's sigma.
-add_test(NAME h5py_estimate_check_gantry_mpc
+          ${E2E_DIR}/estimate_gantry.h5 ${E2E_DIR}/estimate_gantry_separate.h5)
+# The closed loop excites the gantry: both ratios learnt to 1 % of the prior's
+# sigma; the liquid's heating gain to half of it (alpha hardly: 2 s of data).
+add_test(NAME h5py_estimate_check_dual_mpc
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py --truth-within-2sigma
-          --learned 0.01 ${E2E_DIR}/estimate_gantry_mpc.h5)
-set_tests_properties(h5py_estimate_check_gantry_mpc PROPERTIES FIXTURES_REQUIRED "e2e_dual_estimates_mpc;e2e_dir")
+          --learned gantry_drag_ratio=0.01 --learned gantry_gain_ratio=0.01 --learned liquid_heating_gain=0.5
+          ${E2E_DIR}/estimate_gantry_mpc.h5 ${E2E_DIR}/estimate_liquid.h5)
+set_tests_properties(h5py_estimate_check_dual_mpc PROPERTIES FIXTURES_REQUIRED "e2e_dual_estimates_mpc;e2e_dir")
 add_test(NAME plot_estimate_gantry
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni>
           ${E2E_DIR}/estimate_gantry.h5 ${E2E_DIR}/estimate_gantry_plots gantry)
 add_test(NAME plot_estimate_liquid
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_plot.sh $<TARGET_FILE:marangoni>
           ${E2E_DIR}/estimate_liquid.h5 ${E2E_DIR}/estimate_liquid_plots liquid)
-set_tests_properties(h5py_estimate_check_dual plot_estimate_gantry plot_estimate_liquid PROPERTIES
+set_tests_properties(h5py_estimate_check_dual plot_estimate_gantry PROPERTIES
   FIXTURES_REQUIRED "e2e_dual_estimates;e2e_dir")
+set_tests_properties(plot_estimate_liquid PROPERTIES FIXTURES_REQUIRED "e2e_dual_estimates_mpc;e2e_dir")
 
 # ---- The closed loop: marangoni mpc on the presets, checked independently ------
 foreach(preset sec4_4_pulse_sum_mpc sec4_5_spectral_mpc sec4_5_fe_mpc_gantry)

@@ -25,7 +25,8 @@ gantry-dual (/estimation/gantry) and liquid-dual (/estimation/liquid):
 --same-as OTHER: /estimation/position and velocity equal OTHER's bit for bit
 (the same frames through a tracked CSV and from the archive).
 --truth-within-2sigma: the duals' final parameters lie within 2 sigma of the truth;
---learned F: and their final sigma is at most F times the prior's (row 0).
+--learned GROUP_NAME=F (repeatable, e.g. liquid_heating_gain=0.5): that
+parameter's final sigma is at most F times its prior's (row 0).
 Options: --better-than-camera (the filter's RMS position error is below the
 camera's), --nis-consistent (the mean NIS lies in the 95 % band of the mean).
 """
@@ -90,8 +91,9 @@ def check_dual(path, args, e, s, scenario, group, names, truth):
         if within != bool(s[f"{group}_{name}_within_2sigma"]):
             fail(path, f"/summary {group}_{name}_within_2sigma {s[f'{group}_{name}_within_2sigma']} but "
                        f"|{p[i]:.6g} - {truth[i]:.6g}| vs 2 sigma {2 * sigma:.3g} says {within}")
-        if args.learned is not None and not sigma <= args.learned * np.sqrt(g["parameter_covariance"][0][i, i]):
-            fail(path, f"{group} {name}: the final sigma {sigma:.3g} is not below {args.learned} x the prior's")
+        factor = dict(args.learned).get(f"{group}_{name}")
+        if factor is not None and not sigma <= factor * np.sqrt(g["parameter_covariance"][0][i, i]):
+            fail(path, f"{group} {name}: the final sigma {sigma:.3g} is not below {factor} x the prior's")
         if args.truth_within_2sigma and not within:
             fail(path, f"{group} {name}: {p[i]:.6g} is not within 2 sigma ({2 * sigma:.3g}) of the truth {truth[i]:.6g}")
         inside.append(f"{name} {p[i]:.5g} +- {sigma:.2g} (truth {truth[i]:.5g}, prior {g['parameters'][0][i]:.5g})")
@@ -253,7 +255,10 @@ def main():
     p.add_argument("--better-than-camera", action="store_true")
     p.add_argument("--nis-consistent", action="store_true")
     p.add_argument("--truth-within-2sigma", action="store_true")
-    p.add_argument("--learned", type=float, help="the duals' final sigma at most this times the prior's")
+    p.add_argument("--learned", action="append", default=[],
+                   type=lambda v: (v.split("=")[0], float(v.split("=")[1])),
+                   help="GROUP_NAME=F (e.g. gantry_drag_ratio=0.01): that parameter's final sigma is at most F "
+                        "times the prior's")
     p.add_argument("--same-as", help="an archive whose estimates must be identical to the first one's")
     args = p.parse_args()
     for a in args.archives:

@@ -59,6 +59,12 @@ struct EstimateOptions {
   // liquid-dual: the lowest modes x modes of the scenario's mesh (fewer where
   // the mesh has fewer), at most kMaxLiquidModes in all.
   std::size_t modes = 32;
+  // liquid-dual: white heating-rate noise on the modes, (K m)^2/s
+  // (LiquidDualOptions::process_noise). 1e-12: on the 32 x 32 modes of the
+  // Tab. 4.5 mesh 1e-9 (the Monte Carlo's, 12 x 9 modes of 1 mm) left a
+  // predicted gradient sigma of ~50 K/m, so the measurements taught nothing;
+  // 0 was overconfident on the truncated basis (README "marangoni estimate").
+  double liquid_process_noise = 1e-12;
 };
 
 enum class EstimateOutcome { kOk, kBadInput, kFailure };
