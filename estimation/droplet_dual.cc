@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "marangoni/estimation/dual.h"
+#include "internal/checks.h"
 
 namespace marangoni::estimation {
 
@@ -12,14 +13,8 @@ using Eigen::Matrix2d;
 using Eigen::Vector2d;
 using Eigen::Vector4d;
 
-bool positive_finite(double x) { return std::isfinite(x) && x > 0.0; }
-
-Matrix diagonal(const Vector2d& v) {
-  Matrix D = Matrix::Zero(2, 2);
-  D(0, 0) = v(0);
-  D(1, 1) = v(1);
-  return D;
-}
+using internal::diagonal;
+using internal::positive_finite;
 
 // -drag(v): -|v| v (quadratic) or -v (linear), the regressor of c/m.
 Vector2d drag_regressor(solvers::DragLaw law, const Vector2d& v) {

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "marangoni/estimation/unknown_input.h"
+#include "internal/checks.h"
 
 namespace marangoni::estimation {
 
@@ -11,7 +12,7 @@ namespace {
 
 using Matrix42 = Eigen::Matrix<double, 4, 2>;
 
-bool positive_finite(double x) { return std::isfinite(x) && x > 0.0; }
+using internal::positive_finite;
 
 // How white force noise enters the state over one step: B per unit of b/m dt,
 // so Q_z = acceleration_noise * dt * N N^T.

@@ -2,6 +2,7 @@
 #include <cmath>
 
 #include "marangoni/estimation/dual.h"
+#include "internal/checks.h"
 
 namespace marangoni::estimation {
 
@@ -40,14 +41,8 @@ Matrix4d gantry_process_noise(double acceleration_noise, double dt) {
   return acceleration_noise * dt * N * N.transpose();
 }
 
-bool positive_finite(double x) { return std::isfinite(x) && x > 0.0; }
-
-Matrix diagonal(const Vector2d& v) {
-  Matrix D = Matrix::Zero(2, 2);
-  D(0, 0) = v(0);
-  D(1, 1) = v(1);
-  return D;
-}
+using internal::diagonal;
+using internal::positive_finite;
 
 }  // namespace
 

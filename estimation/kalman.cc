@@ -1,11 +1,22 @@
 #include "marangoni/estimation/kalman.h"
 
+#include "internal/checks.h"
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <cmath>
 #include <limits>
 
 namespace marangoni::estimation {
+
+namespace internal {
+Matrix diagonal(const Eigen::Vector2d& v) {
+  Matrix D = Matrix::Zero(2, 2);
+  D(0, 0) = v(0);
+  D(1, 1) = v(1);
+  return D;
+}
+}  // namespace internal
 
 const char* to_string(StepStatus status) {
   switch (status) {

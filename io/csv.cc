@@ -33,6 +33,31 @@ std::vector<std::string> split(const std::string& line) {
 
 }  // namespace
 
+bool for_each_csv_row(const std::string& path, const std::string& text, CsvError* error,
+                      const std::function<bool(int line, const std::vector<std::string>& cells)>& row,
+                      int* last_line) {
+  int line_no = 0;
+  for (std::size_t at = 0; at < text.size();) {
+    const std::size_t line_end = std::min(text.find('\n', at), text.size());
+    const std::string raw = text.substr(at, std::min(line_end - at, kMaxCsvLine + 1));
+    at = line_end + 1;
+    ++line_no;
+    *last_line = line_no;
+    if (raw.size() > kMaxCsvLine) {
+      *error = {path, line_no, "", fmt::format("the line is longer than {} characters", kMaxCsvLine)};
+      return false;
+    }
+    if (raw.find('\0') != std::string::npos) {
+      *error = {path, line_no, "", "the line holds a NUL byte: not a text CSV file"};
+      return false;
+    }
+    const std::string line = trim(raw);
+    if (line.empty() || line[0] == '#') continue;
+    if (!row(line_no, split(line))) return false;
+  }
+  return true;
+}
+
 bool read_input_file(const std::string& path, std::size_t max_bytes, std::string* text,
                      std::string* error) {
   // O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then refuses it.
@@ -98,32 +123,17 @@ bool read_numeric_csv(const std::string& path, const std::vector<std::string>& c
   std::vector<std::vector<double>> out;
   int line_no = 0;
   bool header_seen = false;
-  for (std::size_t at = 0; at < text.size();) {
-    const std::size_t line_end = std::min(text.find('\n', at), text.size());
-    const std::string raw = text.substr(at, std::min(line_end - at, kMaxCsvLine + 1));
-    at = line_end + 1;
-    ++line_no;
-    if (raw.size() > kMaxCsvLine) {
-      *error = {path, line_no, "", fmt::format("the line is longer than {} characters", kMaxCsvLine)};
-      return false;
-    }
-    if (raw.find('\0') != std::string::npos) {
-      *error = {path, line_no, "", "the line holds a NUL byte: not a text CSV file"};
-      return false;
-    }
-    const std::string line = trim(raw);
-    if (line.empty() || line[0] == '#') continue;
-    const auto cells = split(line);
+  const bool walked = for_each_csv_row(path, text, error, [&](int line, const std::vector<std::string>& cells) {
     if (!header_seen) {
       if (cells != columns) {
-        *error = {path, line_no, "", fmt::format("the header must be exactly: {} ({})", header, with_units)};
+        *error = {path, line, "", fmt::format("the header must be exactly: {} ({})", header, with_units)};
         return false;
       }
       header_seen = true;
-      continue;
+      return true;
     }
     if (cells.size() != columns.size()) {
-      *error = {path, line_no, "",
+      *error = {path, line, "",
                 fmt::format("expected {} values ({}), found {}", columns.size(), header, cells.size())};
       return false;
     }
@@ -132,13 +142,15 @@ bool read_numeric_csv(const std::string& path, const std::vector<std::string>& c
       const std::string& cell = cells[c];
       const auto [end, ec] = std::from_chars(cell.data(), cell.data() + cell.size(), v[c]);
       if (ec != std::errc() || end != cell.data() + cell.size() || !std::isfinite(v[c])) {
-        *error = {path, line_no, columns[c], fmt::format("'{}' is not a finite number ({})", cell, units[c])};
+        *error = {path, line, columns[c], fmt::format("'{}' is not a finite number ({})", cell, units[c])};
         return false;
       }
     }
     out.push_back(std::move(v));
-    if (lines) lines->push_back(line_no);
-  }
+    if (lines) lines->push_back(line);
+    return true;
+  }, &line_no);
+  if (!walked) return false;
   if (!header_seen || out.size() < 2) {
     *error = {path, line_no, "", fmt::format("needs the header {} and at least two rows", header)};
     return false;

@@ -22,23 +22,6 @@ const char* const kUnits[] = {"s", "m", "m", "0 or 1", "m", "m"};
 constexpr std::size_t kNumColumns = std::size(kColumns);
 constexpr const char* kHeader = "t,laser_x,laser_y,laser_on,droplet_x,droplet_y";
 
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r") - b + 1);
-}
-
-std::vector<std::string> split(const std::string& line) {
-  std::vector<std::string> out;
-  std::size_t start = 0;
-  while (true) {
-    const auto comma = line.find(',', start);
-    out.push_back(trim(line.substr(start, comma - start)));
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return out;
-}
 
 bool is_nan_or_inf_literal(std::string cell) {
   for (char& c : cell) c = char(std::tolower(static_cast<unsigned char>(c)));
@@ -266,40 +249,25 @@ bool read_tracked_csv(const std::string& path, TrackedData* data, CsvError* erro
   d.laser_power_in_watts = false;
   int line_no = 0, previous_line = 0;
   bool header_seen = false;
-  for (std::size_t at = 0; at < text.size();) {
-    const std::size_t line_end = std::min(text.find('\n', at), text.size());
-    const std::string raw = text.substr(at, std::min(line_end - at, kMaxCsvLine + 1));
-    at = line_end + 1;
-    ++line_no;
-    if (raw.size() > kMaxCsvLine) {
-      *error = {path, line_no, "", fmt::format("the line is longer than {} characters", kMaxCsvLine)};
-      return false;
-    }
-    if (raw.find('\0') != std::string::npos) {
-      *error = {path, line_no, "", "the line holds a NUL byte: not a text CSV file"};
-      return false;
-    }
-    const std::string line = trim(raw);
-    if (line.empty() || line[0] == '#') continue;
-    const auto cells = split(line);
+  const bool walked = for_each_csv_row(path, text, error, [&](int line, const std::vector<std::string>& cells) {
     if (!header_seen) {
       if (cells != std::vector<std::string>(std::begin(kColumns), std::end(kColumns))) {
-        *error = {path, line_no, "",
+        *error = {path, line, "",
                   fmt::format("the header must be exactly: {} (s, m, m, 0 or 1, m, m)", kHeader)};
         return false;
       }
       header_seen = true;
-      continue;
+      return true;
     }
     if (cells.size() != kNumColumns) {
-      *error = {path, line_no, "",
+      *error = {path, line, "",
                 fmt::format("expected {} values ({}), found {}", kNumColumns, kHeader, cells.size())};
       return false;
     }
     double v[kNumColumns];
-    if (!parse_row(path, line_no, cells, v, error)) return false;
+    if (!parse_row(path, line, cells, v, error)) return false;
     if (!d.time.empty() && !(v[0] > d.time.back())) {
-      *error = {path, line_no, "t",
+      *error = {path, line, "t",
                 v[0] == d.time.back()
                     ? fmt::format("{} s repeats the time of the previous frame (line {}): times must strictly "
                                   "increase", cells[0], previous_line)
@@ -311,8 +279,10 @@ bool read_tracked_csv(const std::string& path, TrackedData* data, CsvError* erro
     d.laser_position.emplace_back(v[1], v[2]);
     d.laser_power.push_back(v[3]);
     d.droplet_position.emplace_back(v[4], v[5]);
-    previous_line = line_no;
-  }
+    previous_line = line;
+    return true;
+  }, &line_no);
+  if (!walked) return false;
   if (!header_seen) {
     *error = {path, line_no, "", fmt::format("has no header line; it must be exactly: {}", kHeader)};
     return false;

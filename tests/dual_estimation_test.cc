@@ -13,6 +13,7 @@
 #include "marangoni/solvers/gantry.h"
 #include "marangoni/solvers/plant.h"
 #include "marangoni/solvers/pulse_sum_model.h"
+#include "estimation_fixtures.h"
 
 namespace {
 
@@ -21,15 +22,8 @@ namespace ms = marangoni::solvers;
 using Eigen::Vector2d;
 using Eigen::Vector4d;
 
-struct Rng {
-  explicit Rng(std::uint64_t seed) : engine(seed) {}
-  double uniform() { return (double(engine() >> 11) + 0.5) * 0x1p-53; }
-  double normal() {
-    const double r = std::sqrt(-2.0 * std::log(uniform())), a = 2.0 * M_PI * uniform();
-    return r * std::cos(a);
-  }
-  std::mt19937_64 engine;
-};
+using marangoni::testing::PushedRun;
+using marangoni::testing::Rng;
 
 TEST(GantryDual, TrapezoidStepIsThePlantsGantryStep) {
   const ms::GantryParameters g;  // Tab. 4.1
@@ -101,7 +95,7 @@ TEST(GantryDual, RecoversFrictionAndGainRatiosWithinTwoSigma) {
   for (auto mode : {me::DualMode::kSeparate, me::DualMode::kJoint}) {
     const Coverage c = gantry_monte_carlo(mode, 100);
     for (int i = 0; i < 2; ++i) {
-      EXPECT_GE(c.covered[i], 90) << "mode " << int(mode) << " parameter " << i << " mean sigma "
+      EXPECT_GE(c.covered[i], 0.9 * c.runs) << "mode " << int(mode) << " parameter " << i << " mean sigma "
                                   << c.sigma[i] << " mean |error| " << c.error[i];
       // And the data taught it something: the posterior is far tighter than the prior.
       EXPECT_LT(c.sigma[i], (i == 0 ? 2.0 : 5.0) / 20.0);
@@ -112,47 +106,9 @@ TEST(GantryDual, RecoversFrictionAndGainRatiosWithinTwoSigma) {
   }
 }
 
-// The pushed droplet of estimation_test, kept with the field at every frame
-// (a clone of the plant's thermal model) for the dual's gradient_at.
-struct PushedRun {
-  std::vector<double> t;
-  std::vector<ms::DropletState> truth;
-  std::map<long, std::unique_ptr<ms::ThermalModel>> field;  // by frame index
-  double frame_dt = 0.125;
-};
-
 ms::DropletParameters seed_droplet() { return {}; }
 
-PushedRun pushed_run(double duration) {
-  ms::PlantOptions options;
-  options.step = 0.005;
-  ms::PlantState initial;
-  initial.laser_power = 0.003;
-  initial.gantry.position = Vector2d(-2.5e-3, 0.0);
-  initial.laser_target = initial.gantry.position;
-  ms::PulseSumOptions pulse;
-  pulse.compression_tolerance = 1e-6;
-  ms::Plant plant(options, {}, seed_droplet(),
-                  std::make_unique<ms::PulseSumModel>(ms::LiquidProperties{}, ms::LaserBeam{}, pulse),
-                  initial);
-  PushedRun run;
-  const int per_frame = int(std::lround(run.frame_dt / options.step));
-  const int frames = int(std::lround(duration / run.frame_dt));
-  for (int f = 0; f <= frames; ++f) {
-    run.t.push_back(plant.state().time);
-    run.field[f] = plant.thermal().clone();
-    run.truth.push_back(plant.state().droplet);
-    for (int s = 0; s < per_frame; ++s) {
-      const double heading = 0.7 * std::sin(0.4 * plant.state().time);
-      // Power on for 4 s, off for 2 s: coasting phases show the drag.
-      const double power = std::fmod(plant.state().time, 6.0) < 4.0 ? 0.003 : 0.0;
-      const Vector2d target = plant.state().droplet.position -
-                              2.5e-3 * Vector2d(std::cos(heading), std::sin(heading));
-      plant.step({target, power});
-    }
-  }
-  return run;
-}
+PushedRun pushed_run(double duration) { return marangoni::testing::pushed_run(duration, true); }
 
 Coverage droplet_monte_carlo(const PushedRun& data, me::DualMode mode, me::InputModel input,
                              int runs) {
@@ -170,10 +126,13 @@ Coverage droplet_monte_carlo(const PushedRun& data, me::DualMode mode, me::Input
     prior.state = data.truth[0];
     prior.velocity_sigma = 1e-3;
     prior.gradient_sigma = 2.0;
-    ms::DropletParameters start = p;  // start 40 % off in both ratios
-    start.drag *= 1.4;
-    start.thermal_gain *= 0.6;
-    const Vector2d sigma(0.5 * truth(0), 0.5 * std::abs(truth(1)));
+    // The prior: its mean drawn about the truth with the stated 30 % standard
+    // deviation, as a Bayesian filter assumes (then a consistent filter
+    // covers the truth with its 2 sigma in ~95 % of runs).
+    ms::DropletParameters start = p;
+    start.drag *= std::max(0.1, 1.0 + 0.3 * rng.normal());
+    start.thermal_gain *= std::max(0.1, 1.0 + 0.3 * rng.normal());
+    const Vector2d sigma(0.3 * truth(0), 0.3 * std::abs(truth(1)));
     const auto gradient_at = [&](double t, const Vector2d& x) {
       const long frame = std::lround(t / data.frame_dt);
       return Vector2d(data.field.at(frame)->gradient_at(x));
@@ -209,23 +168,24 @@ TEST(DropletDual, RecoversDragAndGainRatiosWithinTwoSigma) {
               1e3 * data.truth.back().velocity.norm());
   for (auto mode : {me::DualMode::kSeparate, me::DualMode::kJoint}) {
     for (auto input : {me::InputModel::kRandomWalk, me::InputModel::kFree}) {
-      const Coverage c = droplet_monte_carlo(data, mode, input, 100);
+      const Coverage c = droplet_monte_carlo(data, mode, input, 200);
       std::printf("droplet %s/%s: c/m rel sigma %.3g rel |err| %.3g covered %d%%; b/m rel sigma "
                   "%.3g rel |err| %.3g covered %d%%; rel bias %.3g %.3g\n",
                   mode == me::DualMode::kJoint ? "joint" : "separate",
                   input == me::InputModel::kFree ? "free" : "random-walk", c.sigma[0], c.error[0],
-                  c.covered[0], c.sigma[1], c.error[1], c.covered[1], c.bias[0], c.bias[1]);
-      for (int i = 0; i < 2; ++i) EXPECT_GE(c.covered[i], 90) << "parameter " << i;
+                  100 * c.covered[0] / c.runs, c.sigma[1], c.error[1], 100 * c.covered[1] / c.runs,
+                  c.bias[0], c.bias[1]);
+      for (int i = 0; i < 2; ++i) EXPECT_GE(c.covered[i], 0.9 * c.runs) << "parameter " << i;
       if (mode == me::DualMode::kJoint) {
         // b/m is learnt: the posterior is several times tighter than the
-        // prior (0.5); c/m is not, in 30 s (drag changes the speed by ~1 %).
-        EXPECT_LT(c.sigma[1], 0.25);
+        // prior (0.3); c/m is not, in 30 s (drag changes the speed by ~1 %).
+        EXPECT_LT(c.sigma[1], 0.15);
         EXPECT_LT(std::abs(c.bias[1]), 0.05);
       } else {
         // Algorithm 4's one-step regression cannot pile up evidence: each
         // frame's second difference (dt^2 b g/m ~ 1e-6 m) is far below the
         // camera's 0.19 mm, and the posterior stays at the prior (README).
-        EXPECT_GT(c.sigma[1], 0.4);
+        EXPECT_GT(c.sigma[1], 0.25);
       }
     }
   }

@@ -15,6 +15,7 @@
 #include "marangoni/solvers/gantry.h"
 #include "marangoni/solvers/plant.h"
 #include "marangoni/solvers/pulse_sum_model.h"
+#include "estimation_fixtures.h"
 
 namespace {
 
@@ -25,31 +26,7 @@ using me::Vector;
 using Eigen::Vector2d;
 using Eigen::Vector4d;
 
-// Portable standard normals: Box-Muller on mt19937_64 (std::normal_distribution
-// differs between standard libraries).
-struct Rng {
-  explicit Rng(std::uint64_t seed) : engine(seed) {}
-  double uniform() { return (double(engine() >> 11) + 0.5) * 0x1p-53; }
-  double normal() {
-    if (has_spare) {
-      has_spare = false;
-      return spare;
-    }
-    const double r = std::sqrt(-2.0 * std::log(uniform())), a = 2.0 * M_PI * uniform();
-    spare = r * std::sin(a);
-    has_spare = true;
-    return r * std::cos(a);
-  }
-  Vector normal(const Matrix& covariance) {
-    Eigen::LLT<Matrix> llt(covariance);
-    Vector z(covariance.rows());
-    for (Eigen::Index i = 0; i < z.size(); ++i) z(i) = normal();
-    return llt.matrixL() * z;
-  }
-  std::mt19937_64 engine;
-  bool has_spare = false;
-  double spare = 0.0;
-};
+using marangoni::testing::Rng;
 
 // Two-sided 95 % bounds of the mean of `runs` chi-square(dof) variables.
 std::pair<double, double> mean_chi_square_bounds(double dof, int runs) {
@@ -372,45 +349,8 @@ TEST(DropletFilter, ExplicitEulerFailsTheRankTestAndSaysSo) {
   EXPECT_NE(me::DropletFilter::Create(options, seed_droplet(), {}, 0.0, &error), nullptr);
 }
 
-// The gradient a droplet meets when a laser pushes it: a pulse-sum plant with
-// the laser 2.5 mm behind the droplet, sampled at the frames. The tests use it
-// as an arbitrary, realistic input sequence.
-struct PushedDroplet {
-  std::vector<double> t;
-  std::vector<Vector2d> gradient;   // grad w at the droplet, at t
-  std::vector<Vector2d> laser;      // laser position at t
-};
-
-PushedDroplet pushed_droplet(double duration, double frame_dt) {
-  ms::PlantOptions options;
-  options.step = 0.005;
-  ms::PlantState initial;
-  initial.laser_power = 0.003;
-  initial.droplet.position = Vector2d(0.0, 0.0);
-  initial.gantry.position = Vector2d(-2.5e-3, 0.0);
-  initial.laser_target = initial.gantry.position;
-  ms::PulseSumOptions pulse;
-  pulse.compression_tolerance = 1e-6;
-  ms::Plant plant(options, {}, seed_droplet(),
-                  std::make_unique<ms::PulseSumModel>(ms::LiquidProperties{}, ms::LaserBeam{}, pulse),
-                  initial);
-  PushedDroplet out;
-  const int per_frame = int(std::lround(frame_dt / options.step));
-  const int frames = int(std::lround(duration / frame_dt));
-  for (int f = 0; f <= frames; ++f) {
-    out.t.push_back(plant.state().time);
-    out.gradient.push_back(plant.state().gradient);
-    out.laser.push_back(plant.state().gantry.position);
-    for (int s = 0; s < per_frame; ++s) {
-      // The laser keeps 2.5 mm behind, swinging +-40 degrees about +x.
-      const double heading = 0.7 * std::sin(0.4 * plant.state().time);
-      const Vector2d target = plant.state().droplet.position -
-                              2.5e-3 * Vector2d(std::cos(heading), std::sin(heading));
-      plant.step({target, 0.003});
-    }
-  }
-  return out;
-}
+// The gradient a droplet meets when a laser pushes it (estimation_fixtures.h):
+// the tests use it as an arbitrary, realistic input sequence.
 
 // Monte Carlo of the droplet filter on a truth that follows the filter's own
 // model, driven by the pushed droplet's gradient (kFree) or by a random walk
@@ -422,7 +362,7 @@ struct DropletMc {
 };
 
 DropletMc droplet_monte_carlo(me::InputModel model, ms::DragLaw law, int runs) {
-  const PushedDroplet input = pushed_droplet(20.0, 0.125);
+  const marangoni::testing::PushedRun input = marangoni::testing::pushed_run(20.0, false);
   const ms::DropletParameters p = seed_droplet(law);
   me::DropletFilterOptions options;
   options.input_model = model;

@@ -3,6 +3,7 @@
 // increase. Reference paths: "x,y" (m).
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,15 @@ struct CsvError {
   std::string message;
   std::string what() const;
 };
+
+// The rows of a CSV text: every line is checked (at most kMaxCsvLine
+// characters, no NUL byte), blank and '#' lines are skipped, and the rest is
+// split at commas with each cell trimmed of blanks. `row(line, cells)` is
+// called for each and returns false to stop (having set *error). Returns false
+// at the first refusal; *last_line gets the number of the last line read.
+bool for_each_csv_row(const std::string& path, const std::string& text, CsvError* error,
+                      const std::function<bool(int line, const std::vector<std::string>& cells)>& row,
+                      int* last_line);
 
 // Any CSV of numbers with exactly this header; at least two rows. `lines`
 // (optional) gets each row's line number.
