@@ -52,13 +52,7 @@ struct Record {
 
 // Truth at time t from the frames (exact at a frame, linear between).
 Vec2 truth_at(const TrackedData& d, const std::vector<Vec2>& series, double t) {
-  const auto& time = d.time;
-  if (t <= time.front()) return series.front();
-  if (t >= time.back()) return series.back();
-  const std::size_t hi = std::size_t(std::lower_bound(time.begin(), time.end(), t) - time.begin());
-  if (time[hi] == t) return series[hi];
-  const double w = (t - time[hi - 1]) / (time[hi] - time[hi - 1]);
-  return (1.0 - w) * series[hi - 1] + w * series[hi];
+  return interpolate_at(d.time, series, t);
 }
 
 Vec2 drag_force(const solvers::DropletParameters& p, const Vec2& v) {

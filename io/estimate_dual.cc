@@ -67,15 +67,6 @@ bool all_zero(const std::vector<Vec2>& v) {
                      [](const Vec2& x) { return x.x() == 0.0 && x.y() == 0.0; });
 }
 
-// Linear interpolation of a per-row series at time t (clamped at the ends).
-Vec2 at_time(const std::vector<double>& time, const std::vector<Vec2>& series, double t) {
-  if (t <= time.front()) return series.front();
-  if (t >= time.back()) return series.back();
-  const std::size_t hi = std::size_t(std::lower_bound(time.begin(), time.end(), t) - time.begin());
-  if (time[hi] == t) return series[hi];
-  const double w = (t - time[hi - 1]) / (time[hi] - time[hi - 1]);
-  return (1.0 - w) * series[hi - 1] + w * series[hi];
-}
 
 std::vector<Vec2> rows_of(const Dataset& d) {
   std::vector<Vec2> out(d.values.size() / 2);
@@ -427,7 +418,7 @@ EstimateOutcome run_liquid_estimate(const TrackedData& frames, const TrackedData
     const bool measurement =
         k > 0 && (s == int(est::StepStatus::kOk) || s == int(est::StepStatus::kRepaired));
     est::LiquidMeasurement z;
-    z.droplet = at_time(row_t, row_position, tk);
+    z.droplet = interpolate_at(row_t, row_position, tk);
     if (measurement) {
       z.gradient = row_gradient[k];
       z.gradient_covariance << row_gcov[4 * k], row_gcov[4 * k + 1], row_gcov[4 * k + 2],

@@ -231,6 +231,15 @@ const char* to_string(TrackedSource source) {
 
 bool TrackedData::dropped(std::size_t i) const { return std::isnan(droplet_position[i].x()); }
 
+Vec2 interpolate_at(const std::vector<double>& time, const std::vector<Vec2>& series, double t) {
+  if (t <= time.front()) return series.front();
+  if (t >= time.back()) return series.back();
+  const std::size_t hi = std::size_t(std::lower_bound(time.begin(), time.end(), t) - time.begin());
+  if (time[hi] == t) return series[hi];
+  const double w = (t - time[hi - 1]) / (time[hi] - time[hi - 1]);
+  return (1.0 - w) * series[hi - 1] + w * series[hi];
+}
+
 std::size_t TrackedData::dropped_frames() const {
   std::size_t k = 0;
   for (std::size_t i = 0; i < size(); ++i) k += dropped(i) ? 1 : 0;

@@ -61,6 +61,11 @@ struct TrackedData {
 // characters; a regular file of at most kMaxCsvBytes. The first rule broken
 // is reported as a CsvError naming the file, the line, the column and why.
 inline constexpr std::size_t kMinTrackedFrames = 3;
+
+// series at time t by linear interpolation between the samples at `time`
+// (increasing): exact at a sample, clamped to the ends outside them.
+solvers::Vec2 interpolate_at(const std::vector<double>& time,
+                             const std::vector<solvers::Vec2>& series, double t);
 bool read_tracked_csv(const std::string& path, TrackedData* data, CsvError* error);
 
 // Writes `data` in that format (laser_on = power > 0; positions with 17
