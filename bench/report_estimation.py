@@ -105,12 +105,20 @@ def main():
     except (OSError, StopIteration):
         pass
     compiler = subprocess.run(["c++", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    flags = set()
+    try:
+        flags = set(next(l.split(":", 1)[1].split() for l in open("/proc/cpuinfo") if l.startswith("flags")))
+    except (OSError, StopIteration):
+        pass
+    isa = ", ".join(f for f in ("avx512f", "avx2", "fma", "sse4_2") if f in flags) or "unknown"
     lines = [
         "# Estimation: the thermal gradient and the per-step cost",
         "",
         "Made by `./run bench-estimation` (`bench/report_estimation.py`); numbers are medians.",
         f"Machine: {cpu}, {context.get('num_cpus')} cores, {platform.machine()}; {compiler}; "
-        f"Release (`-O3`, the project's flags), run {context.get('date', '')}.",
+        f"Release (`-O3`, the project's flags), run {context.get('date', '')}. The CPU has {isa};",
+        "the estimators are compiled for the baseline x86-64 ISA (SSE2: Eigen's small dense",
+        "products, no dispatch): the same instructions on Intel and AMD; not measured on Intel.",
         "",
         "## The gradient at the droplet against the FE truth",
         "",
