@@ -99,19 +99,21 @@ const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vecto
       last_.status = StepStatus::kNonFinite;
       return last_;
     }
-    const double q = options_.filter.acceleration_noise * dt;
-    Eigen::Matrix<double, 4, 2> N;
-    N << dt * Matrix2d::Identity(), Matrix2d::Identity();
+    // The state's transition and force noise under the current parameters
+    // (N, and so Q_z, does not depend on the state for the semi-implicit step).
+    Eigen::Matrix4d A;
+    Eigen::Matrix<double, 4, 2> B;
+    droplet_transition(filter_->parameters(), DropletDiscretisation::kSemiImplicitEuler, z_prev, dt,
+                       &A, &B);
+    const Eigen::Matrix4d Q_z =
+        droplet_process_noise(B, filter_->parameters(), options_.filter.acceleration_noise, dt);
     if (options_.mode == DualMode::kSeparate) {
       // Alg. 4 lines 4-6: m_k = C (D_p + C_p p~) + noise, with R^p = R plus
       // the predicted position's uncertainty from the state estimate.
       Eigen::Matrix<double, 4, 2> Cp;
       Vector4d D;
       parameter_regression(droplet_.drag_law, z_prev, g, dt, &Cp, &D);
-      Eigen::Matrix4d A;
-      Eigen::Matrix<double, 4, 2> B;
-      droplet_transition(droplet_, DropletDiscretisation::kSemiImplicitEuler, z_prev, dt, &A, &B);
-      const Matrix P_pred = A * P_prev * A.transpose() + q * N * N.transpose();
+      const Matrix P_pred = A * P_prev * A.transpose() + Q_z;
       const Matrix Rp = R + P_pred.topLeftCorner(2, 2);
       KalmanFilter kf(options_.filter.kalman,
                       {parameters_.mean, parameters_.covariance +
@@ -139,20 +141,20 @@ const DropletDualEstimate& DropletDualEstimator::add_frame(double t, const Vecto
         solvers::DropletParameters p = droplet_;
         p.drag = s(4) * droplet_.mass;
         p.thermal_gain = s(5) * droplet_.mass;
-        Eigen::Matrix4d A;
-        Eigen::Matrix<double, 4, 2> B;
-        const Vector4d fz =
-            droplet_transition(p, DropletDiscretisation::kSemiImplicitEuler, s.head<4>(), dt, &A, &B);
+        Eigen::Matrix4d As;
+        Eigen::Matrix<double, 4, 2> Bs;
+        const Vector4d fz = droplet_transition(p, DropletDiscretisation::kSemiImplicitEuler,
+                                               s.head<4>(), dt, &As, &Bs);
         Vector out(6);
-        out << fz + B * g, s.tail<2>();
+        out << fz + Bs * g, s.tail<2>();
         J->setIdentity(6, 6);
-        J->topLeftCorner(4, 4) = A;
-        J->topLeftCorner(4, 2) += B * hessian;
+        J->topLeftCorner(4, 4) = As;
+        J->topLeftCorner(4, 2) += Bs * hessian;
         J->topRightCorner(4, 2) = Cp;
         return out;
       };
       Matrix Q = Matrix::Zero(6, 6);
-      Q.topLeftCorner(4, 4) = q * N * N.transpose();
+      Q.topLeftCorner(4, 4) = Q_z;
       Q.bottomRightCorner(2, 2) = diagonal(options_.parameter_noise) * dt;
       KalmanFilter ekf(options_.filter.kalman, joint_);
       parameter_status = ekf.predict(f, Q);

@@ -14,15 +14,6 @@ using Matrix42 = Eigen::Matrix<double, 4, 2>;
 
 using internal::positive_finite;
 
-// How white force noise enters the state over one step: B per unit of b/m dt,
-// so Q_z = acceleration_noise * dt * N N^T.
-Matrix42 noise_input(const Matrix42& B, double gain, double dt) { return B / (gain * dt); }
-
-Matrix process_noise(const DropletFilterOptions& o, const Matrix42& B, double gain, double dt) {
-  const Matrix42 N = noise_input(B, gain, dt);
-  return o.acceleration_noise * dt * (N * N.transpose());
-}
-
 // One step of the (x, v, d) random-walk model: f and its Jacobian (6 x 6).
 Vector random_walk_transition(const solvers::DropletParameters& p, DropletDiscretisation disc,
                               const Vector& s, double dt, Matrix* jacobian, Matrix42* B_out) {
@@ -140,7 +131,7 @@ DropletEstimate DropletFilter::predict_to(double t) const {
     const Vector s =
         random_walk_transition(droplet_, options_.discretisation, full_.mean, dt, &J, &B);
     Matrix Q = Matrix::Zero(6, 6);
-    Q.topLeftCorner<4, 4>() = process_noise(options_, B, droplet_.thermal_gain / droplet_.mass, dt);
+    Q.topLeftCorner<4, 4>() = droplet_process_noise(B, droplet_, options_.acceleration_noise, dt);
     Q.bottomRightCorner<2, 2>() = options_.input_noise * dt * Eigen::Matrix2d::Identity();
     const Matrix P = J * full_.covariance * J.transpose() + Q;
     out.state.position = s.head<2>();
@@ -158,7 +149,7 @@ DropletEstimate DropletFilter::predict_to(double t) const {
       droplet_transition(droplet_, options_.discretisation, full_.mean.head<4>(), dt, &A, &B);
   const Eigen::Vector4d z = f + B * input_;
   const Eigen::Matrix4d P = A * full_.covariance * A.transpose() +
-                            process_noise(options_, B, droplet_.thermal_gain / droplet_.mass, dt) +
+                            droplet_process_noise(B, droplet_, options_.acceleration_noise, dt) +
                             B * input_covariance_ * B.transpose();
   out.state.position = z.head<2>();
   out.state.velocity = z.tail<2>();
@@ -177,7 +168,6 @@ const DropletEstimate& DropletFilter::add_frame(double t, const Eigen::Vector2d&
     last_.status = StepStatus::kNonFinite;
     return last_;
   }
-  const double gain = droplet_.thermal_gain / droplet_.mass;
   const Matrix R = options_.position_noise * options_.position_noise * Matrix::Identity(2, 2);
   DropletEstimate next;
   next.time = t;
@@ -195,23 +185,16 @@ const DropletEstimate& DropletFilter::add_frame(double t, const Eigen::Vector2d&
         droplet_transition(droplet_, options_.discretisation, full_.mean, dt, &A, &B);
     Matrix C = Matrix::Zero(2, 4);
     C.leftCols(2).setIdentity();
-    const UnknownInputStep step = unknown_input_step(f, A, full_.covariance, B, C,
-                                                     process_noise(options_, B, gain, dt), R, position);
-    next.status = step.status;
-    if (step.status != StepStatus::kOk) {
-      if (step.status == StepStatus::kNotPositiveDefinite &&
-          options_.kalman.covariance_policy == CovariancePolicy::kRepair && step.state.allFinite() &&
-          step.covariance.allFinite()) {
-        next.status = StepStatus::kRepaired;
-      } else {
-        last_.status = step.status;
-        return last_;
-      }
+    const UnknownInputStep step =
+        unknown_input_step(f, A, full_.covariance, B, C, droplet_process_noise(B, droplet_, options_.acceleration_noise, dt), R,
+                           position, options_.kalman);
+    if (!advanced(step.status)) {
+      last_.status = step.status;
+      return last_;
     }
+    next.status = step.status;
     full_.mean = step.state;
-    full_.covariance = next.status == StepStatus::kRepaired
-                           ? repair_covariance(step.covariance, options_.kalman.min_eigenvalue)
-                           : step.covariance;
+    full_.covariance = step.covariance;
     input_ = step.input;
     input_covariance_ = step.input_covariance;
     next.gradient = input_;
@@ -220,15 +203,15 @@ const DropletEstimate& DropletFilter::add_frame(double t, const Eigen::Vector2d&
     next.innovation = step.innovation;
   } else {
     KalmanFilter ekf(options_.kalman, full_);
+    Matrix J;
     Matrix42 B;
-    random_walk_transition(droplet_, options_.discretisation, full_.mean, dt, nullptr, &B);
+    const Vector predicted =
+        random_walk_transition(droplet_, options_.discretisation, full_.mean, dt, &J, &B);
     Matrix Q = Matrix::Zero(6, 6);
-    Q.topLeftCorner<4, 4>() = process_noise(options_, B, gain, dt);
+    Q.topLeftCorner<4, 4>() = droplet_process_noise(B, droplet_, options_.acceleration_noise, dt);
     Q.bottomRightCorner<2, 2>() = options_.input_noise * dt * Eigen::Matrix2d::Identity();
-    const auto f = [&](const Vector& s, Matrix* J) {
-      return random_walk_transition(droplet_, options_.discretisation, s, dt, J, nullptr);
-    };
-    StepStatus status = ekf.predict(f, Q);
+    // Alg. 1 lines 5, 7, 8 as the linear predict about the estimate (one transition).
+    StepStatus status = ekf.predict(J, predicted - J * full_.mean, Q);
     if (!advanced(status)) {
       last_.status = status;
       return last_;

@@ -89,9 +89,9 @@ std::unique_ptr<GantryDualEstimator> GantryDualEstimator::Create(const GantryDua
   e->joint_.covariance.topLeftCorner(4, 4) = e->state_.covariance;
   e->joint_.covariance.bottomRightCorner(2, 2) = e->parameters_.covariance;
   e->anchor_ = y;
-  e->anchor_covariance_ = e->state_.covariance;
   e->current_ = prior.state.current;
   e->anchor_current_ = prior.state.current;
+  e->t0_ = t0;
   e->last_.time = t0;
   e->last_.state = y;
   e->last_.state_covariance = e->state_.covariance;
@@ -144,7 +144,8 @@ StepStatus GantryDualEstimator::advance(double dt, const Vector2d& current) {
   }
   steps_.push_back({dt, current});
   current_ = current;
-  last_.time += dt;
+  clock_.advance(dt);
+  last_.time = t0_ + clock_.now();
   last_.state = state_.mean;
   last_.state_covariance = state_.covariance;
   last_.parameters = parameters_.mean;
@@ -220,7 +221,6 @@ const GantryDualEstimate& GantryDualEstimator::measure(const Vector2d& position)
     return last_;
   }
   anchor_ = state_.mean;
-  anchor_covariance_ = state_.covariance;
   anchor_current_ = current_;
   steps_.clear();
   last_.state = state_.mean;

@@ -90,36 +90,34 @@ void kalman_correct_naive(const Vector& x_prior, const Matrix& P_prior, const Ve
 KalmanFilter::KalmanFilter(const KalmanOptions& options, const Estimate& initial)
     : options_(options), estimate_(initial) {}
 
-// Smallest eigenvalue of the correlation matrix D^-1/2 P D^-1/2: scale free,
-// so rounding shows as about -1e-16 whatever the units of the state.
-double smallest_correlation_eigenvalue(const Matrix& P) {
-  const Vector d = P.diagonal();
-  if (!(d.array() > 0.0).all()) return -1.0;
-  const Vector inv_sqrt = d.array().rsqrt();
-  const Matrix correlation = inv_sqrt.asDiagonal() * (0.5 * (P + P.transpose())) * inv_sqrt.asDiagonal();
-  return Eigen::SelfAdjointEigenSolver<Matrix>(correlation, Eigen::EigenvaluesOnly).eigenvalues()(0);
-}
-
-StepStatus KalmanFilter::accept(Matrix* P) {
+StepStatus apply_covariance_policy(const KalmanOptions& options, Matrix* P) {
   if (is_covariance(*P)) return StepStatus::kOk;
+  if (!P->allFinite()) return StepStatus::kNotPositiveDefinite;
   // A state measured to 1e-6 beside parameters known to 1 leaves P with a
   // condition number near 1e16, and the Cholesky test can fail on rounding
-  // alone. Eigenvalues of the correlation matrix above -rounding_tolerance
-  // are rounding: clipped at zero plus min_eigenvalue, and not reported.
-  if (P->allFinite() && smallest_correlation_eigenvalue(*P) > -kRoundingTolerance) {
-    const Vector d = P->diagonal();
+  // alone. In the correlation matrix D^-1/2 P D^-1/2 (scale free) rounding
+  // shows as eigenvalues of about -1e-16: those are clipped, not reported.
+  const Vector d = P->diagonal();
+  if ((d.array() > 0.0).all()) {
     const Vector sqrt_d = d.array().sqrt();
     Matrix correlation = sqrt_d.cwiseInverse().asDiagonal() * (*P) * sqrt_d.cwiseInverse().asDiagonal();
-    correlation = repair_covariance(correlation, 1e-14);
-    *P = sqrt_d.asDiagonal() * correlation * sqrt_d.asDiagonal();
-    *P = 0.5 * (*P + P->transpose());
-    if (is_covariance(*P)) return StepStatus::kOk;
+    correlation = 0.5 * (correlation + correlation.transpose());
+    const double smallest =
+        Eigen::SelfAdjointEigenSolver<Matrix>(correlation, Eigen::EigenvaluesOnly).eigenvalues()(0);
+    if (smallest > -kRoundingTolerance) {
+      Matrix clipped = sqrt_d.asDiagonal() * repair_covariance(correlation, 1e-14) * sqrt_d.asDiagonal();
+      clipped = 0.5 * (clipped + clipped.transpose());
+      if (is_covariance(clipped)) {
+        *P = std::move(clipped);
+        return StepStatus::kOk;
+      }
+    }
   }
-  if (options_.covariance_policy == CovariancePolicy::kRefuse || !P->allFinite()) {
-    return StepStatus::kNotPositiveDefinite;
-  }
-  *P = repair_covariance(*P, options_.min_eigenvalue);
-  return is_covariance(*P) ? StepStatus::kRepaired : StepStatus::kNotPositiveDefinite;
+  if (options.covariance_policy == CovariancePolicy::kRefuse) return StepStatus::kNotPositiveDefinite;
+  Matrix repaired = repair_covariance(*P, options.min_eigenvalue);
+  if (!is_covariance(repaired)) return StepStatus::kNotPositiveDefinite;
+  *P = std::move(repaired);
+  return StepStatus::kRepaired;
 }
 
 StepStatus KalmanFilter::predict(const Matrix& A, const Vector& b, const Matrix& Q) {
@@ -131,7 +129,7 @@ StepStatus KalmanFilter::predict(const Matrix& A, const Vector& b, const Matrix&
   Vector x = A * estimate_.mean + b;                            // Alg. 1 line 2
   Matrix P = A * estimate_.covariance * A.transpose() + Q;      // line 8
   P = 0.5 * (P + P.transpose());
-  const StepStatus status = accept(&P);
+  const StepStatus status = apply_covariance_policy(options_, &P);
   if (!advanced(status)) return status;
   estimate_ = {std::move(x), std::move(P)};
   return status;
@@ -169,7 +167,7 @@ StepStatus KalmanFilter::correct(const Vector& y, const Vector& yhat, const Matr
                      nis > chi_square_quantile(options_.gate_probability, double(m));
   if (innovation) *innovation = {s, S, nis, int(m), gated};
   if (gated) return StepStatus::kGated;
-  const StepStatus status = accept(&P);
+  const StepStatus status = apply_covariance_policy(options_, &P);
   if (!advanced(status)) return status;
   estimate_ = {std::move(x), std::move(P)};
   return status;

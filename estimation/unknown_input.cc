@@ -40,7 +40,8 @@ double pseudo_nis(const Vector& r, const Matrix& S, int dof) {
 
 UnknownInputStep unknown_input_step(const Vector& x_prior, const Matrix& A, const Matrix& P,
                                     const Matrix& B, const Matrix& C, const Matrix& Q,
-                                    const Matrix& R, const Vector& y, double rank_tolerance) {
+                                    const Matrix& R, const Vector& y, const KalmanOptions& options,
+                                    double rank_tolerance) {
   UnknownInputStep out;
   const Eigen::Index n = x_prior.size(), m = y.size(), p = B.cols();
   if (A.rows() != n || A.cols() != n || P.rows() != n || P.cols() != n || B.rows() != n ||
@@ -101,7 +102,7 @@ UnknownInputStep unknown_input_step(const Vector& x_prior, const Matrix& A, cons
   out.innovation.covariance = I_FM * Rt * I_FM.transpose();
   out.innovation.dof = dof;
   out.innovation.nis = pseudo_nis(out.innovation.innovation, out.innovation.covariance, dof);
-  out.status = is_covariance(out.covariance) ? StepStatus::kOk : StepStatus::kNotPositiveDefinite;
+  out.status = apply_covariance_policy(options, &out.covariance);
   return out;
 }
 
@@ -201,6 +202,13 @@ Eigen::Vector4d droplet_transition(const solvers::DropletParameters& p,
     }
   }
   return out;
+}
+
+Eigen::Matrix4d droplet_process_noise(const Eigen::Matrix<double, 4, 2>& B,
+                                      const solvers::DropletParameters& p,
+                                      double acceleration_noise, double dt) {
+  const Eigen::Matrix<double, 4, 2> N = B / (p.thermal_gain / p.mass * dt);
+  return acceleration_noise * dt * (N * N.transpose());
 }
 
 }  // namespace marangoni::estimation

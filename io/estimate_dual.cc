@@ -68,6 +68,15 @@ bool all_zero(const std::vector<Vec2>& v) {
 }
 
 
+// The dual estimators step with the plant: an archive recorded every step only.
+bool records_every_step(const TrackedData& dense, const Scenario& scenario, const char* why,
+                        std::string* error) {
+  if (scenario.record_every == 1) return true;
+  *error = fmt::format("{}: the scenario records every {} plant steps; {} (record_every = 1)",
+                       dense.file, scenario.record_every, why);
+  return false;
+}
+
 std::vector<Vec2> rows_of(const Dataset& d) {
   std::vector<Vec2> out(d.values.size() / 2);
   for (std::size_t k = 0; k < out.size(); ++k) out[k] = Vec2(d.values[2 * k], d.values[2 * k + 1]);
@@ -95,11 +104,7 @@ EstimateOutcome run_gantry_estimate(const TrackedData& dense, const Scenario& sc
         dense.file);
     return EstimateOutcome::kBadInput;
   }
-  if (scenario.record_every != 1) {
-    *error = fmt::format(
-        "{}: the scenario records every {} plant steps; gantry-dual needs the current of every "
-        "step (record_every = 1)",
-        dense.file, scenario.record_every);
+  if (!records_every_step(dense, scenario, "gantry-dual needs the current of every step", error)) {
     return EstimateOutcome::kBadInput;
   }
   if (!(options.report_rate > 0.0) || !(options.prior_scale > 0.0)) {
@@ -303,11 +308,8 @@ EstimateOutcome run_liquid_estimate(const TrackedData& frames, const TrackedData
     *error = fmt::format("{}: {}", dense.file, why);
     return EstimateOutcome::kBadInput;
   }
-  if (scenario.record_every != 1) {
-    *error = fmt::format(
-        "{}: the scenario records every {} plant steps; liquid-dual drives its model with the "
-        "laser of every step (record_every = 1)",
-        dense.file, scenario.record_every);
+  if (!records_every_step(dense, scenario, "liquid-dual drives its model with the laser of every step",
+                          error)) {
     return EstimateOutcome::kBadInput;
   }
   if (options.modes < 1 || !(options.prior_scale > 0.0)) {

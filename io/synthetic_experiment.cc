@@ -47,11 +47,6 @@ std::unique_ptr<mpc::Controller> controller_for(const Scenario& s, const solvers
 
 }  // namespace
 
-double PortableRandom::normal() {
-  const double u = uniform(), v = uniform();
-  return std::sqrt(-2.0 * std::log(u)) * std::cos(2.0 * std::numbers::pi * v);
-}
-
 bool sample_camera(const TrackedData& dense, const CameraOptions& o, TrackedData* frames, std::string* error) {
   if (!(std::isfinite(o.frame_rate) && o.frame_rate > 0.0)) {
     *error = fmt::format("frame rate {} fps: must be a positive number", o.frame_rate);

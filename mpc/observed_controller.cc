@@ -13,15 +13,12 @@ ObservedTrackingController::ObservedTrackingController(solvers::Plant model, con
   mpc_ = std::make_unique<TrackingMpcController>(model_, path, domain, options);
 }
 
-double ObservedTrackingController::normal() {
-  auto unit = [this] { return (double(rng_() >> 11) + 0.5) * 0x1.0p-53; };  // (0, 1)
-  const double u = unit(), v = unit();
-  return std::sqrt(-2.0 * std::log(u)) * std::cos(2.0 * std::numbers::pi * v);
-}
-
 solvers::LaserCommand ObservedTrackingController::command(double t, const solvers::PlantState& state) {
-  const Vec2 y = state.droplet.position +
-                 observer_.position_noise * Vec2(normal(), normal());
+  // y's deviate first, then x's: the order GCC gave Vec2(normal(), normal())
+  // (argument order is unspecified; clang's was the other), now fixed.
+  const double noise_y = rng_.normal();
+  const double noise_x = rng_.normal();
+  const Vec2 y = state.droplet.position + observer_.position_noise * Vec2(noise_x, noise_y);
   solvers::DropletState z = model_.state().droplet;  // the model's prediction z^-
   if (first_) {
     z = {y, state.droplet.velocity};  // the start is known (at rest in every scenario)

@@ -202,13 +202,7 @@ def check(path, args):
 
     # Covariances symmetric positive semidefinite.
     for key in ("position_covariance", "velocity_covariance", "gradient_covariance"):
-        c = e[key]
-        scale = np.abs(c).max(axis=(1, 2), keepdims=True)
-        if np.any(np.abs(c - np.transpose(c, (0, 2, 1))) > 1e-9 * scale):
-            fail(path, f"/estimation/{key} is not symmetric (to 1e-9 of its largest entry)")
-        lam = np.linalg.eigvalsh(c)
-        if np.any(lam < -1e-12 * np.maximum(1.0, np.abs(lam).max(axis=1, keepdims=True))):
-            fail(path, f"/estimation/{key} has a negative eigenvalue")
+        check_spd(path, key, e[key])
 
     # Dropped frames: NaN measurement <-> status kMissing (1), after the prior row.
     dropped = np.isnan(e["measured"][:, 0])

@@ -13,6 +13,7 @@
 #include "marangoni/estimation/kalman.h"
 #include "marangoni/estimation/unknown_input.h"
 #include "marangoni/solvers/gantry.h"
+#include "marangoni/solvers/thermal_model.h"
 
 namespace marangoni::estimation {
 
@@ -81,7 +82,8 @@ class GantryDualEstimator {
   GantryDualOptions options_;
   Estimate state_, parameters_, joint_;
   Eigen::Vector4d anchor_ = Eigen::Vector4d::Zero();  // state estimate at the last measurement
-  Eigen::Matrix4d anchor_covariance_ = Eigen::Matrix4d::Zero();
+  solvers::StepClock clock_;  // time since t0 as k dt, without a sum's drift
+  double t0_ = 0.0;
   Eigen::Vector2d current_ = Eigen::Vector2d::Zero();
   Eigen::Vector2d anchor_current_ = Eigen::Vector2d::Zero();
   std::vector<std::pair<double, Eigen::Vector2d>> steps_;  // (dt, current) since the anchor

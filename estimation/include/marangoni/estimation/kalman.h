@@ -116,7 +116,6 @@ class KalmanFilter {
  private:
   StepStatus correct(const Vector& y, const Vector& yhat, const Matrix& C, const Matrix& R,
                      Innovation* innovation);
-  StepStatus accept(Matrix* P);
   KalmanOptions options_;
   Estimate estimate_;
 };
@@ -131,6 +130,13 @@ bool kalman_correct(const Vector& x_prior, const Matrix& P_prior, const Vector& 
 // Naive twin of kalman_correct (explicit inverse, line 11), for the tests.
 void kalman_correct_naive(const Vector& x_prior, const Matrix& P_prior, const Vector& innovation,
                           const Matrix& C, const Matrix& R, Vector* x, Matrix* P);
+
+// KalmanOptions::covariance_policy applied to P after a step: kOk when P is
+// SPD (or indefinite only to rounding, kRoundingTolerance: then clipped in
+// the correlation scale), else kNotPositiveDefinite (kRefuse, or not
+// repairable; P unchanged) or kRepaired (P repaired). Every filter here ends
+// its steps with it.
+StepStatus apply_covariance_policy(const KalmanOptions& options, Matrix* P);
 
 // Whether P is finite, symmetric to rounding (|P - P^T| <= 1e-9 |P|) and
 // positive definite (an LLT factorisation succeeds).

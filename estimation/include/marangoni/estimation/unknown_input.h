@@ -44,10 +44,13 @@ struct UnknownInputStep {
   Innovation innovation;    // (I - F M) e, dof = dim y - rank F
   StepStatus status = StepStatus::kOk;
 };
-// rank(F) is decided by F's singular values against rank_tolerance * sigma_max.
+// rank(F) is decided by F's singular values against rank_tolerance * sigma_max;
+// P_k goes through apply_covariance_policy(options) (kalman.h).
 UnknownInputStep unknown_input_step(const Vector& x_prior, const Matrix& A, const Matrix& P,
                                     const Matrix& B, const Matrix& C, const Matrix& Q,
-                                    const Matrix& R, const Vector& y, double rank_tolerance = 1e-10);
+                                    const Matrix& R, const Vector& y,
+                                    const KalmanOptions& options = {},
+                                    double rank_tolerance = 1e-10);
 // Algorithm 3 lines 8-17 exactly as printed (H = F^+, prediction G x^- + B H y,
 // then an ordinary correction); kept to show the erratum.
 UnknownInputStep unknown_input_step_seed(const Vector& x_prior, const Matrix& A, const Matrix& P,
@@ -167,5 +170,12 @@ class DropletFilter {
 Eigen::Vector4d droplet_transition(const solvers::DropletParameters& p,
                                    DropletDiscretisation discretisation, const Eigen::Vector4d& z,
                                    double dt, Eigen::Matrix4d* A, Eigen::Matrix<double, 4, 2>* B);
+
+// The process noise of white force noise (acceleration_noise, m^2/s^3) over
+// one step: it enters the state as the input does, so with B from
+// droplet_transition, Q_z = acceleration_noise dt N N^T, N = B / (dt b/m).
+Eigen::Matrix4d droplet_process_noise(const Eigen::Matrix<double, 4, 2>& B,
+                                      const solvers::DropletParameters& p,
+                                      double acceleration_noise, double dt);
 
 }  // namespace marangoni::estimation

@@ -8,31 +8,20 @@
 // reports (quantised to 0.001 mm, optional noise).
 //
 // Random numbers are portable (the same on every standard library):
-// std::mt19937_64, uniform deviates from its top 53 bits, normal deviates by
-// Box-Muller -- as mpc/observed_controller.cc does.
+// kernels::PortableRandom, shared with mpc/observed_controller.cc.
 #pragma once
 
 #include <cstdint>
-#include <random>
 #include <string>
 #include <vector>
 
 #include "marangoni/io/scenario.h"
+#include "marangoni/kernels/portable_random.h"
 #include "marangoni/io/tracked_data.h"
 
 namespace marangoni::io {
 
-class PortableRandom {
- public:
-  explicit PortableRandom(std::uint64_t seed) : engine_(seed) {}
-  // Uniform on the open interval (0, 1): (top 53 bits + 1/2) 2^-53.
-  double uniform() { return (double(engine_() >> 11) + 0.5) * 0x1.0p-53; }
-  // Standard normal: Box-Muller, z = sqrt(-2 ln u1) cos(2 pi u2); one per call.
-  double normal();
-
- private:
-  std::mt19937_64 engine_;
-};
+using kernels::PortableRandom;  // kernels/portable_random.h
 
 struct CameraOptions {
   // Frames at t_k = k / frame_rate (k = 0, 1, ...) within the data's time span.

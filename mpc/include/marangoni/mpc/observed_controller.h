@@ -13,8 +13,8 @@
 
 #include <cstdint>
 #include <memory>
-#include <random>
 
+#include "marangoni/kernels/portable_random.h"
 #include "marangoni/mpc/tracking_mpc.h"
 
 namespace marangoni::mpc {
@@ -38,13 +38,10 @@ class ObservedTrackingController final : public Controller {
   const solvers::Plant& model() const { return model_; }
 
  private:
-  // A standard normal deviate from 53 random bits (Box-Muller): the same on
-  // every standard library, unlike std::normal_distribution.
-  double normal();
   solvers::Plant model_;
   std::unique_ptr<TrackingMpcController> mpc_;
   ObserverOptions observer_;
-  std::mt19937_64 rng_;
+  kernels::PortableRandom rng_;
   bool first_ = true;
 };
 
