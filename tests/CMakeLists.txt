@@ -73,6 +73,11 @@ add_test(NAME e2e_estimate_dual
           -o ${E2E_DIR}/estimate_dual.h5 --force)
 set_tests_properties(e2e_estimate_csv e2e_estimate_simulation e2e_estimate_free_input e2e_estimate_dual PROPERTIES
   FIXTURES_SETUP e2e_estimates FIXTURES_REQUIRED "e2e_archives;e2e_dir")
+# A peer judges the droplet filter: SciPy's DARE solver against its steady covariance.
+add_test(NAME scipy_estimate_dare
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_dare.py $<TARGET_FILE:marangoni>
+          ${CMAKE_SOURCE_DIR}/scenarios/exp3_classical.toml ${E2E_DIR})
+set_tests_properties(scipy_estimate_dare PROPERTIES FIXTURES_REQUIRED e2e_dir)
 add_test(NAME h5py_estimate_check
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_estimate_archive.py --better-than-camera
           ${E2E_DIR}/estimate_sim.h5 ${E2E_DIR}/estimate_dual.h5)
