@@ -530,16 +530,34 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
   EXPECT_LE(faults.size(), 3u);
   // No storm: after the fault stop, nothing but status polls (and, for GRBL,
   // the one soft reset) went out.
-  int after = 0, resets = 0;
+  // Marlin: a line the board rejects (a stale move arriving after a reboot)
+  // brings "Resend: n"; sending the laser-off line n again is the protocol, not
+  // a storm, and only a line sent as the stop may come back that way.
+  int after = 0, resets = 0, off_resends = 0;
+  std::vector<std::string> stop_lines;
+  bool resend_asked = false;
   for (const auto& e : r.driver->log()) {
-    if (!e.sent || e.at <= faults.front().laser_off) continue;
+    if (!e.sent) {
+      if (e.at >= injected && e.text.find("Resend:") != std::string::npos) resend_asked = true;
+      continue;
+    }
+    if (e.at <= faults.front().laser_off) {
+      if (e.at >= faults.front().seen) stop_lines.push_back(e.text);
+      continue;
+    }
     if (e.text == "?" || e.text.find(" M114*") != std::string::npos) continue;  // status polls
     if (e.text == "\x18") ++resets;
+    const bool off_again = resend_asked && std::count(stop_lines.begin(), stop_lines.end(), e.text) > 0;
+    if (off_again) {
+      ++off_resends;
+      continue;
+    }
     ++after;
     std::printf("  sent after the fault: %s\n", e.text.c_str());
   }
   EXPECT_EQ(after, resets) << "lines sent after the fault";
   EXPECT_LE(resets, 1) << "a reset storm";
+  EXPECT_LE(off_resends, 2) << "a resend storm";
   // Where the link still carries bytes intact, the device's laser must be
   // dark (a silent or unplugged device cannot be checked; on a corrupting
   // link the off command itself may arrive damaged; Marlin's kill() keeps it).
