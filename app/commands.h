@@ -90,6 +90,19 @@ struct GantryArgs {
   std::string calibration;  // run on a rig: CSV px,py,x,y (pixels; m), >= 3 points
   bool simulated_camera = false;  // run: film the simulated plant (implied by --emulate)
   double duration = 0.0;          // run: s, 0 = the scenario's
+  // run: the live loop (live/): camera, model mismatch, solver timing.
+  bool legacy_loop = false;       // the loop before live/ (inline solve, differences)
+  bool simulated_time = false;    // --emulate on the simulated clock (deterministic)
+  double frame_rate = 8.0;        // fps (Tab. 3.1)
+  double camera_latency = 0.03;   // s from exposure to the estimator
+  double camera_noise = 0.0;      // m per axis (simulated camera; the filter's R); 0: 1 px of 640 x 480 on the domain
+  double drop_probability = 0.0;  // simulated camera
+  std::uint64_t seed = 1;         // simulated camera noise, drops and mismatch signs
+  double mismatch = 0.2;          // software in the loop: c_D, b_D, r_L of the model off by this fraction
+  std::string controller_model = "auto";  // auto, pulse-sum, scenario
+  double solve_budget = 0.8;      // fraction of T_MPC
+  double transport = 0.0;         // s
+  double solve_time = 0.5;        // simulated time: fraction of T_MPC per solve
   double x = 0.0, y = 0.0;   // move, mm
   double feed = 0.0;         // move, mm/min (0: the driver's)
   double power = 0.0;        // laser, W

@@ -23,6 +23,11 @@
 #include "marangoni/io/archive.h"
 #include "marangoni/io/resources.h"
 #include "marangoni/io/scenario.h"
+#include "marangoni/live/camera.h"
+#include "marangoni/live/clock.h"
+#include "marangoni/live/loop.h"
+#include "marangoni/live/loop_archive.h"
+#include "marangoni/live/setup.h"
 #include "marangoni/mpc/tracking_mpc.h"
 
 namespace marangoni::app {
@@ -48,8 +53,10 @@ bool parse_dialect(const std::string& s, hw::Dialect* d) {
 }
 
 // Connects to --port, or starts the emulator --emulate names; exit code in *rc on failure.
+// `full_power` (W, 0: the defaults) is the laser's full output: the driver's
+// power scale and the emulated laser's.
 bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCommand grbl_laser,
-                 const io::HardwareSpec* hardware, Connection* c, int* rc) {
+                 const io::HardwareSpec* hardware, Connection* c, int* rc, double full_power = 0.0) {
   // --dialect, else the scenario's [hardware] dialect (validated), else auto.
   const std::string wanted = a.dialect == "auto" && hardware ? hardware->dialect : a.dialect;
   hw::Dialect dialect;
@@ -63,6 +70,7 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
     hw::EmulatorOptions eo;
     eo.acceleration = 10000.0;  // mm/s^2: the Tab. 4.1 gantry's b_L i_max / m_L = 10 m/s^2
     eo.max_feed = 30000.0;
+    if (full_power > 0.0) eo.laser_watts = full_power;
     for (const std::string& kv : a.emulate_settings) {
       const auto eq = kv.find('=');
       char* end = nullptr;
@@ -110,6 +118,7 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
   config.feed = 30000.0;  // mm/min: 0.5 m/s, the Tab. 4.1 speed limit
   config.work_area = work_area;
   config.laser = grbl_laser;  // becomes M286 on the EvoBot's X/Z plane if Marlin answers
+  if (full_power > 0.0) config.max_power = full_power;
   if (hardware) {
     // The scenario's [hardware] section.
     config.work_area = hardware->work_area;
@@ -125,6 +134,9 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
     if (hardware->laser == "m4") config.laser = hw::LaserCommand::kSpindleDynamic;
     if (hardware->laser == "m42") config.laser = hw::LaserCommand::kM42;
     if (hardware->laser == "m286") config.laser = hw::LaserCommand::kM286;
+    // The emulated Marlin board's laser on its PWM output (M42): the EvoBot's
+    // M286 is on/off only, which a power fraction cannot drive.
+    if (hardware->laser.empty() && a.emulate == "marlin" && a.action == "run") config.laser = hw::LaserCommand::kM42;
     config.laser_pin = hardware->laser_pin;
     config.feed = hardware->feed;
     config.target_deadline = std::chrono::milliseconds(long(1e3 * hardware->target_deadline));
@@ -225,33 +237,6 @@ bool hold(hw::GantryDriver& d, const Vec2& target, double seconds, double feed =
   return true;
 }
 
-// The camera: the droplet (and the laser spot) in the scenario's frame, m.
-class Camera {
- public:
-  virtual ~Camera() = default;
-  virtual bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) = 0;
-  long frames = 0;
-  double tracking_time = 0.0;  // s spent in the tracker
-
- protected:
-  // Tracks one frame and maps the pixels to the world by the calibration.
-  bool track(const hw::Image& frame, const hw::Calibration& cal, Vec2* droplet, Vec2* laser,
-             bool* laser_seen, std::string* error) {
-    const auto t0 = Clock::now();
-    const hw::Detection d = hw::find_droplet(frame), l = hw::find_laser(frame);
-    tracking_time += std::chrono::duration<double>(Clock::now() - t0).count();
-    ++frames;
-    if (!d.found) {
-      *error = "the tracker lost the droplet";
-      return false;
-    }
-    *droplet = cal.to_world(d.pixel);
-    *laser_seen = l.found;
-    if (l.found) *laser = cal.to_world(l.pixel);
-    return true;
-  }
-};
-
 // The calibration from a CSV "px,py,x,y" (pixels; m).
 bool load_calibration(const std::string& path, hw::Calibration* cal, std::string* error) {
   std::vector<std::vector<double>> rows;
@@ -271,67 +256,6 @@ bool load_calibration(const std::string& path, hw::Calibration* cal, std::string
   }
   return true;
 }
-
-// Frames from a device, file or folder, tracked and calibrated.
-class RealCamera final : public Camera {
- public:
-  RealCamera(std::unique_ptr<hw::FrameSource> source, hw::Calibration cal)
-      : source_(std::move(source)), cal_(cal) {}
-  bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) override {
-    hw::Image frame;
-    double t;
-    if (!source_->read(&frame, &t)) {
-      *error = "the camera delivered no frame";
-      return false;
-    }
-    return track(frame, cal_, droplet, laser, laser_seen, error);
-  }
-
- private:
-  std::unique_ptr<hw::FrameSource> source_;
-  hw::Calibration cal_;
-};
-
-// Software in the loop: renders the simulated droplet and the spot where the
-// gantry reports it, 20 px/mm, then tracks the frame like a real one.
-class SimulatedCamera final : public Camera {
- public:
-  SimulatedCamera(const solvers::Plant& truth, const hw::GantryDriver& gantry, const solvers::Box& domain,
-                  double droplet_radius, double beam_radius)
-      : truth_(truth), gantry_(gantry), domain_(domain) {
-    const Vec2 size = domain.upper - domain.lower;
-    options_.width = int(std::ceil(size.x() / kMetresPerPixel));
-    options_.height = int(std::ceil(size.y() / kMetresPerPixel));
-    options_.radius = droplet_radius / kMetresPerPixel;
-    options_.laser_sigma = std::max(1.0, 0.5 * beam_radius / kMetresPerPixel);
-    // The calibration a user would make: four marks at the dish's corners.
-    std::vector<Vec2> px, world;
-    for (const Vec2& w : {domain.lower, Vec2(domain.upper.x(), domain.lower.y()), domain.upper,
-                          Vec2(domain.lower.x(), domain.upper.y())}) {
-      world.push_back(w);
-      px.push_back(to_pixel(w));
-    }
-    std::string error;
-    hw::Calibration::Fit(px, world, &cal_, &error);
-  }
-  bool measure(Vec2* droplet, Vec2* laser, bool* laser_seen, std::string* error) override {
-    options_.seed = std::uint64_t(frames + 1);
-    const hw::Image frame = hw::render_scene(to_pixel(truth_.state().droplet.position),
-                                             to_pixel(gantry_.status().position), options_);
-    return track(frame, cal_, droplet, laser, laser_seen, error);
-  }
-
- private:
-  static constexpr double kMetresPerPixel = 0.05e-3;  // 20 px/mm
-  Vec2 to_pixel(const Vec2& w) const {  // image y grows downwards
-    return {(w.x() - domain_.lower.x()) / kMetresPerPixel, (domain_.upper.y() - w.y()) / kMetresPerPixel};
-  }
-  const solvers::Plant& truth_;
-  const hw::GantryDriver& gantry_;
-  solvers::Box domain_;
-  hw::SceneOptions options_;
-  hw::Calibration cal_;
-};
 
 int run_loop(const GantryArgs& a, const std::string& command_line) {
   io::Scenario scenario;
@@ -391,7 +315,7 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
       fmt::print(stderr, "marangoni gantry run: --calibration {}\n", error);
       return kExitBadInput;
     }
-    frames = hw::open_frames(a.camera, 1.0 / scenario.mpc.period, &error);
+    frames = hw::open_frames(a.camera, a.frame_rate, &error);
     if (!frames) {
       fmt::print(stderr, "marangoni gantry run: --camera {}\n", error);
       return kExitBadInput;
@@ -401,130 +325,117 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   int rc = kExitFailure;
   // The MPC parks the spot for T_MPC: constant power (M3), the driver's still-time limit applies.
   if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant,
-                   scenario.has_hardware ? &scenario.hardware : nullptr, &c, &rc))
+                   scenario.has_hardware ? &scenario.hardware : nullptr, &c, &rc, scenario.max_power))
     return rc;
   hw::GantryDriver& d = *c.driver;
-
-  // The controller's model of the rig: the thermal field from the laser where
-  // the gantry reports it and the power commanded, the droplet from the camera.
-  solvers::Plant model = io::make_plant(scenario);
-  // Software in the loop: the simulated droplet the camera films.
-  std::unique_ptr<solvers::Plant> truth;
-  std::unique_ptr<Camera> camera;
+  // The controller's model: in the loop, by default the pulse-sum model with
+  // c_D, b_D, r_L off by --mismatch against the scenario's world (honest
+  // software in the loop); on a rig the scenario's own.
+  live::ModelMismatch mismatch;
+  mismatch.pulse_sum = a.controller_model == "pulse-sum" || (simulated && a.controller_model == "auto");
+  mismatch.fraction = simulated ? a.mismatch : 0.0;
+  mismatch.seed = a.seed;
+  live::MismatchScales scales;
+  const io::Scenario model_scenario = live::controller_scenario(scenario, mismatch, &scales);
+  std::string warning;
+  // 1 px of a 640 x 480 camera that views the domain (the seed's camera on its dish, Tab. 3.1).
+  const Vec2 extent = scenario.domain.upper - scenario.domain.lower;
+  const double camera_noise = a.camera_noise > 0.0 ? a.camera_noise : std::max(extent.x() / 640.0, extent.y() / 480.0);
+  live::LiveLoop::Parts parts;
+  parts.model = std::make_unique<solvers::Plant>(io::make_plant(model_scenario, &warning));
+  std::unique_ptr<live::SimulatedRig> rig;
+  std::unique_ptr<live::Camera> camera;
   if (simulated) {
-    truth = std::make_unique<solvers::Plant>(io::make_plant(scenario));
-    camera = std::make_unique<SimulatedCamera>(*truth, d, scenario.domain, 2.9e-3 / 2, scenario.beam.radius);
+    // The world: the laser where the emulator's tool is, at the power it
+    // emits (on a real port with --simulated-camera: where the driver reports).
+    hw::Emulator* emulator = c.emulator.get();
+    const hw::AxisMap axes = d.config().axes;
+    rig = std::make_unique<live::SimulatedRig>(io::make_plant(scenario), [emulator, axes, &d] {
+      if (emulator) return solvers::LaserCommand{live::tool_to_world(axes, emulator->position_mm()),
+                                                 emulator->laser_watts()};
+      const hw::GantryStatus st = d.status();
+      return solvers::LaserCommand{st.position, st.laser_on ? st.power : 0.0};
+    });
+    live::SimulatedCameraOptions co;
+    co.frame_rate = a.frame_rate;
+    co.latency = a.camera_latency;
+    co.position_noise = camera_noise;
+    co.drop_probability = a.drop_probability;
+    co.seed = a.seed;
+    camera = std::make_unique<live::SimulatedCamera>(*rig, co);
   } else {
-    camera = std::make_unique<RealCamera>(std::move(frames), calibration);
+    camera = std::make_unique<live::TrackedCamera>(std::move(frames), calibration, a.frame_rate, a.camera_latency);
   }
-  const mpc::ReferencePath path = io::make_path(scenario);
-  mpc::TrackingMpcController controller(model, path, scenario.domain, io::make_mpc_options(scenario));
-  const double dt = scenario.step, period = scenario.mpc.period;
+  live::WallClock clock;
+  parts.gantry = &d;
+  parts.clock = &clock;
+  parts.camera = camera.get();
+  parts.rig = rig.get();
+  parts.path = io::make_path(scenario);
+  parts.domain = scenario.domain;
+  parts.mpc = io::make_mpc_options(scenario);
+  live::LoopOptions lo;
+  lo.mode = a.legacy_loop ? live::LoopMode::kLegacy : live::LoopMode::kEstimated;
+  lo.duration = scenario.duration;
+  lo.solve_budget = a.solve_budget;
+  lo.transport = a.transport;
+  lo.simulated_solve_time = a.solve_time;
+  lo.filter.position_noise = camera_noise;
+  lo.stop_at_path_end = scenario.mpc.stop_at_path_end;
+  lo.corridor = scenario.mpc.corridor;
+  const Vec2 start = parts.model->state().gantry.position;
+  auto loop = live::LiveLoop::Create(std::move(parts), lo, &error);
+  if (!loop) {
+    fmt::print(stderr, "marangoni gantry run: {}\n", error);
+    return kExitBadInput;
+  }
   // Bring the spot to its start before the clock runs.
-  hold(d, model.state().gantry.position, 0.3);
+  hold(d, start, 0.3);
 
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);
-  io::Archive archive;
-  std::vector<double> cmd_t, cmd_xy, cmd_p, solve_wall, loop_late, cam_t, cam_xy, cam_err;
-  double next_solve = 0.0, power = 0.0;
-  Vec2 target = model.state().gantry.position;
-  solvers::DropletState seen = model.state().droplet;  // from the camera, velocity by differences
-  const auto t0 = Clock::now();
-  long steps = 0;
-  bool finished = false;
-  std::string why = "completed";
-  const solvers::Plant& reported = truth ? *truth : model;
-  archive.series.append(reported.state());
-  while (model.state().time < scenario.duration - 1e-9 && !g_stop) {
-    const double t = model.state().time;
-    if (t + 1e-9 >= next_solve) {
-      // The camera, then the MPC on the model with the measured droplet.
-      Vec2 droplet, laser;
-      bool laser_seen = false;
-      if (!camera->measure(&droplet, &laser, &laser_seen, &error)) {
-        why = "camera: " + error;
-        break;
-      }
-      const double since = t - (cam_t.empty() ? 0.0 : cam_t.back());
-      if (!cam_t.empty() && since > 0.0) seen.velocity = (droplet - seen.position) / since;
-      seen.position = droplet;
-      cam_t.push_back(t);
-      cam_xy.insert(cam_xy.end(), {droplet.x(), droplet.y()});
-      if (truth) cam_err.push_back((droplet - truth->state().droplet.position).norm());
-      solvers::PlantState state = model.state();
-      state.droplet = seen;
-      model.thermal().probe(seen.position, &state.temperature, &state.gradient);
-      const auto r = controller.solve(state);
-      target = r.laser;
-      power = r.power;
-      next_solve = t + period;
-      solve_wall.push_back(r.wall_time);
-      if (!d.retarget(target, &error) || !d.set_laser(power, &error)) {
-        why = "gantry: " + error;
-        break;
-      }
-      cmd_t.push_back(t);
-      cmd_xy.insert(cmd_xy.end(), {target.x(), target.y()});
-      cmd_p.push_back(power);
-    } else {
-      d.retarget(target, &error);  // keeps the deadline alive
-    }
-    // The laser where the gantry is, at the power commanded (dark after a fault).
-    const auto s = d.status();
-    const solvers::LaserCommand applied{s.position, s.laser_on && d.healthy() ? s.power : 0.0};
-    model.step(applied);
-    if (truth) truth->step(applied);
-    archive.series.append(reported.state());
-    ++steps;
-    if (!d.healthy()) {
-      why = "gantry fault: " + (d.faults().empty() ? std::string("?") : d.faults().back().what);
-      break;
-    }
-    // On a rig the camera says where the droplet is; in the loop, the simulated droplet.
-    const Vec2 where = truth ? truth->state().droplet.position : seen.position;
-    if (scenario.mpc.stop_at_path_end && path.project(where).s >= path.length()) {
-      finished = true;
-      why = "the droplet reached the end of the path";
-      break;
-    }
-    if (!scenario.domain.contains(where)) {
-      why = "the droplet left the domain";
-      break;
-    }
-    // Real time: the next step starts dt after this one.
-    const auto due = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(double(steps) * dt));
-    loop_late.push_back(std::chrono::duration<double>(Clock::now() - due).count());
-    std::this_thread::sleep_until(due);
-  }
-  d.laser_off();
-  // "Off" from the controller's own word (GRBL: FS:...,0 in a report after M5).
-  const hw::LaserOffCheck off = d.verify_laser_off(std::chrono::milliseconds(3000));
-  const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : off.verified;
-  const bool dark = off.verified && emulator_dark;
+  ProgressBar bar("gantry run", isatty(fileno(stderr)) != 0);
+  clock.restart();
+  const live::LoopSummary summary = loop->run(&g_stop, [&bar](double f) { bar.update(f); });
+  bar.finish();
+  const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : summary.laser_off_verified;
+  const bool dark = summary.laser_off_verified && emulator_dark;
   const auto faults = d.faults();
   const auto log = d.log();
   const auto errors = d.error_counts();
   d.disconnect();
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
-  if (g_stop) why = "interrupted (laser switched off)";
 
+  io::Archive archive;
   archive.provenance = io::current_provenance(a.scenario, text, command_line);
+  live::append_loop_archive(*loop, summary, &archive);
   auto& ds = archive.datasets;
+  // The commands the gantry got (each applied solve at its effect time).
+  std::vector<double> cmd_t, cmd_xy, cmd_p, cam_t, cam_xy, cam_err;
+  for (const live::CycleRecord& r : loop->cycles()) {
+    if (!r.in_time) continue;
+    cmd_t.push_back(r.effect);
+    cmd_xy.insert(cmd_xy.end(), {r.target.x(), r.target.y()});
+    cmd_p.push_back(r.power);
+  }
+  for (const live::FrameRecord& f : loop->frames()) {
+    if (!std::isfinite(f.frame.droplet.x())) continue;
+    cam_t.push_back(f.frame.captured);
+    cam_xy.insert(cam_xy.end(), {f.frame.droplet.x(), f.frame.droplet.y()});
+    if (rig) cam_err.push_back((f.frame.droplet - f.frame.truth).norm());
+  }
   ds["hw/commands/t"] = {{cmd_t.size()}, cmd_t, "s"};
   ds["hw/commands/target"] = {{cmd_t.size(), 2}, cmd_xy, "m"};
   ds["hw/commands/power"] = {{cmd_t.size()}, cmd_p, "W"};
   ds["hw/camera/t"] = {{cam_t.size()}, cam_t, "s"};
   ds["hw/camera/droplet"] = {{cam_t.size(), 2}, cam_xy, "m"};
-  if (truth) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
-  ds["hw/solve_wall_time"] = {{solve_wall.size()}, solve_wall, "s"};
-  ds["hw/loop_lateness"] = {{loop_late.size()}, loop_late, "s"};
+  if (rig) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
   std::vector<double> sent_t;
   for (const auto& e : log)
-    if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - t0).count());
+    if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - clock.start()).count());
   ds["hw/sent_at"] = {{sent_t.size()}, sent_t, "s"};
-  archive_log(log, faults, t0, &archive);
+  archive_log(log, faults, clock.start(), &archive);
   std::vector<double> error_n;
   std::vector<std::string> error_reply;
   double error9 = 0.0, error8 = 0.0;
@@ -536,56 +447,53 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   }
   ds["hw/errors/count"] = {{error_n.size()}, error_n, "1"};
   archive.texts["hw/errors/reply"] = error_reply;
-  archive.texts["hw/laser_off_evidence"] = {off.evidence};
-  // Tracking: of the simulated droplet in the loop; on a rig, of the camera's fixes.
-  const std::vector<double>& track_xy = truth ? archive.series.droplet_position : cam_xy;
-  const double s_end = truth || cam_xy.size() < 2
-                           ? path.project(reported.state().droplet.position).s
-                           : path.project({cam_xy[cam_xy.size() - 2], cam_xy.back()}).s;
-  double max_n = 0.0, cam_rms = 0.0;
-  for (std::size_t i = 0; i + 1 < track_xy.size(); i += 2)
-    max_n = std::max(max_n, std::abs(path.project({track_xy[i], track_xy[i + 1]}).n));
+  archive.texts["hw/laser_off_evidence"] = {summary.laser_off_evidence};
+  double cam_rms = 0.0;
   for (double e : cam_err) cam_rms += e * e;
   cam_rms = cam_err.empty() ? 0.0 : std::sqrt(cam_rms / double(cam_err.size()));
-  archive.summary = {{"steps", double(steps)},
-                     {"final_time", reported.state().time},
-                     {"mpc_final_s", s_end},
-                     {"mpc_max_abs_n", max_n},
-                     {"reached_path_end", finished ? 1.0 : 0.0},
-                     {"faults", double(faults.size())},
-                     {"lines_sent", double(sent_t.size())},
-                     {"camera_rms_error", cam_rms},
-                     {"laser_off_verified", off.verified ? 1.0 : 0.0},
-                     {"laser_off_at_end", emulator_dark ? 1.0 : 0.0},
-                     {"error9_replies", error9},
-                     {"error8_replies", error8}};
+  archive.summary["lines_sent"] = double(sent_t.size());
+  archive.summary["camera_rms_error"] = cam_rms;
+  archive.summary["laser_off_at_end"] = emulator_dark ? 1.0 : 0.0;
+  archive.summary["error9_replies"] = error9;
+  archive.summary["error8_replies"] = error8;
+  archive.summary["model_drag_scale"] = scales.drag;
+  archive.summary["model_gain_scale"] = scales.gain;
+  archive.summary["model_radius_scale"] = scales.radius;
+  archive.summary["model_pulse_sum"] = mismatch.pulse_sum ? 1.0 : 0.0;
   if (!io::write_archive(output, archive, &error)) {
     fmt::print(stderr, "marangoni gantry run: {}\n", error);
     return kExitFailure;
   }
-  double late_max = 0.0;
-  for (double l : loop_late) late_max = std::max(late_max, l);
+  const mpc::ReferencePath& path = loop->parts().path;
   fmt::print("scenario        {} {}\n", a.scenario,
-             truth ? (c.emulator ? fmt::format("on the {} emulator with a simulated camera (software in the loop, "
-                                               "real time)", a.emulate)
-                                 : fmt::format("on {} with a simulated camera (software in the loop, real time)", a.port))
-                   : "on the rig");
-  fmt::print("ran             {:.3f} s in {} steps of {:.0f} ms, {} MPC commands, {} lines to the gantry\n",
-             reported.state().time, steps, 1e3 * dt, cmd_t.size(), sent_t.size());
-  fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm\n", 1e3 * s_end,
-             1e3 * path.length(), 1e3 * max_n);
-  fmt::print("camera          {} frames, tracker {:.2f} ms per frame{}\n", camera->frames,
-             camera->frames ? 1e3 * camera->tracking_time / double(camera->frames) : 0.0,
-             truth ? fmt::format(", droplet error {:.4f} mm RMS", 1e3 * cam_rms) : "");
-  fmt::print("loop            worst lateness {:.2f} ms\n", 1e3 * late_max);
+             rig ? (c.emulator ? fmt::format("on the {} emulator with a simulated camera (software in the loop, "
+                                             "real time)", a.emulate)
+                               : fmt::format("on {} with a simulated camera (software in the loop, real time)", a.port))
+                 : "on the rig");
+  fmt::print("loop            {}\n", a.legacy_loop ? "legacy (inline solve, finite differences)"
+                                                   : "estimated (UI-EKF, solver thread, planned ahead)");
+  if (rig)
+    fmt::print("model           {} thermal model, c_D x {:.2f}, b_D x {:.2f}, r_L x {:.2f} of the world's\n",
+               mismatch.pulse_sum ? "pulse-sum" : "the scenario's", scales.drag, scales.gain, scales.radius);
+  fmt::print("ran             {:.3f} s in {} steps of {:.0f} ms, {} lines to the gantry\n", summary.final_time,
+             summary.steps, 1e3 * scenario.step, sent_t.size());
+  fmt::print("solves          {} finished, {} applied, {} missed their deadline, {} skipped (solver busy)\n",
+             summary.solves, summary.applied, summary.missed, summary.skipped);
+  fmt::print("tracking        s = {:.3f} of {:.3f} mm along the path, max |n| = {:.3f} mm\n", 1e3 * summary.final_s,
+             1e3 * path.length(), 1e3 * summary.max_abs_n);
+  fmt::print("camera          {} frames at {:g} fps, {} without a droplet{}\n", summary.frames, a.frame_rate,
+             summary.dropped_frames, rig ? fmt::format(", error {:.4f} mm RMS", 1e3 * cam_rms) : "");
+  fmt::print("loop            worst lateness {:.2f} ms, worst gap between retargets {:.2f} ms\n",
+             1e3 * summary.max_lateness, 1e3 * summary.max_retarget_gap);
   fmt::print("faults          {}\n", faults.size());
   for (const auto& f : faults) fmt::print("fault           {}\n", f.what);
   for (const auto& [reply, n] : errors) fmt::print("replies         {} x {}\n", n, reply);
-  fmt::print("laser           {} at the end ({})\n", dark ? "off" : off.verified ? "ON (emulator)" : "NOT VERIFIED OFF",
-             off.evidence);
-  fmt::print("note            {}\n", why);
+  fmt::print("laser           {} at the end ({})\n",
+             dark ? "off" : summary.laser_off_verified ? "ON (emulator)" : "NOT VERIFIED OFF",
+             summary.laser_off_evidence);
+  fmt::print("note            {}\n", summary.why);
   fmt::print("archive         {}\n", output);
-  return dark && faults.empty() && !g_stop ? kExitOk : kExitFailure;
+  return dark && faults.empty() && !g_stop && !summary.failed ? kExitOk : kExitFailure;
 }
 
 }  // namespace

@@ -172,6 +172,39 @@ int main(int argc, char** argv) {
                   "Film the simulated droplet instead of a camera (with a real controller: software in the loop)");
   g_run->add_option("--duration", gantry.duration, "s: run this long instead of the scenario's [time] duration")
       ->check(finite_range(0.0, 86400.0));
+  g_run->add_flag("--legacy-loop", gantry.legacy_loop,
+                  "The loop before the live library, for comparison: the solve inline, velocity by differences of "
+                  "frames, no prediction ahead");
+  g_run->add_flag("--simulated-time", gantry.simulated_time,
+                  "With --emulate: run the emulator, the link, the world and the loop on a simulated clock "
+                  "(deterministic: the same --seed gives the same archive)");
+  g_run->add_option("--frame-rate", gantry.frame_rate, "fps of the camera (Tab. 3.1: 8)")
+      ->check(finite_range(0.1, 1000.0))->capture_default_str();
+  g_run->add_option("--camera-latency", gantry.camera_latency, "s from a frame's exposure to the estimator")
+      ->check(finite_range(0.0, 1.0))->capture_default_str();
+  g_run->add_option("--camera-noise", gantry.camera_noise,
+                    "m per axis: the simulated camera's noise and the filter's measurement sigma (0: 1 px of a "
+                    "640 x 480 view of the scenario's domain, the seed's camera)")
+      ->check(finite_range(0.0, 1e-2))->capture_default_str();
+  g_run->add_option("--drop-probability", gantry.drop_probability, "The simulated camera drops each frame with it")
+      ->check(finite_range(0.0, 0.9))->capture_default_str();
+  g_run->add_option("--seed", gantry.seed, "The simulated camera's noise and drops, and the mismatch's signs")
+      ->capture_default_str();
+  g_run->add_option("--mismatch", gantry.mismatch,
+                    "Software in the loop: the controller's c_D, b_D and r_L each off by this fraction (signs from "
+                    "--seed)")->check(finite_range(0.0, 0.9))->capture_default_str();
+  g_run->add_option("--controller-model", gantry.controller_model,
+                    "The controller's thermal model: auto (pulse-sum in software in the loop, the scenario's on a "
+                    "rig), pulse-sum or scenario")
+      ->check(CLI::IsMember({"auto", "pulse-sum", "scenario"}))->capture_default_str();
+  g_run->add_option("--solve-budget", gantry.solve_budget,
+                    "Fraction of T_MPC a solve may take; a later result is dropped and the last target stays")
+      ->check(finite_range(0.05, 1.0))->capture_default_str();
+  g_run->add_option("--transport", gantry.transport, "s from a retarget to the gantry acting on it")
+      ->check(finite_range(0.0, 1.0))->capture_default_str();
+  g_run->add_option("--solve-time", gantry.solve_time,
+                    "With --simulated-time: the fraction of T_MPC each solve takes on the simulated clock")
+      ->check(finite_range(0.0, 10.0))->capture_default_str();
   for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run}) common(sub);
   for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream})
     sub->add_option("--work-area", gantry.work_area, "x0 y0 x1 y1 in mm")

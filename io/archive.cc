@@ -561,7 +561,8 @@ bool dataset_allows_nan(const std::string& name) {
   for (const char* n : {"estimation/measured", "estimation/innovation", "estimation/innovation_covariance",
                         "estimation/nis", "estimation/gantry/innovation", "estimation/gantry/innovation_covariance",
                         "estimation/gantry/nis", "estimation/liquid/measured", "estimation/liquid/innovation",
-                        "estimation/liquid/innovation_covariance", "estimation/liquid/nis"})
+                        "estimation/liquid/innovation_covariance", "estimation/liquid/nis", "hw/frames/measured",
+                        "hw/frames/truth", "hw/frames/nis"})
     if (name == n) return true;
   return false;
 }

@@ -13,6 +13,20 @@ Plant::Plant(const PlantOptions& options, const GantryParameters& gantry,
   probe_droplet();
 }
 
+Plant::Plant(const Plant& other)
+    : options_(other.options_), gantry_(other.gantry_), droplet_(other.droplet_),
+      thermal_(other.thermal_->clone()), state_(other.state_) {}
+
+Plant& Plant::operator=(const Plant& other) {
+  if (this == &other) return *this;
+  options_ = other.options_;
+  gantry_ = other.gantry_;
+  droplet_ = other.droplet_;
+  thermal_ = other.thermal_->clone();
+  state_ = other.state_;
+  return *this;
+}
+
 void Plant::probe_droplet() {
   thermal_->probe(state_.droplet.position, &state_.temperature, &state_.gradient);
 }

@@ -49,6 +49,13 @@ class Plant {
   // restores the caller's mode on return.
   void step(const LaserCommand& command);
 
+  // A copy owns a clone of the thermal state (ThermalModel::clone): a live
+  // loop plans ahead on a copy while the original goes on.
+  Plant(const Plant& other);
+  Plant& operator=(const Plant& other);
+  Plant(Plant&&) noexcept = default;
+  Plant& operator=(Plant&&) noexcept = default;
+
   const PlantState& state() const { return state_; }
   // Replaces the droplet's state (an estimate fed to a controller's model) and
   // re-probes the field there; the thermal state and the time are kept.
