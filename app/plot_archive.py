@@ -16,7 +16,12 @@ estimation_velocity.png (estimate +-2 sigma and truth), estimation_gradient.png
 (the gradient estimate +-2 sigma against the truth) and estimation_nis.png
 (the NIS with its per-frame 95 % chi-square band and the band of its mean);
 gantry-dual adds estimation_gantry.png and liquid-dual estimation_liquid.png
-(the parameter estimates +-2 sigma over time against the truth).
+(the parameter estimates +-2 sigma over time against the truth). A live
+loop archive (/hw/loop, `marangoni gantry run`) adds live_timing.png (each
+step's lateness, the gaps between retargets against T_MPC + 5 ms, each solve's
+finish against its due time, misses marked) and live_estimate.png (the droplet
+filter's estimate +-2 sigma per axis against the truth and the frames, and the
+state predicted to each command's effect time against the truth then).
 """
 import argparse
 import os
@@ -49,7 +54,85 @@ def load(path):
             f["estimation"].visititems(
                 lambda k, v: estimation.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
             estimation["summary"] = {k: float(v) for k, v in f["summary"].attrs.items()}
-    return ts, snaps, name, mpc, estimation
+        live = None
+        if "hw" in f and "loop" in f["hw"]:
+            live = {}
+            for group in ("loop", "frames", "cycles"):
+                if group in f["hw"]:
+                    for k in f["hw"][group]:
+                        live[group + "/" + k] = f["hw"][group][k][()]
+    return ts, snaps, name, mpc, estimation, live
+
+
+def panel_live_timing(axes, live):
+    """Lateness per step, gaps between retargets, solve finish against due."""
+    t = live["loop/t"]
+    ax = axes[0]
+    ax.plot(t, 1e3 * live["loop/lateness"], lw=0.8, color="tab:blue")
+    ax.set_ylabel("step lateness [ms]")
+    ax.set_title("live loop timing")
+    ax.grid(alpha=0.3)
+    ax = axes[1]
+    re = live["loop/retargeted"]
+    if re.size > 1:
+        ax.plot(re[1:], 1e3 * np.diff(re), lw=0.8, color="tab:green", label="gap between retargets")
+    if "cycles/launched" in live and live["cycles/launched"].size > 1:
+        period = float(np.median(np.diff(live["cycles/launched"])))
+        ax.axhline(1e3 * period + 5.0, color="k", ls="--", lw=0.8, label="T_MPC + 5 ms")
+    ax.set_ylabel("gap [ms]")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[2]
+    if "cycles/launched" in live:
+        lau, due, fin = live["cycles/launched"], live["cycles/due"], live["cycles/finished"]
+        ok = live["cycles/in_time"] > 0.5
+        done = fin > 0
+        ax.plot(lau[done], 1e3 * (fin - lau)[done], ".", ms=3, color="tab:blue", label="solve finished")
+        ax.plot(lau, 1e3 * (due - lau), "-", lw=0.8, color="k", label="due (budget)")
+        miss = done & ~ok
+        if miss.any():
+            ax.plot(lau[miss], 1e3 * (fin - lau)[miss], "x", color="tab:red", label=f"missed ({miss.sum()})")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("after launch [ms]")
+    ax.grid(alpha=0.3)
+
+
+def panel_live_estimate(axes, live, ts):
+    """The filter's estimate +-2 sigma per axis against the truth and the frames."""
+    if "frames/estimate" not in live:
+        for ax in axes:
+            ax.text(0.5, 0.5, "no estimator (legacy loop)", ha="center", transform=ax.transAxes)
+        return
+    tc = live["frames/captured"]
+    est, cov = live["frames/estimate"], live["frames/covariance"]
+    meas, truth = live["frames/measured"], live["frames/truth"]
+    for i, ax in enumerate(axes[:2]):
+        sig = 2.0 * np.sqrt(np.maximum(cov[:, i, i], 0.0))
+        ax.fill_between(tc, 1e3 * (est[:, i] - sig), 1e3 * (est[:, i] + sig), color="tab:blue", alpha=0.25,
+                        label="estimate +-2 sigma")
+        ax.plot(tc, 1e3 * est[:, i], color="tab:blue", lw=1)
+        ax.plot(tc, 1e3 * meas[:, i], ".", color="tab:gray", ms=3, label="frames")
+        if np.isfinite(truth[:, i]).any():
+            ax.plot(ts["t"], 1e3 * ts["droplet_position"][:, i], color="k", lw=0.8, label="truth")
+        if "cycles/predicted" in live:
+            ok = live["cycles/in_time"] > 0.5
+            ax.plot(live["cycles/effect"][ok], 1e3 * live["cycles/predicted"][ok, i], ".", ms=2,
+                    color="tab:orange", label="predicted to the effect time")
+        ax.set_ylabel(("x", "y")[i] + " [mm]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_title("droplet estimate in the loop")
+    ax = axes[2]
+    if np.isfinite(truth).any():
+        err = np.linalg.norm(est[:, :2] - truth, axis=1)
+        ax.plot(tc, 1e3 * err, color="tab:blue", lw=1, label="|estimate - truth|")
+        sig = 2.0 * np.sqrt(np.maximum(cov[:, 0, 0] + cov[:, 1, 1], 0.0))
+        ax.plot(tc, 1e3 * sig, color="tab:blue", ls="--", lw=0.8, label="2 sigma")
+        ax.legend(fontsize=7)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [mm]")
+    ax.grid(alpha=0.3)
 
 
 def _sigma2(cov, i):
@@ -266,7 +349,7 @@ def main():
     p.add_argument("--output-dir", required=True)
     p.add_argument("--final-dir", help="where the figures end up (printed); default: --output-dir")
     a = p.parse_args()
-    ts, snaps, name, mpc, estimation = load(a.archive)
+    ts, snaps, name, mpc, estimation, live = load(a.archive)
     os.makedirs(a.output_dir, exist_ok=True)
     has_snap = snaps["t"].size > 0
     written = []
@@ -358,6 +441,13 @@ def main():
         fig, ax = plt.subplots(figsize=(8, 4.5))
         panel_estimation_nis(ax, e)
         save(fig, "estimation_nis")
+    if live is not None:
+        fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
+        panel_live_timing(axes, live)
+        save(fig, "live_timing")
+        fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
+        panel_live_estimate(axes, live, ts)
+        save(fig, "live_estimate")
     for w in written:
         print(os.path.join(a.final_dir, os.path.basename(w)) if a.final_dir else w)
 
