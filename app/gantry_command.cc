@@ -335,54 +335,27 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   mismatch.pulse_sum = a.controller_model == "pulse-sum" || (simulated && a.controller_model == "auto");
   mismatch.fraction = simulated ? a.mismatch : 0.0;
   mismatch.seed = a.seed;
-  live::MismatchScales scales;
-  const io::Scenario model_scenario = live::controller_scenario(scenario, mismatch, &scales);
-  std::string warning;
-  // 1 px of a 640 x 480 camera that views the domain (the seed's camera on its dish, Tab. 3.1).
-  const Vec2 extent = scenario.domain.upper - scenario.domain.lower;
-  const double camera_noise = a.camera_noise > 0.0 ? a.camera_noise : std::max(extent.x() / 640.0, extent.y() / 480.0);
-  live::LiveLoop::Parts parts;
-  parts.model = std::make_unique<solvers::Plant>(io::make_plant(model_scenario, &warning));
-  std::unique_ptr<live::SimulatedRig> rig;
-  std::unique_ptr<live::Camera> camera;
-  if (simulated) {
-    // The world: the laser where the emulator's tool is, at the power it
-    // emits (on a real port with --simulated-camera: where the driver reports).
-    hw::Emulator* emulator = c.emulator.get();
-    const hw::AxisMap axes = d.config().axes;
-    rig = std::make_unique<live::SimulatedRig>(io::make_plant(scenario), [emulator, axes, &d] {
-      if (emulator) return solvers::LaserCommand{live::tool_to_world(axes, emulator->position_mm()),
-                                                 emulator->laser_watts()};
-      const hw::GantryStatus st = d.status();
-      return solvers::LaserCommand{st.position, st.laser_on ? st.power : 0.0};
-    });
-    live::SimulatedCameraOptions co;
-    co.frame_rate = a.frame_rate;
-    co.latency = a.camera_latency;
-    co.position_noise = camera_noise;
-    co.drop_probability = a.drop_probability;
-    co.seed = a.seed;
-    camera = std::make_unique<live::SimulatedCamera>(*rig, co);
-  } else {
-    camera = std::make_unique<live::TrackedCamera>(std::move(frames), calibration, a.frame_rate, a.camera_latency);
-  }
+  const double camera_noise = a.camera_noise > 0.0 ? a.camera_noise : live::default_camera_noise(scenario.domain);
+  live::SimulatedCameraOptions co;
+  co.frame_rate = a.frame_rate;
+  co.latency = a.camera_latency;
+  co.position_noise = camera_noise;
+  co.drop_probability = a.drop_probability;
+  co.seed = a.seed;
   live::WallClock clock;
-  parts.gantry = &d;
-  parts.clock = &clock;
-  parts.camera = camera.get();
-  parts.rig = rig.get();
-  parts.path = io::make_path(scenario);
-  parts.domain = scenario.domain;
-  parts.mpc = io::make_mpc_options(scenario);
-  live::LoopOptions lo;
+  std::unique_ptr<live::Camera> rig_camera;
+  if (!simulated)
+    rig_camera = std::make_unique<live::TrackedCamera>(std::move(frames), calibration, a.frame_rate, a.camera_latency);
+  live::ScenarioParts sp =
+      live::scenario_parts(scenario, &d, c.emulator.get(), &clock, mismatch, co, std::move(rig_camera));
+  live::LiveLoop::Parts& parts = sp.parts;
+  const live::MismatchScales scales = sp.scales;
+  const live::SimulatedRig* rig = sp.rig.get();
+  live::LoopOptions lo = live::scenario_loop_options(scenario, camera_noise);
   lo.mode = a.legacy_loop ? live::LoopMode::kLegacy : live::LoopMode::kEstimated;
-  lo.duration = scenario.duration;
   lo.solve_budget = a.solve_budget;
   lo.transport = a.transport;
   lo.simulated_solve_time = a.solve_time;
-  lo.filter.position_noise = camera_noise;
-  lo.stop_at_path_end = scenario.mpc.stop_at_path_end;
-  lo.corridor = scenario.mpc.corridor;
   const Vec2 start = parts.model->state().gantry.position;
   auto loop = live::LiveLoop::Create(std::move(parts), lo, &error);
   if (!loop) {

@@ -1,5 +1,7 @@
 #include "marangoni/live/setup.h"
 
+#include <algorithm>
+
 #include "marangoni/hw/protocol.h"
 #include "marangoni/kernels/portable_random.h"
 
@@ -24,6 +26,48 @@ io::Scenario controller_scenario(const io::Scenario& truth, const ModelMismatch&
 solvers::Vec2 tool_to_world(const hw::AxisMap& axes, const Eigen::Vector3d& mm) {
   const double x = mm[hw::axis_index(axes.x)], y = mm[hw::axis_index(axes.y)];
   return {(x - axes.offset.x()) / axes.x_scale, (y - axes.offset.y()) / axes.y_scale};
+}
+
+double default_camera_noise(const solvers::Box& domain) {
+  const solvers::Vec2 extent = domain.upper - domain.lower;
+  return std::max(extent.x() / 640.0, extent.y() / 480.0);
+}
+
+ScenarioParts scenario_parts(const io::Scenario& scenario, hw::GantryDriver* gantry, const hw::Emulator* emulator,
+                             LoopClock* clock, const ModelMismatch& mismatch,
+                             const SimulatedCameraOptions& camera_options, std::unique_ptr<Camera> camera) {
+  ScenarioParts out;
+  std::string warning;
+  out.parts.model =
+      std::make_unique<solvers::Plant>(io::make_plant(controller_scenario(scenario, mismatch, &out.scales), &warning));
+  if (!camera) {
+    const hw::AxisMap axes = gantry->config().axes;
+    out.rig = std::make_unique<SimulatedRig>(io::make_plant(scenario, &warning), [emulator, axes, gantry] {
+      if (emulator)
+        return solvers::LaserCommand{tool_to_world(axes, emulator->position_mm()), emulator->laser_watts()};
+      const hw::GantryStatus st = gantry->status();
+      return solvers::LaserCommand{st.position, st.laser_on ? st.power : 0.0};
+    });
+    camera = std::make_unique<SimulatedCamera>(*out.rig, camera_options);
+  }
+  out.camera = std::move(camera);
+  out.parts.gantry = gantry;
+  out.parts.clock = clock;
+  out.parts.camera = out.camera.get();
+  out.parts.rig = out.rig.get();
+  out.parts.path = io::make_path(scenario);
+  out.parts.domain = scenario.domain;
+  out.parts.mpc = io::make_mpc_options(scenario);
+  return out;
+}
+
+LoopOptions scenario_loop_options(const io::Scenario& scenario, double camera_noise) {
+  LoopOptions o;
+  o.duration = scenario.duration;
+  o.stop_at_path_end = scenario.mpc.stop_at_path_end;
+  o.corridor = scenario.mpc.corridor;
+  o.filter.position_noise = camera_noise;
+  return o;
 }
 
 }  // namespace marangoni::live

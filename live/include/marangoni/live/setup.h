@@ -5,8 +5,11 @@
 
 #include <cstdint>
 
+#include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
 #include "marangoni/io/scenario.h"
+#include "marangoni/live/camera.h"
+#include "marangoni/live/loop.h"
 
 namespace marangoni::live {
 
@@ -27,5 +30,29 @@ io::Scenario controller_scenario(const io::Scenario& truth, const ModelMismatch&
 // The spot (m, the scenario's frame) where a controller's tool is (mm on its
 // X, Y, Z axes), by the driver's axis map.
 solvers::Vec2 tool_to_world(const hw::AxisMap& axes, const Eigen::Vector3d& mm);
+
+// 1 px of a 640 x 480 camera that views the domain (the seed's camera on its
+// dish, Tab. 3.1), m.
+double default_camera_noise(const solvers::Box& domain);
+
+// The loop's parts for an [mpc] scenario on a connected gantry: the
+// controller's model (with `mismatch`), the path, the domain, the MPC options.
+// Without a `camera` (software in the loop) a simulated world of the
+// scenario's own plant, filmed by a SimulatedCamera with `camera_options`,
+// the laser where `emulator`'s tool is at the power it emits (no emulator: a
+// real controller, where the driver reports the spot).
+struct ScenarioParts {
+  LiveLoop::Parts parts;
+  std::unique_ptr<SimulatedRig> rig;
+  std::unique_ptr<Camera> camera;
+  MismatchScales scales;
+};
+ScenarioParts scenario_parts(const io::Scenario& scenario, hw::GantryDriver* gantry, const hw::Emulator* emulator,
+                             LoopClock* clock, const ModelMismatch& mismatch,
+                             const SimulatedCameraOptions& camera_options, std::unique_ptr<Camera> camera = nullptr);
+
+// The scenario's part of the loop's options: duration, corridor, stop at the
+// path's end; the filter's measurement noise `camera_noise`.
+LoopOptions scenario_loop_options(const io::Scenario& scenario, double camera_noise);
 
 }  // namespace marangoni::live
