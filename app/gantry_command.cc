@@ -67,10 +67,7 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
   }
   std::string error, device = a.port;
   if (!a.emulate.empty()) {
-    hw::EmulatorOptions eo;
-    eo.acceleration = 10000.0;  // mm/s^2: the Tab. 4.1 gantry's b_L i_max / m_L = 10 m/s^2
-    eo.max_feed = 30000.0;
-    if (full_power > 0.0) eo.laser_watts = full_power;
+    hw::EmulatorOptions eo = live::emulator_options(full_power);
     for (const std::string& kv : a.emulate_settings) {
       const auto eq = kv.find('=');
       char* end = nullptr;
@@ -113,36 +110,8 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
     *rc = a.emulate.empty() ? kExitBadInput : kExitFailure;
     return false;
   }
-  hw::GantryConfig config;
-  config.dialect = dialect;
-  config.feed = 30000.0;  // mm/min: 0.5 m/s, the Tab. 4.1 speed limit
-  config.work_area = work_area;
-  config.laser = grbl_laser;  // becomes M286 on the EvoBot's X/Z plane if Marlin answers
-  if (full_power > 0.0) config.max_power = full_power;
-  if (hardware) {
-    // The scenario's [hardware] section.
-    config.work_area = hardware->work_area;
-    config.clamp_targets = hardware->clamp_targets;
-    if (!hardware->axes.empty()) {
-      config.axes.x = hardware->axes[0];
-      config.axes.y = hardware->axes[1];
-    }
-    config.axes.x_scale = hardware->axis_scale.x();
-    config.axes.y_scale = hardware->axis_scale.y();
-    config.axes.offset = hardware->axis_offset;
-    if (hardware->laser == "m3") config.laser = hw::LaserCommand::kSpindleConstant;
-    if (hardware->laser == "m4") config.laser = hw::LaserCommand::kSpindleDynamic;
-    if (hardware->laser == "m42") config.laser = hw::LaserCommand::kM42;
-    if (hardware->laser == "m286") config.laser = hw::LaserCommand::kM286;
-    // The emulated Marlin board's laser on its PWM output (M42): the EvoBot's
-    // M286 is on/off only, which a power fraction cannot drive.
-    if (hardware->laser.empty() && a.emulate == "marlin" && a.action == "run") config.laser = hw::LaserCommand::kM42;
-    config.laser_pin = hardware->laser_pin;
-    config.feed = hardware->feed;
-    config.target_deadline = std::chrono::milliseconds(long(1e3 * hardware->target_deadline));
-    config.response_timeout = std::chrono::milliseconds(long(1e3 * hardware->response_timeout));
-    config.max_still_on = std::chrono::milliseconds(long(1e3 * hardware->max_still_on));
-  }
+  const hw::GantryConfig config = live::gantry_config(hardware, work_area, grbl_laser, full_power, dialect,
+                                                     a.emulate == "marlin" && a.action == "run");
   c->driver = hw::connect_gantry(std::move(port), config, &error);
   if (!c->driver) {
     // An auto-detected Marlin board is tried again with its own dialect's defaults.
@@ -356,19 +325,15 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   lo.solve_budget = a.solve_budget;
   lo.transport = a.transport;
   lo.simulated_solve_time = a.solve_time;
-  const Vec2 start = parts.model->state().gantry.position;
   auto loop = live::LiveLoop::Create(std::move(parts), lo, &error);
   if (!loop) {
     fmt::print(stderr, "marangoni gantry run: {}\n", error);
     return kExitBadInput;
   }
-  // Bring the spot to its start before the clock runs.
-  hold(d, start, 0.3);
 
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);
   ProgressBar bar("gantry run", isatty(fileno(stderr)) != 0);
-  clock.restart();
   const live::LoopSummary summary = loop->run(&g_stop, [&bar](double f) { bar.update(f); });
   bar.finish();
   const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : summary.laser_off_verified;
@@ -404,11 +369,14 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   ds["hw/camera/t"] = {{cam_t.size()}, cam_t, "s"};
   ds["hw/camera/droplet"] = {{cam_t.size(), 2}, cam_xy, "m"};
   if (rig) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
+  // Driver times from the loop's t = 0.
+  const hw::Clock::time_point t0 =
+      clock.start() + std::chrono::duration_cast<hw::Clock::duration>(std::chrono::duration<double>(loop->origin()));
   std::vector<double> sent_t;
   for (const auto& e : log)
-    if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - clock.start()).count());
+    if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - t0).count());
   ds["hw/sent_at"] = {{sent_t.size()}, sent_t, "s"};
-  archive_log(log, faults, clock.start(), &archive);
+  archive_log(log, faults, t0, &archive);
   std::vector<double> error_n;
   std::vector<std::string> error_reply;
   double error9 = 0.0, error8 = 0.0;

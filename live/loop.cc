@@ -20,9 +20,12 @@ struct LiveLoop::Impl {
   std::unique_ptr<SolverThread> worker;       // wall clock, kEstimated
   std::optional<SolveResult> simulated;        // simulated clock: the solve in flight
   std::unique_ptr<estimation::DropletFilter> filter;
+  double base = 0.0;  // clock time of the loop's t = 0 (after the settle)
 };
 
 LiveLoop::~LiveLoop() = default;
+
+double LiveLoop::origin() const { return impl_->base; }
 
 std::unique_ptr<LiveLoop> LiveLoop::Create(Parts parts, const LoopOptions& options, std::string* error) {
   auto fail = [error](const std::string& what) {
@@ -82,6 +85,18 @@ LoopSummary LiveLoop::run(const std::atomic<bool>* stop, const std::function<voi
 LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::function<void(double)>& progress) {
   hw::GantryDriver& gantry = *parts_.gantry;
   LoopClock& clock = *parts_.clock;
+  // The spot to its start, dark, before the loop's clock runs.
+  {
+    std::string ignored;
+    const Vec2 start = parts_.model->state().gantry.position;
+    const double end = clock.now() + options_.settle;
+    for (double t = clock.now(); t < end && !(stop && stop->load()); t += 0.02) {
+      gantry.retarget(start, &ignored);
+      clock.wait_until(std::min(end, t + 0.02));
+    }
+  }
+  const double base = impl_->base = clock.now();
+  auto now = [&clock, base] { return clock.now() - base; };
   solvers::Plant& model = *parts_.model;
   const LoopOptions& o = options_;
   const double dt = model.options().step, period = parts_.mpc.period;
@@ -100,7 +115,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     double power = 0.0;
   };
   std::optional<Pending> pending;
-  double next_solve = 0.0, last_retarget = clock.now();
+  double next_solve = 0.0, last_retarget = 0.0;
   long solve_index = 0;
   int missing = 0;
   // Legacy: the latest two fixes.
@@ -133,6 +148,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     cycles_.push_back(c);
   };
   auto take_result = [&](SolveResult r) {
+    if (impl_->worker) r.finished -= base;  // the worker read the clock
     const bool in_time = r.finished <= r.due + 1e-9;
     record_cycle(r, in_time);
     ++s.solves;
@@ -158,8 +174,8 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
       s.why = "interrupted (laser switched off)";
       break;
     }
-    clock.wait_until(t);
-    const double started = clock.now();
+    clock.wait_until(base + t);
+    const double started = now();
     // 1-2. The world, then the model with the laser where the gantry reports it.
     if (parts_.rig) parts_.rig->step();
     const hw::GantryStatus g = gantry.status();
@@ -211,7 +227,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     // 4. A finished solve.
     if (impl_->worker) {
       if (auto r = impl_->worker->take()) take_result(std::move(*r));
-    } else if (impl_->simulated && impl_->simulated->finished <= clock.now() + 1e-12) {
+    } else if (impl_->simulated && impl_->simulated->finished <= now() + 1e-12) {
       take_result(std::move(*impl_->simulated));
       impl_->simulated.reset();
     }
@@ -235,7 +251,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
       c.estimate = seen;
       cycles_.push_back(c);
       SolveResult r = impl_->planner->solve(std::move(request));
-      r.finished = clock.now();
+      r.finished = now();
       r.due = r.finished;  // inline: always "in time", however late
       take_result(std::move(r));
       target = pending->target;
@@ -244,7 +260,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
       ++s.applied;
     }
     // 5. The gantry, every step.
-    const double before = clock.now();
+    const double before = now();
     s.max_retarget_gap = std::max(s.max_retarget_gap, before - last_retarget);
     last_retarget = before;
     if (!gantry.retarget(target, &error) || (power != g.power && !gantry.set_laser(power, &error))) {

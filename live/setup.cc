@@ -28,6 +28,45 @@ solvers::Vec2 tool_to_world(const hw::AxisMap& axes, const Eigen::Vector3d& mm) 
   return {(x - axes.offset.x()) / axes.x_scale, (y - axes.offset.y()) / axes.y_scale};
 }
 
+hw::GantryConfig gantry_config(const io::HardwareSpec* hardware, const solvers::Box& work_area, hw::LaserCommand laser,
+                               double full_power, hw::Dialect dialect, bool emulated_marlin) {
+  hw::GantryConfig config;
+  config.dialect = dialect;
+  config.feed = 30000.0;  // mm/min: 0.5 m/s, the Tab. 4.1 speed limit
+  config.work_area = work_area;
+  config.laser = laser;  // becomes M286 on the EvoBot's X/Z plane if Marlin answers
+  if (full_power > 0.0) config.max_power = full_power;
+  if (!hardware) return config;
+  config.work_area = hardware->work_area;
+  config.clamp_targets = hardware->clamp_targets;
+  if (!hardware->axes.empty()) {
+    config.axes.x = hardware->axes[0];
+    config.axes.y = hardware->axes[1];
+  }
+  config.axes.x_scale = hardware->axis_scale.x();
+  config.axes.y_scale = hardware->axis_scale.y();
+  config.axes.offset = hardware->axis_offset;
+  if (hardware->laser == "m3") config.laser = hw::LaserCommand::kSpindleConstant;
+  if (hardware->laser == "m4") config.laser = hw::LaserCommand::kSpindleDynamic;
+  if (hardware->laser == "m42") config.laser = hw::LaserCommand::kM42;
+  if (hardware->laser == "m286") config.laser = hw::LaserCommand::kM286;
+  if (hardware->laser.empty() && emulated_marlin) config.laser = hw::LaserCommand::kM42;
+  config.laser_pin = hardware->laser_pin;
+  config.feed = hardware->feed;
+  config.target_deadline = hw::Millis(long(1e3 * hardware->target_deadline));
+  config.response_timeout = hw::Millis(long(1e3 * hardware->response_timeout));
+  config.max_still_on = hw::Millis(long(1e3 * hardware->max_still_on));
+  return config;
+}
+
+hw::EmulatorOptions emulator_options(double full_power) {
+  hw::EmulatorOptions eo;
+  eo.acceleration = 10000.0;  // mm/s^2
+  eo.max_feed = 30000.0;      // mm/min
+  if (full_power > 0.0) eo.laser_watts = full_power;
+  return eo;
+}
+
 double default_camera_noise(const solvers::Box& domain) {
   const solvers::Vec2 extent = domain.upper - domain.lower;
   return std::max(extent.x() / 640.0, extent.y() / 480.0);

@@ -28,8 +28,6 @@ class WallClock final : public LoopClock {
   void wait_until(double t) override;
   bool simulated() const override { return false; }
   std::chrono::steady_clock::time_point start() const { return start_; }
-  // Time 0 is now (before the run, with no other thread reading the clock).
-  void restart() { start_ = std::chrono::steady_clock::now(); }
 
  private:
   std::chrono::steady_clock::time_point start_;

@@ -55,6 +55,9 @@ enum class LoopMode { kEstimated, kLegacy };
 struct LoopOptions {
   LoopMode mode = LoopMode::kEstimated;
   double duration = 0.0;  // s of loop time
+  // s before t = 0 in which the dark spot is brought to the model's gantry
+  // position (retargeted every 20 ms).
+  double settle = 0.3;
   // Fraction of T_MPC after the launch by which a solve's result must be in;
   // the MPC's own anytime deadline (TrackingMpcOptions::deadline) is set to
   // `anytime_fraction` of it on the wall clock.
@@ -144,6 +147,8 @@ class LiveLoop {
   const std::vector<StepRecord>& steps() const { return steps_; }
   const LoopOptions& options() const { return options_; }
   const Parts& parts() const { return parts_; }
+  // The clock's time (s) of the loop's t = 0: the records' times are from it.
+  double origin() const;
 
  private:
   LiveLoop() = default;

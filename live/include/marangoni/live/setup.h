@@ -31,6 +31,17 @@ io::Scenario controller_scenario(const io::Scenario& truth, const ModelMismatch&
 // X, Y, Z axes), by the driver's axis map.
 solvers::Vec2 tool_to_world(const hw::AxisMap& axes, const Eigen::Vector3d& mm);
 
+// The driver's configuration: the scenario's [hardware] section (null: the
+// defaults, `work_area`), the laser command `laser` unless [hardware] names
+// one, the laser's full output `full_power` (W; 0: the default), and for an
+// emulated Marlin board without a named laser its PWM output M42 (the
+// EvoBot's M286 is on/off only, which a power fraction cannot drive).
+hw::GantryConfig gantry_config(const io::HardwareSpec* hardware, const solvers::Box& work_area, hw::LaserCommand laser,
+                               double full_power, hw::Dialect dialect, bool emulated_marlin);
+// The emulators' gantry: the Tab. 4.1 one (0.5 m/s, b_L i_max / m_L = 10 m/s^2)
+// with a laser of `full_power` W at full output (0: the default).
+hw::EmulatorOptions emulator_options(double full_power);
+
 // 1 px of a 640 x 480 camera that views the domain (the seed's camera on its
 // dish, Tab. 3.1), m.
 double default_camera_noise(const solvers::Box& domain);
