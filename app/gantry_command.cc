@@ -18,6 +18,7 @@
 #include "progress.h"
 #include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
+#include "marangoni/hw/simulated_gantry.h"
 #include "marangoni/hw/tracker.h"
 #include "marangoni/io/csv.h"
 #include "marangoni/io/archive.h"
@@ -42,6 +43,9 @@ extern "C" void on_gantry_signal(int) { g_stop = true; }
 struct Connection {
   std::unique_ptr<hw::Emulator> emulator;
   std::unique_ptr<hw::GantryDriver> driver;
+  std::unique_ptr<hw::SimulatedGantry> simulated;  // --simulated-time: both on one simulated clock
+  hw::GantryDriver& gantry() { return simulated ? simulated->driver() : *driver; }
+  hw::Emulator* device() { return simulated ? &simulated->emulator() : emulator.get(); }
 };
 
 bool parse_dialect(const std::string& s, hw::Dialect* d) {
@@ -82,6 +86,27 @@ bool open_gantry(const GantryArgs& a, const solvers::Box& work_area, hw::LaserCo
         return false;
       }
       eo.settings.emplace_back(int(key), value);
+    }
+    if (a.simulated_time && (a.emulate == "grbl" || a.emulate == "marlin")) {
+      // The emulator and the driver on an in-memory line, in simulated time.
+      hw::SimulatedGantryOptions so;
+      so.dialect = a.emulate == "grbl" ? hw::Dialect::kGrbl : hw::Dialect::kMarlin;
+      if (dialect != hw::Dialect::kAuto && dialect != so.dialect) {
+        fmt::print(stderr, "marangoni gantry: --dialect {} against --emulate {}\n", wanted, a.emulate);
+        *rc = kExitBadInput;
+        return false;
+      }
+      so.emulator = eo;
+      so.config = live::gantry_config(hardware, work_area, grbl_laser, full_power, so.dialect,
+                                      so.dialect == hw::Dialect::kMarlin && a.action == "run");
+      so.baud = a.baud;
+      c->simulated = hw::SimulatedGantry::Create(so, &error);
+      if (!c->simulated) {
+        fmt::print(stderr, "marangoni gantry: the simulated {} gantry: {}\n", a.emulate, error);
+        *rc = kExitFailure;
+        return false;
+      }
+      return true;
     }
     if (a.emulate == "grbl") c->emulator = hw::make_grbl_emulator(eo, &error);
     else if (a.emulate == "marlin") c->emulator = hw::make_marlin_emulator(eo, &error);
@@ -293,10 +318,15 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   Connection c;
   int rc = kExitFailure;
   // The MPC parks the spot for T_MPC: constant power (M3), the driver's still-time limit applies.
+  if (a.simulated_time && a.emulate.empty()) {
+    fmt::print(stderr, "marangoni gantry run: --simulated-time runs the emulator on a simulated clock: give --emulate "
+               "grbl|marlin\n");
+    return kExitBadInput;
+  }
   if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant,
                    scenario.has_hardware ? &scenario.hardware : nullptr, &c, &rc, scenario.max_power))
     return rc;
-  hw::GantryDriver& d = *c.driver;
+  hw::GantryDriver& d = c.gantry();
   // The controller's model: in the loop, by default the pulse-sum model with
   // c_D, b_D, r_L off by --mismatch against the scenario's world (honest
   // software in the loop); on a rig the scenario's own.
@@ -311,12 +341,20 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   co.position_noise = camera_noise;
   co.drop_probability = a.drop_probability;
   co.seed = a.seed;
-  live::WallClock clock;
+  // The loop's clock: the wall clock, or the simulated gantry's.
+  live::WallClock wall;
+  hw::SimulatedGantry* simulated_gantry = c.simulated.get();
+  const hw::Clock::time_point origin = simulated_gantry ? simulated_gantry->now() : wall.start();
+  live::SimulatedClock simulated_clock([simulated_gantry, origin](double t) {
+    simulated_gantry->advance_to(origin +
+                                 std::chrono::duration_cast<hw::Clock::duration>(std::chrono::duration<double>(t)));
+  });
+  live::LoopClock& clock = simulated_gantry ? static_cast<live::LoopClock&>(simulated_clock) : wall;
   std::unique_ptr<live::Camera> rig_camera;
   if (!simulated)
     rig_camera = std::make_unique<live::TrackedCamera>(std::move(frames), calibration, a.frame_rate, a.camera_latency);
   live::ScenarioParts sp =
-      live::scenario_parts(scenario, &d, c.emulator.get(), &clock, mismatch, co, std::move(rig_camera));
+      live::scenario_parts(scenario, &d, c.device(), &clock, mismatch, co, std::move(rig_camera));
   live::LiveLoop::Parts& parts = sp.parts;
   const live::MismatchScales scales = sp.scales;
   const live::SimulatedRig* rig = sp.rig.get();
@@ -336,7 +374,7 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   ProgressBar bar("gantry run", isatty(fileno(stderr)) != 0);
   const live::LoopSummary summary = loop->run(&g_stop, [&bar](double f) { bar.update(f); });
   bar.finish();
-  const bool emulator_dark = c.emulator ? c.emulator->laser_watts() == 0.0 : summary.laser_off_verified;
+  const bool emulator_dark = c.device() ? c.device()->laser_watts() == 0.0 : summary.laser_off_verified;
   const bool dark = summary.laser_off_verified && emulator_dark;
   const auto faults = d.faults();
   const auto log = d.log();
@@ -371,7 +409,7 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   if (rig) ds["hw/camera/error"] = {{cam_err.size()}, cam_err, "m"};
   // Driver times from the loop's t = 0.
   const hw::Clock::time_point t0 =
-      clock.start() + std::chrono::duration_cast<hw::Clock::duration>(std::chrono::duration<double>(loop->origin()));
+      origin + std::chrono::duration_cast<hw::Clock::duration>(std::chrono::duration<double>(loop->origin()));
   std::vector<double> sent_t;
   for (const auto& e : log)
     if (e.sent) sent_t.push_back(std::chrono::duration<double>(e.at - t0).count());
@@ -407,8 +445,8 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   }
   const mpc::ReferencePath& path = loop->parts().path;
   fmt::print("scenario        {} {}\n", a.scenario,
-             rig ? (c.emulator ? fmt::format("on the {} emulator with a simulated camera (software in the loop, "
-                                             "real time)", a.emulate)
+             rig ? (c.device() ? fmt::format("on the {} emulator with a simulated camera (software in the loop, {})",
+                                             a.emulate, simulated_gantry ? "simulated time" : "real time")
                                : fmt::format("on {} with a simulated camera (software in the loop, real time)", a.port))
                  : "on the rig");
   fmt::print("loop            {}\n", a.legacy_loop ? "legacy (inline solve, finite differences)"
@@ -466,7 +504,7 @@ int run_gantry(const GantryArgs& a, const std::string& command_line) {
   int rc = kExitFailure;
   // The spot stands still for `laser`: constant power (M3), lit while still.
   if (!open_gantry(a, area, hw::LaserCommand::kSpindleConstant, nullptr, &c, &rc)) return rc;
-  hw::GantryDriver& d = *c.driver;
+  hw::GantryDriver& d = c.gantry();
   std::signal(SIGINT, on_gantry_signal);
   std::signal(SIGTERM, on_gantry_signal);
   std::string error;

@@ -77,6 +77,10 @@ def main():
     fw = os.path.join(os.path.dirname(out), "hw_firmware.md")
     if os.path.exists(fw):
         L += open(fw).read().splitlines() + [""]
+    # Software in the loop on the wall clock (./run bench-live: results/hw_live.md).
+    live = os.path.join(os.path.dirname(out), "hw_live.md")
+    if os.path.exists(live):
+        L += open(live).read().splitlines() + [""]
     open(out, "w").write("\n".join(L) + "\n")
 
 

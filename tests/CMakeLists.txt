@@ -164,13 +164,23 @@ set_tests_properties(install_and_find_package PROPERTIES LABELS no_sanitize TIME
 add_test(NAME verify_t1 COMMAND $<TARGET_FILE:marangoni> verify -q -o ${CMAKE_BINARY_DIR}/verify)
 
 # ---- The live loop against the emulated gantries (software in the loop) ---------
+# In simulated time (deterministic, part of the suite) and on the wall clock
+# (label realtime: `./run realtime`, not in `./run test`: no test of the suite
+# depends on wall-clock timing).
+add_executable(live_loop_test live_loop_test.cc)
+target_link_libraries(live_loop_test PRIVATE marangoni::live GTest::gtest GTest::gtest_main marangoni_warnings)
+target_compile_definitions(live_loop_test PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(live_loop_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 foreach(dialect grbl marlin)
+  add_test(NAME e2e_gantry_run_simulated_${dialect}
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_gantry_sim.sh $<TARGET_FILE:marangoni> ${dialect}
+            ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_rig.toml ${E2E_DIR}/gantry_sim_${dialect})
+  set_tests_properties(e2e_gantry_run_simulated_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir)
   add_test(NAME e2e_gantry_run_${dialect}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_gantry.sh $<TARGET_FILE:marangoni> ${dialect}
             ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_rig.toml ${E2E_DIR}/gantry_${dialect}.h5)
-  # A real-time loop: the sanitizer build's slowdown would be the test's subject.
   set_tests_properties(e2e_gantry_run_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir RUN_SERIAL TRUE
-                       LABELS no_sanitize)
+                       LABELS "realtime;no_sanitize")
 endforeach()
 
 # ---- Hostile inputs: ~850 malformed or extreme scenarios through the CLI ---------
