@@ -1,5 +1,5 @@
 add_library(marangoni_hw port.cc port_baud.cc protocol.cc gantry_driver.cc grbl_driver.cc
-  marlin_driver.cc emulator.cc grbl_emulator.cc tracker.cc)
+  marlin_driver.cc emulator.cc grbl_emulator.cc simulated_gantry.cc time_source.cc tracker.cc)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 add_library(marangoni::hw ALIAS marangoni_hw)
 set_target_properties(marangoni_hw PROPERTIES EXPORT_NAME hw OUTPUT_NAME marangoni_hw)

@@ -10,6 +10,7 @@
 #include <map>
 
 #include "marangoni/hw/protocol.h"
+#include "serial_link.h"
 
 namespace marangoni::hw {
 
@@ -30,8 +31,15 @@ const char* to_string(FaultKind f) {
   return "?";
 }
 
-Emulator::Emulator(const EmulatorOptions& options, std::string* error)
+Emulator::Emulator(const EmulatorOptions& options, const internal::SimulatedDevice* simulated,
+                   std::string* error)
     : options_(options), rng_(options.seed) {
+  if (simulated) {
+    link_ = simulated->link;
+    clock_ = simulated->clock;
+    last_pump_ = now();
+    return;
+  }
   if (!open_pseudo_terminal(&pty_, error)) pty_.master = -1;
 }
 
@@ -39,6 +47,7 @@ Emulator::~Emulator() { stop(); }
 
 bool Emulator::start() {
   if (pty_.master < 0) return false;
+  last_pump_ = Clock::now();
   running_ = true;
   thread_ = std::thread([this] { loop(); });
   return true;
@@ -48,20 +57,50 @@ void Emulator::stop() {
   running_ = false;
   if (thread_.joinable()) thread_.join();
   std::lock_guard<std::mutex> lock(mutex_);
-  if (pty_.master >= 0 && !closed_) ::close(pty_.master);
+  if (!closed_) close_device();
   closed_ = true;
+}
+
+void Emulator::close_device() {
+  if (link_) link_->device_closed = true;
+  else if (pty_.master >= 0) ::close(pty_.master);
+}
+
+bool Emulator::host_side_open() {
+  if (link_) return link_->host_open;
+  // The device side opened: POLLHUP clears.
+  pollfd p{pty_.master, POLLIN, 0};
+  ::poll(&p, 1, 0);
+  return !(p.revents & POLLHUP);
+}
+
+void Emulator::read_device(Clock::time_point now, std::string* bytes) {
+  if (link_) return link_->to_device.receive(now, bytes);
+  char buffer[512];
+  const ssize_t n = ::read(pty_.master, buffer, sizeof buffer);
+  if (n > 0) bytes->append(buffer, std::size_t(n));
+}
+
+void Emulator::write_device(const std::string& text) {
+  if (link_) return link_->to_host.send(text, now());
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(pty_.master, text.data() + done, text.size() - done);
+    if (n <= 0) break;  // the host is not reading: the bytes are lost, as on a real line
+    done += std::size_t(n);
+  }
 }
 
 void Emulator::inject(FaultKind fault) {
   std::lock_guard<std::mutex> lock(mutex_);
   fault_ = fault;
-  fault_time_ = Clock::now();
+  fault_time_ = now();
   if (fault == FaultKind::kAlarm) on_alarm();
   if (fault == FaultKind::kReset) on_reset();
   if (fault == FaultKind::kSoftReset || fault == FaultKind::kFeedHold || fault == FaultKind::kForeignHold)
     on_fault(fault);
   if (fault == FaultKind::kDisconnect && !closed_) {
-    ::close(pty_.master);
+    close_device();
     closed_ = true;
     set_laser(0.0);  // a board that loses USB power goes dark... the test checks the driver
   }
@@ -91,24 +130,19 @@ std::vector<std::pair<Clock::time_point, std::string>> Emulator::received_lines(
 void Emulator::reply(const std::string& text) {
   if (closed_ || fault_ == FaultKind::kSilent) return;
   if (fault_ == FaultKind::kDelayOk) {
-    delayed_.push_back({Clock::now() + options_.delay, text});
+    delayed_.push_back({now() + options_.delay, text});
     return;
   }
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(pty_.master, text.data() + done, text.size() - done);
-    if (n <= 0) break;  // the host is not reading: the bytes are lost, as on a real line
-    done += std::size_t(n);
-  }
+  write_device(text);
 }
 
 void Emulator::set_laser(double watts) {
   if (watts == watts_) return;
   watts_ = watts;
-  laser_.push_back({Clock::now(), watts});
+  laser_.push_back({now(), watts});
 }
 
-void Emulator::note_line(const std::string& line) { lines_.push_back({Clock::now(), line}); }
+void Emulator::note_line(const std::string& line) { lines_.push_back({now(), line}); }
 
 bool Emulator::advance(std::deque<Block>* blocks, double dt) {
   // Along the current block at its feed with the acceleration limit; the
@@ -144,48 +178,52 @@ bool Emulator::advance(std::deque<Block>* blocks, double dt) {
 }
 
 void Emulator::loop() {
-  auto last = Clock::now();
-  char buffer[512];
   while (running_) {
     std::this_thread::sleep_for(std::chrono::microseconds(500));
     std::lock_guard<std::mutex> lock(mutex_);
-    if (closed_) continue;
-    // The device side opened (POLLHUP clears): the board resets and greets.
-    pollfd p{pty_.master, POLLIN, 0};
-    ::poll(&p, 1, 0);
-    const bool open_now = !(p.revents & POLLHUP);
-    if (open_now && !device_open_) {
-      greet_pending_ = true;
-      greet_at_ = Clock::now() + options_.boot_delay;
-    }
-    device_open_ = open_now;
-    if (greet_pending_ && Clock::now() >= greet_at_ && device_open_) {
-      greet_pending_ = false;
-      on_reset();
-    }
-    if (!device_open_) continue;
-    const ssize_t n = ::read(pty_.master, buffer, sizeof buffer);
-    for (ssize_t i = 0; i < n; ++i) {
-      char c = buffer[i];
-      if (fault_ == FaultKind::kSilent) continue;
-      std::uniform_real_distribution<double> u(0.0, 1.0);
-      if (fault_ == FaultKind::kDropBytes && u(rng_) < options_.rate) continue;
-      if (fault_ == FaultKind::kGarble && u(rng_) < options_.rate) c = char(c ^ (1 << (rng_() % 7)));
-      on_byte(c);
-    }
-    const auto now = Clock::now();
-    while (!delayed_.empty() && delayed_.front().first <= now) {
-      const std::string text = delayed_.front().second;
-      delayed_.pop_front();
-      const FaultKind keep = fault_;
-      fault_ = FaultKind::kNone;
-      reply(text);
-      fault_ = keep;
-    }
-    const double dt = std::chrono::duration<double>(now - last).count() * options_.time_scale;
-    last = now;
-    if (fault_ != FaultKind::kSilent) tick(dt);
+    pump(Clock::now());
   }
+}
+
+void Emulator::step(Clock::time_point now) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  pump(now);
+}
+
+void Emulator::pump(Clock::time_point now) {
+  if (closed_) return;
+  // The host side opened: the board resets and greets after its boot time.
+  const bool open_now = host_side_open();
+  if (open_now && !device_open_) {
+    greet_pending_ = true;
+    greet_at_ = now + options_.boot_delay;
+  }
+  device_open_ = open_now;
+  if (greet_pending_ && now >= greet_at_ && device_open_) {
+    greet_pending_ = false;
+    on_reset();
+  }
+  if (!device_open_) return;
+  std::string bytes;
+  read_device(now, &bytes);
+  for (char c : bytes) {
+    if (fault_ == FaultKind::kSilent) continue;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    if (fault_ == FaultKind::kDropBytes && u(rng_) < options_.rate) continue;
+    if (fault_ == FaultKind::kGarble && u(rng_) < options_.rate) c = char(c ^ (1 << (rng_() % 7)));
+    on_byte(c);
+  }
+  while (!delayed_.empty() && delayed_.front().first <= now) {
+    const std::string text = delayed_.front().second;
+    delayed_.pop_front();
+    const FaultKind keep = fault_;
+    fault_ = FaultKind::kNone;
+    reply(text);
+    fault_ = keep;
+  }
+  const double dt = std::chrono::duration<double>(now - last_pump_).count() * options_.time_scale;
+  last_pump_ = now;
+  if (fault_ != FaultKind::kSilent) tick(dt);
 }
 
 namespace {
@@ -194,7 +232,8 @@ namespace {
 
 class MarlinEmulator final : public Emulator {
  public:
-  MarlinEmulator(const EmulatorOptions& o, std::string* error) : Emulator(o, error) {
+  MarlinEmulator(const EmulatorOptions& o, const internal::SimulatedDevice* simulated, std::string* error)
+      : Emulator(o, simulated, error) {
     if (pty_.master >= 0) start();
   }
   ~MarlinEmulator() override { stop(); }
@@ -365,8 +404,16 @@ class MarlinEmulator final : public Emulator {
 }  // namespace
 
 std::unique_ptr<Emulator> make_marlin_emulator(const EmulatorOptions& options, std::string* error) {
-  auto e = std::unique_ptr<Emulator>(new MarlinEmulator(options, error));
+  auto e = std::unique_ptr<Emulator>(new MarlinEmulator(options, nullptr, error));
   return e->device().empty() ? nullptr : std::move(e);
 }
+
+namespace internal {
+std::unique_ptr<Emulator> make_simulated_marlin_emulator(const EmulatorOptions& options,
+                                                         const SimulatedDevice& device) {
+  std::string unused;
+  return std::unique_ptr<Emulator>(new MarlinEmulator(options, &device, &unused));
+}
+}  // namespace internal
 
 }  // namespace marangoni::hw

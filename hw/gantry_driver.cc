@@ -21,10 +21,16 @@ const char* to_string(Dialect d) {
 
 GantryDriver::GantryDriver(std::unique_ptr<Port> port, const GantryConfig& config, Dialect dialect)
     : port_(std::move(port)), config_(config), dialect_(dialect) {
-  last_target_ = last_reply_ = last_poll_ = last_moved_ = Clock::now();
+  last_target_ = last_reply_ = last_poll_ = last_moved_ = now();
 }
 
 GantryDriver::~GantryDriver() { stop_service(); }
+
+void GantryDriver::simulate(const TimeSource* clock, std::function<void()> step_world) {
+  clock_ = clock;
+  step_world_ = std::move(step_world);
+  last_target_ = last_reply_ = last_poll_ = last_moved_ = now();
+}
 
 void GantryDriver::stop_service() {
   running_ = false;
@@ -34,14 +40,14 @@ void GantryDriver::stop_service() {
 bool GantryDriver::start(const std::string& greeting, std::string* error) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    log_.push_back({Clock::now(), false, greeting});
+    log_.push_back({now(), false, greeting});
     handle_bytes(greeting);
   }
   running_ = true;
-  thread_ = std::thread([this] { service_loop(); });
+  if (!step_world_) thread_ = std::thread([this] { service_loop(); });
   std::unique_lock<std::mutex> lock(mutex_);
   if (!handshake(lock, error)) return false;
-  last_reply_ = Clock::now();
+  last_reply_ = now();
   return true;
 }
 
@@ -88,7 +94,7 @@ bool GantryDriver::in_work_area(const Vec2& target, Vec2* clamped) const {
 
 bool GantryDriver::write_raw(const std::string& bytes) {
   if (port_->lost()) return false;
-  log_.push_back({Clock::now(), true, bytes});
+  log_.push_back({now(), true, bytes});
   std::string error;
   if (!port_->write(bytes, &error)) {
     record_fault("port lost", "port lost: " + error);
@@ -102,7 +108,7 @@ void GantryDriver::record_fault(const std::string& cause, const std::string& wha
   if (std::find(fault_causes_.begin(), fault_causes_.end(), cause) != fault_causes_.end()) return;
   fault_causes_.push_back(cause);
   Fault f;
-  f.seen = Clock::now();
+  f.seen = now();
   f.cause = cause;
   f.what = what;
   const bool first = !halted_;
@@ -110,7 +116,7 @@ void GantryDriver::record_fault(const std::string& cause, const std::string& wha
   status_.laser_on = false;
   status_.power = 0.0;
   if (first && command_off && !port_->lost()) f.off_written = send_fault_stop();
-  f.laser_off = Clock::now();
+  f.laser_off = now();
   faults_.push_back(f);
   log_.push_back({f.seen, false, "fault: " + what});
   changed_.notify_all();
@@ -127,7 +133,7 @@ bool GantryDriver::home(std::string* error) {
   long_operation_ = true;
   const bool ok = send_home(lock, error);
   long_operation_ = false;
-  last_target_ = last_reply_ = Clock::now();
+  last_target_ = last_reply_ = now();
   awaiting_reply_ = false;
   return ok;
 }
@@ -139,7 +145,7 @@ bool GantryDriver::unlock(std::string* error) {
     return false;
   }
   const bool ok = send_unlock(lock, error);
-  last_target_ = last_reply_ = Clock::now();
+  last_target_ = last_reply_ = now();
   awaiting_reply_ = false;
   return ok;
 }
@@ -165,14 +171,14 @@ bool GantryDriver::retarget(const Vec2& target, std::string* error, double feed)
     *error = fmt::format("target ({:.3f}, {:.3f}) mm is outside the work area x in [{:.3f}, {:.3f}], "
                          "y in [{:.3f}, {:.3f}] mm: refused", 1e3 * target.x(), 1e3 * target.y(),
                          1e3 * a.lower.x(), 1e3 * a.upper.x(), 1e3 * a.lower.y(), 1e3 * a.upper.y());
-    log_.push_back({Clock::now(), false, "refused: " + *error});
+    log_.push_back({now(), false, "refused: " + *error});
     return false;
   }
   if (halted_) {
     *error = halt_message();
     return false;
   }
-  last_target_ = Clock::now();
+  last_target_ = now();
   send_target(to_controller(clamped));
   return true;
 }
@@ -191,7 +197,7 @@ bool GantryDriver::set_laser(double watts, std::string* error) {
     *error = halt_message();
     return false;
   }
-  if (watts > 0.0 && !status_.laser_on) last_moved_ = Clock::now();  // the still-time starts with the laser
+  if (watts > 0.0 && !status_.laser_on) last_moved_ = now();  // the still-time starts with the laser
   request_laser(watts / config_.max_power);
   status_.laser_on = watts > 0.0;
   status_.power = watts;
@@ -278,38 +284,57 @@ void GantryDriver::service_loop() {
     bytes.clear();
     const bool ok = port_->read(&bytes, Millis(2), &error);
     std::lock_guard<std::mutex> lock(mutex_);
-    const auto now = Clock::now();
-    if (!bytes.empty()) {
-      log_.push_back({now, false, bytes});
-      handle_bytes(bytes);
-    }
-    if (!ok) {
-      record_fault("port lost", "port lost: " + error);
-      changed_.notify_all();
-      break;
-    }
-    if (status_.position != last_position_ &&
-        (status_.position - last_position_).norm() > config_.still_tolerance) {
-      last_position_ = status_.position;
-      last_moved_ = now;
-    }
-    if (now - last_poll_ >= config_.status_interval) {
-      last_poll_ = now;
-      poll_status();
-    }
-    service_queue();
-    watchdog(now);
+    if (!service_once(bytes, ok, error, now())) break;
   }
+}
+
+void GantryDriver::service_step() {
+  if (!running_ || service_ended_) return;
+  std::string bytes, error;
+  const bool ok = port_->read(&bytes, Millis(0), &error);
+  std::lock_guard<std::mutex> lock(mutex_);
+  service_ended_ = !service_once(bytes, ok, error, now());
+}
+
+bool GantryDriver::service_once(const std::string& bytes, bool ok, const std::string& error,
+                                Clock::time_point now) {
+  if (!bytes.empty()) {
+    log_.push_back({now, false, bytes});
+    handle_bytes(bytes);
+  }
+  if (!ok) {
+    record_fault("port lost", "port lost: " + error);
+    changed_.notify_all();
+    return false;
+  }
+  if (status_.position != last_position_ &&
+      (status_.position - last_position_).norm() > config_.still_tolerance) {
+    last_position_ = status_.position;
+    last_moved_ = now;
+  }
+  if (now - last_poll_ >= config_.status_interval) {
+    last_poll_ = now;
+    poll_status();
+  }
+  service_queue();
+  watchdog(now);
+  return true;
 }
 
 std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const GantryConfig& config,
                                              std::string* error) {
+  return internal::connect_gantry(std::move(port), config, wall_clock(), nullptr, error);
+}
+
+std::unique_ptr<GantryDriver> internal::connect_gantry(std::unique_ptr<Port> port, const GantryConfig& config,
+                                                       const TimeSource& clock, std::function<void()> step_world,
+                                                       std::string* error) {
   // The greeting: GRBL "Grbl 1.1h ['$' for help]", Marlin "start" then "echo:...".
   std::string greeting;
   Dialect found = Dialect::kAuto;
-  const auto begin = Clock::now(), deadline = begin + config.greeting_timeout;
+  const auto begin = clock.now(), deadline = begin + config.greeting_timeout;
   bool asked = false;
-  while (Clock::now() < deadline && found == Dialect::kAuto) {
+  while (clock.now() < deadline && found == Dialect::kAuto) {
     if (!port->read(&greeting, Millis(20), error)) return nullptr;
     if (greeting.find("Grbl ") != std::string::npos || (asked && greeting.find("<") != std::string::npos &&
                                                          greeting.find("|MPos:") != std::string::npos))
@@ -317,7 +342,7 @@ std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const G
     else if (greeting.find("start") != std::string::npos || greeting.find("Marlin") != std::string::npos)
       found = Dialect::kMarlin;
     if (found == Dialect::kAuto && !asked && greeting.empty() &&
-        Clock::now() > begin + config.greeting_timeout / 2) {
+        clock.now() > begin + config.greeting_timeout / 2) {
       // A board that did not reset on open, or one still booting: ask GRBL for a
       // status report, once. (Not a soft reset: one that reached a board
       // still in its boot loader would reset GRBL after its welcome, in the
@@ -338,8 +363,8 @@ std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const G
   }
   // Marlin prints more after "start"; let it finish before the handshake.
   if (found == Dialect::kMarlin) {
-    const auto quiet = Clock::now() + Millis(100);
-    while (Clock::now() < quiet)
+    const auto quiet = clock.now() + Millis(100);
+    while (clock.now() < quiet)
       if (!port->read(&greeting, Millis(20), error)) return nullptr;
   }
   // Settings that only the other dialect understands become this one's defaults:
@@ -353,6 +378,7 @@ std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const G
   if (found == Dialect::kGrbl && !spindle) c.laser = LaserCommand::kSpindleDynamic;
   auto driver = found == Dialect::kGrbl ? make_grbl_driver(std::move(port), c)
                                         : make_marlin_driver(std::move(port), c);
+  if (step_world) driver->simulate(&clock, std::move(step_world));
   if (!driver->start(greeting, error)) return nullptr;
   return driver;
 }

@@ -87,7 +87,7 @@ class GrblDriver final : public GantryDriver {
       if (!write_raw(l.text)) return;
       in_flight_.push_back(l);
       in_flight_bytes_ += l.text.size();
-      if (in_flight_.size() == 1) oldest_sent_ = Clock::now();
+      if (in_flight_.size() == 1) oldest_sent_ = now();
     }
   }
   // The answer (ok or error:N) of the oldest line in flight.
@@ -96,7 +96,7 @@ class GrblDriver final : public GantryDriver {
     Line l = in_flight_.front();
     in_flight_.pop_front();
     in_flight_bytes_ -= l.text.size();
-    oldest_sent_ = Clock::now();
+    oldest_sent_ = now();
     answers_[l.id] = answer;
     if (answers_.size() > 64) answers_.erase(answers_.begin());
     if (l.jog) {
@@ -190,7 +190,7 @@ class GrblDriver final : public GantryDriver {
       // A controller that did not reset on open and is still busy: a soft
       // reset gives a known state with the laser off.
       expect_reset_ = true;
-    expect_reset_at_ = Clock::now();
+    expect_reset_at_ = now();
       write_raw("\x18");
       wait_for(lock, Millis(1500), [&] { return !expect_reset_ || port_->lost(); });
       if (!fresh_report(lock, Millis(1000))) {
@@ -265,7 +265,7 @@ class GrblDriver final : public GantryDriver {
       // homing alarms (6-9) re-initialise GRBL: its welcome follows.
       const int code = std::atoi(line.c_str() + 6);
       if (code == 3 || (code >= 6 && code <= 9)) expect_reset_ = true;
-    expect_reset_at_ = Clock::now();  // one fault for the reset and its welcome
+    expect_reset_at_ = now();  // one fault for the reset and its welcome
       desired_s_ = applied_s_ = 0.0;
       clear_stream();  // nothing queued may reach GRBL in Alarm
       record_fault(line, "GRBL " + *alarm_ + " (the alarm stopped the laser)", /*command_off=*/false);
@@ -303,7 +303,7 @@ class GrblDriver final : public GantryDriver {
       status_.state = s.state;
       status_.position = from_controller(
           {s.machine[axis_index(config_.axes.x)], s.machine[axis_index(config_.axes.y)]});
-      status_.at = Clock::now();
+      status_.at = now();
       status_.planner_free = s.planner_free;
       status_.rx_free = s.rx_free;
       status_.reported_spindle = s.spindle;
@@ -353,7 +353,7 @@ class GrblDriver final : public GantryDriver {
   void poll_status() override {
     if (!awaiting_reply_) {
       awaiting_reply_ = true;
-      awaiting_since_ = Clock::now();
+      awaiting_since_ = now();
     }
     write_raw("?");
   }
@@ -381,7 +381,7 @@ class GrblDriver final : public GantryDriver {
   void service_queue() override {
     flush_queue();
     if (in_handshake_ || halted_ || port_->lost()) return;
-    if (!in_flight_.empty() && !long_operation_ && Clock::now() - oldest_sent_ > config_.response_timeout * 4) {
+    if (!in_flight_.empty() && !long_operation_ && now() - oldest_sent_ > config_.response_timeout * 4) {
       record_fault("no ack", fmt::format("GRBL did not acknowledge '{}' within {} ms", trim(in_flight_.front().text),
                                          (config_.response_timeout * 4).count()));
       return;
@@ -391,10 +391,10 @@ class GrblDriver final : public GantryDriver {
     // main loop is suspended (a jog cancel processed in Idle). '~' releases
     // it and does nothing else in Idle with an empty planner.
     if (!in_flight_.empty() && status_.state == "Idle" && status_.rx_free >= 0 &&
-        status_.rx_free < int(kRxBuffer) && Clock::now() - oldest_sent_ > Millis(100) &&
-        Clock::now() - last_release_ > Millis(200)) {
+        status_.rx_free < int(kRxBuffer) && now() - oldest_sent_ > Millis(100) &&
+        now() - last_release_ > Millis(200)) {
       write_raw("~");
-      last_release_ = Clock::now();
+      last_release_ = now();
       count_error("suspended in Idle: released with ~");
     }
     // The laser: set between jogs (no G-code while one is in flight).
@@ -466,7 +466,7 @@ class GrblDriver final : public GantryDriver {
   bool send_fault_stop() override {
     // 0x18: mc_reset() -> spindle_stop() at once, in every state.
     expect_reset_ = true;
-    expect_reset_at_ = Clock::now();
+    expect_reset_at_ = now();
     const bool ok = write_raw("\x18");
     clear_stream();
     desired_s_ = applied_s_ = 0.0;  // gc_init() after the reset: M5
@@ -523,7 +523,7 @@ class GrblDriver final : public GantryDriver {
   // A critical alarm blocks every line until a reset.
   bool reset_for_recovery(std::unique_lock<std::mutex>& lock, std::string* error) {
     expect_reset_ = true;
-    expect_reset_at_ = Clock::now();
+    expect_reset_at_ = now();
     write_raw("\x18");
     clear_stream();
     if (!wait_for(lock, Millis(2000), [&] { return !expect_reset_ || port_->lost(); })) {
@@ -539,14 +539,14 @@ class GrblDriver final : public GantryDriver {
       c.evidence = "the port is lost: the controller cannot be asked";
       return c;
     }
-    const auto end = Clock::now() + timeout;
+    const auto end = now() + timeout;
     // The off command executed (nothing pending or in flight), then a report written after it.
     wait_for(lock, timeout, [&] {
       return port_->lost() ||
              (desired_s_ == applied_s_ && drained() && (!expect_reset_ || status_.state == "Alarm"));
     });
-    while (Clock::now() < end && !port_->lost()) {
-      const auto left = std::chrono::duration_cast<Millis>(end - Clock::now());
+    while (now() < end && !port_->lost()) {
+      const auto left = std::chrono::duration_cast<Millis>(end - now());
       if (!fresh_report(lock, std::min(left, Millis(500)))) continue;
       if (desired_s_ == applied_s_ && drained() && status_.reported_spindle == 0.0) {
         c.verified = true;
@@ -592,7 +592,7 @@ class GrblDriver final : public GantryDriver {
   Clock::time_point expect_reset_at_{}, last_release_{};
   // A reset's answers (ALARM:3, the welcome) come within ~0.6 s; a lost
   // welcome must not hide a later, real one.
-  bool expecting_reset() const { return expect_reset_ && Clock::now() - expect_reset_at_ < Millis(3000); }
+  bool expecting_reset() const { return expect_reset_ && now() - expect_reset_at_ < Millis(3000); }
   bool own_cancel_ = false;  // the driver sent 0x85 since its last jog
   int jogs_unacked_ = 0, planner_used_ = 0, edge_errors_ = 0;
   double desired_s_ = 0.0, applied_s_ = 0.0;  // S of the laser wanted and last commanded

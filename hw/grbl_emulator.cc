@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "marangoni/hw/emulator.h"
+#include "serial_link.h"
 
 namespace marangoni::hw {
 namespace {
@@ -47,7 +48,8 @@ enum Status : int {
 
 class GrblEmulator final : public Emulator {
  public:
-  GrblEmulator(const EmulatorOptions& o, std::string* error) : Emulator(o, error) {
+  GrblEmulator(const EmulatorOptions& o, const internal::SimulatedDevice* simulated, std::string* error)
+      : Emulator(o, simulated, error) {
     // defaults.h (DEFAULTS_GENERIC), then the caller's EEPROM.
     settings_ = {{0, 10},   {1, 25},     {2, 0},      {3, 0},      {4, 0},     {5, 0},     {6, 0},
                  {10, 1},   {11, 0.010}, {12, 0.002}, {13, 0},     {20, 0},    {21, 0},    {22, 0},
@@ -744,8 +746,16 @@ class GrblEmulator final : public Emulator {
 }  // namespace
 
 std::unique_ptr<Emulator> make_grbl_emulator(const EmulatorOptions& options, std::string* error) {
-  auto e = std::unique_ptr<Emulator>(new GrblEmulator(options, error));
+  auto e = std::unique_ptr<Emulator>(new GrblEmulator(options, nullptr, error));
   return e->device().empty() ? nullptr : std::move(e);
 }
+
+namespace internal {
+std::unique_ptr<Emulator> make_simulated_grbl_emulator(const EmulatorOptions& options,
+                                                       const SimulatedDevice& device) {
+  std::string unused;
+  return std::unique_ptr<Emulator>(new GrblEmulator(options, &device, &unused));
+}
+}  // namespace internal
 
 }  // namespace marangoni::hw

@@ -41,7 +41,7 @@ class MarlinDriver final : public GantryDriver {
     ++outstanding_;
     in_flight_numbers_.push_back(n);
     in_flight_command_ = command;
-    sent_at_ = Clock::now();
+    sent_at_ = now();
     write_raw(marlin_line(n, command) + "\n");
   }
 
@@ -160,7 +160,7 @@ class MarlinDriver final : public GantryDriver {
       last_mm_ = mm;
       if ((mm - sent_target_).norm() < 0.008) moving_ = false;  // arrived (M114 prints 0.01 mm)
       status_.position = from_controller(mm);
-      status_.at = Clock::now();
+      status_.at = now();
       status_.state = moving_ ? "Busy" : "Idle";
     }
   }
@@ -169,7 +169,7 @@ class MarlinDriver final : public GantryDriver {
     if (outstanding_ > 0 || !queue_.empty()) return;  // M114 waits its turn in the line stream
     if (!awaiting_reply_) {
       awaiting_reply_ = true;
-      awaiting_since_ = Clock::now();
+      awaiting_since_ = now();
     }
     queue_command("M114");
   }
@@ -177,7 +177,7 @@ class MarlinDriver final : public GantryDriver {
     // A line is answered at once ("ok"), or kept alive by "echo:busy" (homing,
     // M400): silence beyond the response timeout is a fault. Homing gets longer.
     const Millis limit = long_command_ ? Millis(5000) : config_.response_timeout;
-    if (outstanding_ > 0 && Clock::now() - sent_at_ > limit && !halted_ && Clock::now() - last_reply_ > limit) {
+    if (outstanding_ > 0 && now() - sent_at_ > limit && !halted_ && now() - last_reply_ > limit) {
       record_fault("no ack", fmt::format("Marlin did not acknowledge '{}' within {} ms", in_flight_command_,
                                limit.count()));
       return;
@@ -186,13 +186,13 @@ class MarlinDriver final : public GantryDriver {
     // cancel, and a planner full of moves would also delay the laser-off
     // line behind them. "Done": M114 within 0.5 mm of it, or its travel time
     // at the feed (plus 20 ms) elapsed.
-    const bool last_done = !sent_once_ || (last_mm_ - sent_target_).norm() < 0.5 || Clock::now() >= move_done_at_;
+    const bool last_done = !sent_once_ || (last_mm_ - sent_target_).norm() < 0.5 || now() >= move_done_at_;
     if (have_target_ && outstanding_ == 0 && queue_.empty() && !halted_ && last_done) {
       if ((target_ - sent_target_).norm() >= 1e-4 || !sent_once_) {
         queue_command(fmt::format("G1 {}{:.3f} {}{:.3f} F{:.0f}", config_.axes.x, target_.x(), config_.axes.y,
                                   target_.y(), feed_));
         const double travel = (target_ - (sent_once_ ? sent_target_ : last_mm_)).norm();  // mm
-        move_done_at_ = Clock::now() + Millis(20 + long(60000.0 * travel / feed_));
+        move_done_at_ = now() + Millis(20 + long(60000.0 * travel / feed_));
         sent_target_ = target_;
         sent_once_ = true;
         moving_ = true;

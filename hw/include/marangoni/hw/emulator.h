@@ -32,9 +32,16 @@
 #include <vector>
 
 #include "marangoni/hw/port.h"
+#include "marangoni/hw/time_source.h"
 #include "marangoni/solvers/types.h"
 
 namespace marangoni::hw {
+
+class SimulatedGantry;
+namespace internal {
+struct SerialLink;
+struct SimulatedDevice;
+}  // namespace internal
 
 enum class FaultKind {
   kNone,
@@ -59,7 +66,7 @@ struct EmulatorOptions {
   double rate = 0.02;            // kDropBytes, kGarble probability per byte
   std::chrono::milliseconds delay{300};  // kDelayOk
   std::uint64_t seed = 7;
-  int time_scale = 1;            // simulated seconds per wall second (accelerated runs)
+  int time_scale = 1;            // simulated seconds per wall second (accelerated runs; also in simulated time)
   // Like an Arduino board, the emulator resets when the device side is
   // opened and greets after this boot time (the EvoBot's Marlin: ~2 s).
   std::chrono::milliseconds boot_delay{50};
@@ -80,7 +87,7 @@ struct LaserEvent {
 class Emulator {
  public:
   virtual ~Emulator();
-  // The device path a driver opens (a pty).
+  // The device path a driver opens (a pty; empty in simulated time).
   const std::string& device() const { return pty_.device; }
   void inject(FaultKind fault);  // from now on (kNone clears the fault)
   Clock::time_point fault_time() const;
@@ -93,8 +100,11 @@ class Emulator {
   void stop();
 
  protected:
-  Emulator(const EmulatorOptions& options, std::string* error);
+  // On a pty with its own thread (simulated == nullptr), or on the device end
+  // of a simulated link, stepped by step() (SimulatedGantry).
+  Emulator(const EmulatorOptions& options, const internal::SimulatedDevice* simulated, std::string* error);
   bool start();
+  Clock::time_point now() const { return clock_->now(); }
   virtual void on_byte(char c) = 0;       // called for every received byte
   virtual void tick(double dt) = 0;       // simulated dt seconds of motion
   virtual void on_reset() = 0;            // kReset
@@ -119,6 +129,8 @@ class Emulator {
 
   EmulatorOptions options_;
   PseudoTerminal pty_;
+  internal::SerialLink* link_ = nullptr;  // simulated time: the device end (else the pty)
+  const TimeSource* clock_ = &wall_clock();
   mutable std::mutex mutex_;
   Eigen::Vector3d position_ = Eigen::Vector3d::Zero();  // mm
   double speed_ = 0.0;                                 // mm/s along the path
@@ -128,7 +140,17 @@ class Emulator {
   bool closed_ = false;
 
  private:
+  friend class SimulatedGantry;
   void loop();
+  // One pass of the board at `now`: the host side opened (reset, greeting),
+  // the bytes received, the delayed replies, motion since the last pass.
+  void pump(Clock::time_point now);
+  void step(Clock::time_point now);  // pump() under mutex_ (simulated time)
+  // The device side: the pty's master, or the simulated link's device end.
+  bool host_side_open();
+  void read_device(Clock::time_point now, std::string* bytes);
+  void write_device(const std::string& text);
+  void close_device();
   std::thread thread_;
   std::atomic<bool> running_{false};
   std::mt19937_64 rng_;
@@ -139,6 +161,7 @@ class Emulator {
   bool device_open_ = false;
   bool greet_pending_ = false;
   Clock::time_point greet_at_{};
+  Clock::time_point last_pump_{};
 };
 
 std::unique_ptr<Emulator> make_grbl_emulator(const EmulatorOptions& options, std::string* error);

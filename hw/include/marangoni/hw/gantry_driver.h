@@ -23,6 +23,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -31,9 +32,24 @@
 #include <vector>
 
 #include "marangoni/hw/port.h"
+#include "marangoni/hw/time_source.h"
 #include "marangoni/solvers/types.h"
 
 namespace marangoni::hw {
+
+class GantryDriver;
+class SimulatedGantry;
+struct GantryConfig;
+namespace internal {
+// connect_gantry() on `clock`. With `step_world` set, the driver runs in
+// simulated time: no service thread; every wait calls step_world() (which
+// advances the clock, the link and the controller by one tick) and then
+// services the driver once, until the wait's predicate holds or its timeout
+// passes on `clock`. The Port's read(timeout) must advance the world itself.
+std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port> port, const GantryConfig& config,
+                                             const TimeSource& clock, std::function<void()> step_world,
+                                             std::string* error);
+}  // namespace internal
 
 using solvers::Vec2;
 
@@ -154,8 +170,10 @@ class GantryDriver {
   // Starts the service thread with the bytes received so far (the greeting),
   // then runs the dialect's handshake (settings, units, laser mode).
   bool start(const std::string& greeting, std::string* error);
-  friend std::unique_ptr<GantryDriver> connect_gantry(std::unique_ptr<Port>, const GantryConfig&,
-                                                      std::string*);
+  friend std::unique_ptr<GantryDriver> internal::connect_gantry(std::unique_ptr<Port>, const GantryConfig&,
+                                                                const TimeSource&, std::function<void()>,
+                                                                std::string*);
+  friend class SimulatedGantry;
   // The dialect's parts; all are called with mutex_ held.
   virtual bool handshake(std::unique_lock<std::mutex>& lock, std::string* error) = 0;
   virtual void on_line(const std::string& line) = 0;
@@ -185,13 +203,25 @@ class GantryDriver {
     fault_causes_.clear();
   }
   // Waits (releasing the lock) until pred() or the timeout; false on timeout.
+  // In simulated time it advances the world (link, controller, this
+  // driver's service) tick by tick instead, until pred() or the timeout on clock_.
   template <class Pred>
   bool wait_for(std::unique_lock<std::mutex>& lock, Millis timeout, Pred pred) {
-    return changed_.wait_for(lock, timeout, pred);
+    if (!step_world_) return changed_.wait_for(lock, timeout, pred);
+    const Clock::time_point end = now() + timeout;
+    while (!pred()) {
+      if (now() >= end) return false;
+      lock.unlock();
+      step_world_();
+      service_step();
+      lock.lock();
+    }
+    return true;
   }
+  Clock::time_point now() const { return clock_->now(); }
   Vec2 to_controller(const Vec2& x) const;
   Vec2 from_controller(const Vec2& mm) const;
-  void mark_reply() { last_reply_ = Clock::now(); }
+  void mark_reply() { last_reply_ = now(); }
   // Stops the service thread (no virtual calls): the base destructor's part.
   void stop_service();
   std::string halt_message() const;
@@ -214,9 +244,18 @@ class GantryDriver {
   long fault_events_ = 0;        // record_fault() calls, de-duplicated or not
 
  private:
+  // Simulated time (before start()): the clock and the world's one-tick step.
+  void simulate(const TimeSource* clock, std::function<void()> step_world);
   void service_loop();
+  // One pass of the service at `now` over `bytes` read (ok: the port is not
+  // lost); false once the port is lost (the service ends).
+  bool service_once(const std::string& bytes, bool ok, const std::string& error, Clock::time_point now);
+  void service_step();  // simulated time: reads what has arrived, then service_once()
   void handle_bytes(const std::string& bytes);
   void watchdog(Clock::time_point now);
+  const TimeSource* clock_ = &wall_clock();
+  std::function<void()> step_world_;  // set: simulated time (no thread)
+  bool service_ended_ = false;        // simulated time: the port was lost
   std::thread thread_;
   std::atomic<bool> running_{false};
   std::string partial_;
