@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "marangoni/hw/simulated_gantry.h"
+// The line itself is private to marangoni_hw; its closed form is tested here.
+#include "../hw/serial_link.h"
 
 namespace marangoni::hw {
 namespace {
@@ -66,6 +68,41 @@ TEST(SimulatedGantry, RefusesAutoDialectAndZeroTick) {
   o.tick = 0ms;
   EXPECT_FALSE(SimulatedGantry::Create(o, &error));
   EXPECT_NE(error.find("tick"), std::string::npos) << error;
+}
+
+// ---- the line ----------------------------------------------------------------
+
+// 8N1 at 9600 baud: 10 bits a byte, 1/960 s. Byte k of a burst that found
+// the wire idle at t0 arrives at t0 + k/960 s (to the nanosecond, rounded);
+// bytes sent while the wire is busy queue behind (a FIFO); an idle wire
+// starts a new burst.
+TEST(SerialWire, BytesArriveTenBitTimesApartInOrder) {
+  internal::SerialWire wire(9600);
+  const Clock::time_point t0 = Clock::time_point{} + 1s;
+  const auto at = [&](double s) {
+    return t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+  };
+  wire.send("abc", t0);
+  wire.send("d", at(0.001));  // the wire is busy until t0 + 3/960 s: d is byte 4
+  std::string got;
+  wire.receive(at(1.0 / 960) - 1ns, &got);
+  EXPECT_EQ(got, "");
+  wire.receive(at(1.0 / 960) + 1ns, &got);
+  EXPECT_EQ(got, "a");
+  wire.receive(at(3.0 / 960) + 1ns, &got);
+  EXPECT_EQ(got, "abc");
+  wire.receive(at(4.0 / 960) - 1ns, &got);
+  EXPECT_EQ(got, "abc");
+  wire.receive(at(4.0 / 960) + 1ns, &got);
+  EXPECT_EQ(got, "abcd");
+  // Idle again: a burst at t1 = t0 + 1 s arrives from t1 on; 9600 bytes take 10 s exactly.
+  const std::string many(9600, 'x');
+  wire.send(many, t0 + 1s);
+  std::string rest;
+  wire.receive(t0 + 11s - 1ns, &rest);
+  EXPECT_EQ(rest.size(), 9599u);
+  wire.receive(t0 + 11s, &rest);
+  EXPECT_EQ(rest.size(), 9600u);
 }
 
 class BothDialects : public ::testing::TestWithParam<Dialect> {};
