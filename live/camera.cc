@@ -42,7 +42,9 @@ bool SimulatedCamera::poll(double now, std::vector<Frame>* out, std::string*) {
     Frame f;
     f.captured = t;
     f.delivered = t + options_.latency;
-    f.truth = rig_.droplet_at(t).position;
+    const solvers::DropletState truth = rig_.droplet_at(t);
+    f.truth = truth.position;
+    f.truth_velocity = truth.velocity;
     const bool dropped = random_.uniform() < options_.drop_probability;
     const double nx = random_.normal();
     const double ny = random_.normal();

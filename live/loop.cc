@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <optional>
 
 #include "solver_thread.h"
@@ -122,6 +123,36 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
   std::optional<Frame> last_fix, previous_fix;
   solvers::DropletState seen = model.state().droplet;
   std::vector<Frame> delivered;
+  // The model's droplet after each step (kModel: a frame's estimate at its
+  // capture time corrects the model's droplet by the difference then).
+  std::deque<std::pair<double, solvers::DropletState>> history;
+  auto correct_model = [&](const estimation::DropletEstimate& e, double captured) {
+    if (o.prediction != Prediction::kModel || history.empty()) return;
+    // The model's droplet at the capture time: linear between the steps around it.
+    solvers::DropletState then = history.front().second;
+    for (std::size_t i = 1; i < history.size(); ++i) {
+      const auto& [t1, d1] = history[i];
+      const auto& [t0, d0] = history[i - 1];
+      if (captured > t1) {
+        then = d1;
+        continue;
+      }
+      const double u = t1 > t0 ? std::clamp((captured - t0) / (t1 - t0), 0.0, 1.0) : 1.0;
+      then.position = (1.0 - u) * d0.position + u * d1.position;
+      then.velocity = (1.0 - u) * d0.velocity + u * d1.velocity;
+      break;
+    }
+    const Vec2 dx = e.state.position - then.position, dv = e.state.velocity - then.velocity;
+    solvers::DropletState corrected = model.state().droplet;
+    corrected.position += dx;
+    corrected.velocity += dv;
+    model.set_droplet(corrected);
+    for (auto& [th, d] : history)
+      if (th >= captured) {
+        d.position += dx;
+        d.velocity += dv;
+      }
+  };
   auto record_cycle = [&](const SolveResult& r, bool in_time) {
     CycleRecord c;
     c.index = r.index;
@@ -136,7 +167,9 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     c.power = r.record.power;
     c.evaluations = r.record.evaluations;
     c.anytime_cut = r.record.deadline_hit;
-    c.solve_seconds = r.record.wall_time;
+    // Simulated time: the solve's simulated duration (the wall time would
+    // make two runs of one seed differ).
+    c.solve_seconds = clock.simulated() ? r.finished - r.launched : r.record.wall_time;
     // The estimate at the launch was stored when it was launched.
     for (auto it = cycles_.rbegin(); it != cycles_.rend(); ++it)
       if (it->index == r.index) {
@@ -181,6 +214,8 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     const hw::GantryStatus g = gantry.status();
     const double applied_power = g.laser_on && gantry.healthy() ? g.power : 0.0;
     model.step({g.position, applied_power});
+    history.push_back({model.state().time, model.state().droplet});
+    while (history.size() > 2 && history.front().first < model.state().time - 2.0) history.pop_front();
     // 3. Frames.
     delivered.clear();
     if (!parts_.camera->poll(t, &delivered, &error)) {
@@ -214,8 +249,10 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
           return s;
         }
         fr.estimate = impl_->filter->last();
+        correct_model(fr.estimate, f.captured);
       } else if (impl_->filter && f.captured > impl_->filter->time()) {
         fr.estimate = impl_->filter->add_frame(f.captured, found ? f.droplet : Vec2(kNaN, kNaN));
+        if (found) correct_model(fr.estimate, f.captured);
       }
       frames_.push_back(fr);
     }
@@ -277,7 +314,10 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
       if (busy) {
         ++s.skipped;
       } else {
-        const estimation::DropletEstimate e = impl_->filter->predict_to(std::max(t, impl_->filter->time()));
+        estimation::DropletEstimate e = impl_->filter->predict_to(std::max(t, impl_->filter->time()));
+        // kModel: the droplet the model carried from the last frame to now
+        // (its own field, the laser where the gantry reported it).
+        if (o.prediction == Prediction::kModel) e.state = model.state().droplet;
         const long send_steps = long(std::ceil(o.solve_budget * period / dt - 1e-9));
         const long ahead_steps = send_steps + long(std::ceil(o.transport / dt - 1e-9));
         SolveRequest request{solve_index++, t, t + o.solve_budget * period,

@@ -29,6 +29,7 @@ struct Frame {
   double delivered = 0.0;  // s, when the estimator may use it
   Vec2 droplet{kNaN, kNaN};  // m; NaN: no droplet found (a dropped frame)
   Vec2 truth{kNaN, kNaN};    // m, the simulated droplet at `captured` (NaN on a rig)
+  Vec2 truth_velocity{kNaN, kNaN};  // m/s, likewise
 };
 
 class Camera {

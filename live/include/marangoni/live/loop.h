@@ -52,6 +52,16 @@ namespace marangoni::live {
 
 enum class LoopMode { kEstimated, kLegacy };
 
+// How the loop carries the estimate from the last frame to a solve's launch.
+enum class Prediction {
+  // The controller's model: at each frame the model's droplet is corrected
+  // by the estimate's difference from it at the capture time, then it moves
+  // in the model's own field (the laser where the gantry reported it).
+  kModel,
+  // The filter's own prediction (its gradient held: random walk or free input).
+  kFilter,
+};
+
 struct LoopOptions {
   LoopMode mode = LoopMode::kEstimated;
   double duration = 0.0;  // s of loop time
@@ -68,7 +78,14 @@ struct LoopOptions {
   // solves (by index) that take 2 T_MPC instead (missed deadlines, in tests).
   double simulated_solve_time = 0.5;
   std::vector<long> simulated_late_solves;
-  estimation::DropletFilterOptions filter;
+  Prediction prediction = Prediction::kModel;
+  // The droplet filter; its gradient's random walk is fast by default: the
+  // laser moves every T_MPC, and the gradient at the droplet with it.
+  estimation::DropletFilterOptions filter = [] {
+    estimation::DropletFilterOptions f;
+    f.input_noise = 100.0;  // (K/m)^2/s
+    return f;
+  }();
   double velocity_sigma = 5e-3;  // m/s, the filter's prior
   double gradient_sigma = 10.0;  // K/m
   // Consecutive frames without a droplet before the run fails (2 s at 8 fps).
@@ -94,7 +111,7 @@ struct CycleRecord {
   double power = 0.0;                // W
   int evaluations = 0;
   bool anytime_cut = false;          // the MPC's own deadline cut the search
-  double solve_seconds = 0.0;        // wall time of the solve
+  double solve_seconds = 0.0;        // wall time of the solve (simulated clock: its simulated duration)
 };
 
 struct StepRecord {
