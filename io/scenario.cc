@@ -372,6 +372,10 @@ const std::map<std::string, mpc::LaserBoundsRule> kBounds = {
     {"domain", mpc::LaserBoundsRule::kDomain}};
 const std::map<std::string, mpc::CurvilinearUpdate> kCurvilinear = {
     {"heun", mpc::CurvilinearUpdate::kHeun}, {"projection", mpc::CurvilinearUpdate::kProjection}};
+const std::map<std::string, mpc::SpotMotion> kSpotMotions = {
+    {"instant", mpc::SpotMotion::kInstant},
+    {"trapezoid", mpc::SpotMotion::kTrapezoid},
+    {"p-control", mpc::SpotMotion::kPControl}};
 const std::map<std::string, MpcStrategy> kStrategies = {{"direct", MpcStrategy::kDirect},
                                                         {"analytical", MpcStrategy::kAnalytical}};
 const std::map<std::string, mpc::PollMethod> kPolls = {
@@ -567,6 +571,22 @@ void read_mpc(Section& root, Scenario& s) {
   g.curvilinear = enum_of(m.choice("curvilinear", names_of(kCurvilinear, "heun"), "heun"), kCurvilinear);
   g.threads = int(m.integer("threads", 0, 1024, 0));
   g.stop_at_path_end = m.boolean("stop_at_path_end", true);
+  // The spot's transit to each candidate (mpc::SpotMotionOptions).
+  g.spot_motion = enum_of(m.choice("spot_motion", names_of(kSpotMotions, "instant"), "instant"), kSpotMotions);
+  const mpc::SpotMotionOptions motion;
+  if (g.spot_motion == mpc::SpotMotion::kTrapezoid) {
+    g.spot_feed = m.number("spot_feed", Range{0.0, 100.0, true}, "m/s along the line (GRBL $110 / 6e4)", motion.feed);
+    g.spot_acceleration = m.number("spot_acceleration", Range{0.0, 1e5, true}, "m/s^2 (GRBL $120 / 1e3)",
+                                   motion.acceleration);
+  } else {
+    for (const char* k : {"spot_feed", "spot_acceleration"})
+      if (m.has(k)) m.fail(k, "applies only with mpc.spot_motion = \"trapezoid\"");
+  }
+  if (g.spot_motion != mpc::SpotMotion::kInstant) {
+    g.spot_transit_steps = int(m.integer("spot_transit_steps", 0, 100000, motion.max_transit_steps));
+  } else if (m.has("spot_transit_steps")) {
+    m.fail("spot_transit_steps", "applies only with mpc.spot_motion = \"trapezoid\" or \"p-control\"");
+  }
 
   Section q = m.table("search", false);
   g.poll = enum_of(q.choice("poll", names_of(kPolls, "2N"), "2N"), kPolls);
@@ -995,6 +1015,14 @@ static void append_mpc_toml(const Scenario& s, Line line, Num num, Vec vec, Str 
   line("curvilinear = " + str(name_of(m.curvilinear, kCurvilinear)));
   line(fmt::format("threads = {}", m.threads));
   line(std::string("stop_at_path_end = ") + (m.stop_at_path_end ? "true" : "false"));
+  if (m.spot_motion != mpc::SpotMotion::kInstant) {
+    line("spot_motion = " + str(name_of(m.spot_motion, kSpotMotions)));
+    if (m.spot_motion == mpc::SpotMotion::kTrapezoid) {
+      line("spot_feed = " + num(m.spot_feed) + "  # m/s");
+      line("spot_acceleration = " + num(m.spot_acceleration) + "  # m/s^2");
+    }
+    line(fmt::format("spot_transit_steps = {}  # steps of dt_MPC", m.spot_transit_steps));
+  }
   line("parametrisation = " + str(name_of(m.parametrisation, kParametrisations)));
   if (m.parametrisation == mpc::ControlParametrisation::kBlocks) {
     line(fmt::format("blocks = {}  # N_c", m.blocks));
@@ -1290,6 +1318,10 @@ mpc::TrackingMpcOptions make_mpc_options(const Scenario& s) {
   o.progress_backtrack = m.progress_backtrack;
   o.global = m.global;
   o.speed = m.speed;
+  o.motion.model = m.spot_motion;
+  o.motion.feed = m.spot_feed;
+  o.motion.acceleration = m.spot_acceleration;
+  o.motion.max_transit_steps = m.spot_transit_steps;
   return o;
 }
 

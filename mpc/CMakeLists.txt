@@ -1,5 +1,5 @@
 add_library(marangoni_mpc polyline.cc laser_program.cc simulation.cc pattern_search.cc
-  reference_path.cc path_library.cc tracking_mpc.cc observed_controller.cc)
+  reference_path.cc path_library.cc spot_motion.cc tracking_mpc.cc observed_controller.cc)
 add_library(marangoni::mpc ALIAS marangoni_mpc)
 set_target_properties(marangoni_mpc PROPERTIES EXPORT_NAME mpc OUTPUT_NAME marangoni_mpc)
 target_include_directories(marangoni_mpc PUBLIC

@@ -38,10 +38,20 @@ int TrackingMpcOptions::variables() const {
   return optimize_power ? 3 : 2;
 }
 
+int TrackingMpcOptions::transit_steps() const {
+  if (motion.model == SpotMotion::kInstant) return 0;
+  // Block 0's steps with power: the seed's laser_on (kSingle) or the first block.
+  const int powered = parametrisation == ControlParametrisation::kSingle
+                          ? on_steps()
+                          : std::min(steps(), block_steps());
+  return std::clamp(motion.max_transit_steps, 0, powered);
+}
+
 TrackingPredictor::TrackingPredictor(const ReferencePath& path,
                                      const solvers::DropletParameters& droplet, const Box& domain,
-                                     const TrackingMpcOptions& options)
-    : path_(path), droplet_(droplet), domain_(domain), options_(options),
+                                     const TrackingMpcOptions& options,
+                                     const solvers::GantryParameters& gantry)
+    : path_(path), droplet_(droplet), domain_(domain), options_(options), gantry_(gantry),
       chooser_(kernels::ThreadChooserOptions{.max_threads = std::max(1, options.threads)}) {
   // Options are validated by the scenario; bad ones leave no speed terms.
   std::string error;
@@ -65,6 +75,22 @@ TrackingPredictor::TrackingPredictor(const ReferencePath& path,
       horizons_.push_back(std::move(h));
     }
   }
+  // The transit: step k < K_t of block 0 as a forecast of its own, and block 0
+  // without those steps (none left: no forecast for it).
+  const int transit = options.transit_steps();
+  held_ = horizons_.front();
+  for (int k = 0; k < transit; ++k) {
+    solvers::Horizon step_k = held_;
+    step_k.power.assign(std::size_t(k + 1), 0.0);
+    step_k.power[std::size_t(k)] = held_.power[std::size_t(k)];
+    held_.power[std::size_t(k)] = 0.0;
+    transit_.push_back(std::move(step_k));
+  }
+  if (std::all_of(held_.power.begin(), held_.power.end(), [](double p) { return p == 0.0; }) &&
+      transit > 0)
+    held_.power.clear();
+  const bool block0 = transit == 0 || !held_.power.empty();
+  superposed_ = int(horizons_.size()) - (block0 ? 0 : 1) + transit;
 }
 
 double TrackingPredictor::target() const {
@@ -78,9 +104,15 @@ double TrackingPredictor::target() const {
 void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start& start) {
   const kernels::ScopedDenormalMode flush_denormals;
   forecasts_.clear();
-  for (const solvers::Horizon& h : horizons_) forecasts_.push_back(model.forecast(h));
+  for (std::size_t j = 0; j < horizons_.size(); ++j) {
+    const bool transit = j == 0 && !transit_.empty();
+    if (!transit) forecasts_.push_back(model.forecast(horizons_[j]));
+    else forecasts_.push_back(held_.power.empty() ? nullptr : model.forecast(held_));
+  }
+  transit_forecasts_.clear();
+  for (const solvers::Horizon& h : transit_) transit_forecasts_.push_back(model.forecast(h));
   free_.reset();
-  if (horizons_.size() > 1) {
+  if (superposed_ > 1) {
     solvers::Horizon dark = horizons_.front();
     dark.power.clear();
     free_ = model.forecast(dark);
@@ -116,11 +148,12 @@ void TrackingPredictor::costs(std::span<const Vec2> laser, std::span<const doubl
              fraction.empty() ? fraction : fraction.subspan(begin * nb, (end - begin) * nb),
              cost.subspan(begin, end - begin), nullptr);
   };
-  if (!forecasts_.front()->concurrent_batches() || options_.threads <= 1) {
+  const solvers::Forecast& any = forecasts_.back() ? *forecasts_.back() : *transit_forecasts_.front();
+  if (!any.concurrent_batches() || options_.threads <= 1) {
     kernels::ParallelFor(cost.size(), 1, 1, range);
     last_threads_ = 1;
   } else {
-    const double work = double(cost.size()) * double(nb + (nb > 1)) * horizons_.front().steps;
+    const double work = double(cost.size()) * double(superposed_ + (superposed_ > 1)) * horizons_.front().steps;
     last_threads_ = kernels::ParallelFor(cost.size(), 1, chooser_, work, range);
   }
 }
@@ -150,21 +183,33 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
   const solvers::DropletIntegrator integrator = options_.integrator;
   const bool one_probe = integrator == solvers::DropletIntegrator::kEuler ||
                          options_.reuse_corrector_gradient;
-  // One batch per block; their sum counts the free response nb times.
+  // One batch per block and per transit step; their sum counts the free
+  // response superposed_ times.
   std::vector<std::unique_ptr<solvers::ForecastBatch>> batches;
   {
     std::vector<Vec2> at(n);
     std::vector<double> u(fraction.empty() ? 0 : n);
     for (std::size_t j = 0; j < nb; ++j) {
+      if (!forecasts_[j]) continue;
       for (std::size_t i = 0; i < n; ++i) at[i] = laser[i * nb + j];
       for (std::size_t i = 0; i < u.size(); ++i) u[i] = fraction[i * nb + j];
       batches.push_back(forecasts_[j]->begin(at, u));
     }
-    if (nb > 1) batches.push_back(free_->begin(at, {}));
+    // Transit step k at the spot's midpoint position on its way to block 0,
+    // at block 0's power fraction.
+    for (std::size_t i = 0; i < u.size(); ++i) u[i] = fraction[i * nb];
+    for (std::size_t k = 0; k < transit_forecasts_.size(); ++k) {
+      const double t = (double(k) + 0.5) * h;
+      for (std::size_t i = 0; i < n; ++i)
+        at[i] = spot_after(options_.motion, gantry_, start_.spot, laser[i * nb], t).position;
+      batches.push_back(transit_forecasts_[k]->begin(at, u));
+    }
+    if (free_) batches.push_back(free_->begin(at, {}));
   }
+  const std::size_t superposed = std::size_t(superposed_);
   std::vector<Vec2> gj(n), g_part(n);
   std::vector<double> wj(n), w_part(n);
-  // The field of the candidates at positions x: sum_j F_j - (nb - 1) F_free.
+  // The field of the candidates at positions x: sum_j F_j - (superposed - 1) F_free.
   auto field = [&](int k, std::span<const Vec2> x, std::span<Vec2> g, std::span<double> w) {
     for (std::size_t b = 0; b < batches.size(); ++b) {
       const bool first = b == 0;
@@ -173,7 +218,7 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       if (k > 0) batches[b]->at_step(k, x, go, wo);
       else batches[b]->probe(x, go, wo);
       if (first) continue;
-      const double sign = b < nb ? 1.0 : -double(nb - 1);
+      const double sign = b < superposed ? 1.0 : -double(superposed - 1);
       for (std::size_t i = 0; i < n; ++i) {
         g[i] += sign * g_part[i];
         w[i] += sign * w_part[i];
@@ -281,10 +326,23 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
 
 // ---- Closed loop -------------------------------------------------------------
 
+namespace {
+
+// The P-controlled spot is the plant's own gantry: its step and gain.
+TrackingMpcOptions with_plant_gantry(TrackingMpcOptions options, const solvers::Plant& plant) {
+  if (options.motion.model == SpotMotion::kPControl) {
+    options.motion.control_step = plant.options().step;
+    options.motion.position_gain = plant.options().position_gain;
+  }
+  return options;
+}
+
+}  // namespace
+
 TrackingMpcController::TrackingMpcController(const solvers::Plant& plant, const ReferencePath& path,
                                              const Box& domain, const TrackingMpcOptions& options)
-    : plant_(plant), path_(path), domain_(domain), options_(options),
-      predictor_(path_, plant.droplet_parameters(), domain, options),
+    : plant_(plant), path_(path), domain_(domain), options_(with_plant_gantry(options, plant)),
+      predictor_(path_, plant.droplet_parameters(), domain, options_, plant.gantry_parameters()),
       tracker_(path_, options.progress_window, options.progress_backtrack) {
   if (options_.parametrisation == ControlParametrisation::kBlocks &&
       options_.bounds == LaserBoundsRule::kReach) {
@@ -451,7 +509,8 @@ SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
   r.xi = track(state.droplet.position);
   r.bounds = laser_bounds(state);
   predictor_.prepare(plant_.thermal(), {state.droplet, state.gradient, state.temperature, r.xi,
-                                        tracker_.furthest() - options_.progress_backtrack});
+                                        tracker_.furthest() - options_.progress_backtrack,
+                                        state.gantry});
 
   const int nb = options_.control_blocks();
   const Eigen::Index n = options_.variables();

@@ -79,6 +79,11 @@ struct MpcSpec {
   mpc::CurvilinearUpdate curvilinear = mpc::CurvilinearUpdate::kHeun;
   int threads = 0;                  // 0: all the process may use
   bool stop_at_path_end = true;
+  // The spot's transit to a candidate (mpc::SpotMotionOptions).
+  mpc::SpotMotion spot_motion = mpc::SpotMotion::kInstant;
+  double spot_feed = 0.5;           // m/s (trapezoid)
+  double spot_acceleration = 10.0;  // m/s^2 (trapezoid)
+  int spot_transit_steps = 4;       // steps of dt_MPC (not instant)
   // [mpc.search]: MATLAB patternsearch options (Tab. 4.7 defaults).
   mpc::PollMethod poll = mpc::PollMethod::kGpsPositiveBasis2N;
   mpc::PollOrder poll_order = mpc::PollOrder::kConsecutive;

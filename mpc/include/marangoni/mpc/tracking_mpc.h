@@ -15,6 +15,15 @@
 // schedule is the superposition of one forecast per block minus N_c - 1 free
 // responses (the models are linear in the laser).
 //
+// The spot's transit (TrackingMpcOptions::motion, §4.5.2's robot dynamics):
+// with a moving-spot model candidate c fires during horizon step
+// k < K_t = min(max_transit_steps, steps with power of block 0) at
+// spot_after(start.spot -> x_c, (k + 1/2) h), the midpoint of the step, and at
+// x_c from step K_t on. By the same superposition: one forecast per transit
+// step (power only in step k) plus the schedule with steps < K_t dark, minus
+// as many free responses as the forecasts are, less one. kBlocks: block 0's
+// approach only (later blocks as without transit).
+//
 // Each solve is anytime: a global stage first evaluates one batch spread over
 // the admissible region (rings around the droplet, points behind, ahead of and
 // beside it in the path's frame, the previous optimum shifted by T_MPC, the
@@ -54,6 +63,8 @@
 #include "marangoni/mpc/controller.h"
 #include "marangoni/mpc/pattern_search.h"
 #include "marangoni/mpc/reference_path.h"
+#include "marangoni/mpc/spot_motion.h"
+#include "marangoni/solvers/gantry.h"
 #include "marangoni/solvers/thermal_model.h"
 
 namespace marangoni::mpc {
@@ -160,6 +171,8 @@ struct TrackingMpcOptions {
   bool block_power = false;    // kBlocks: a power fraction u_j in [0, 1] per block
   GlobalStageOptions global;
   SpeedProfileOptions speed;   // v_ref(s) of the speed terms
+  // How the spot travels to a candidate (kInstant: at once, the seed).
+  SpotMotionOptions motion;
   // Anytime stop: the solve ends at deadline * T_MPC after it started, on
   // `clock` (seconds; empty: the steady wall clock). 0: no deadline.
   double deadline = 0.0;
@@ -176,6 +189,9 @@ struct TrackingMpcOptions {
   // Decision variables: 2 per block, plus a power fraction per block (kBlocks
   // with block_power) or one (kSingle with optimize_power).
   int variables() const;
+  // K_t: the first steps of the horizon predicted with the spot in transit
+  // (0 with kInstant; no more than block 0's steps with power).
+  int transit_steps() const;
 };
 
 // The cost of candidate laser positions for one solve: the batch objective.
@@ -187,6 +203,9 @@ class TrackingPredictor {
     double temperature = 0.0;      // K
     Curvilinear xi;
     double s_floor = -std::numeric_limits<double>::infinity();  // m, the tracker's floor
+    // Where the spot is, and its velocity, at the start of the horizon
+    // (options.motion other than kInstant).
+    solvers::GantryState spot{};
   };
   struct Trajectory {
     std::vector<solvers::DropletState> droplet;  // k = 0..N
@@ -195,8 +214,10 @@ class TrackingPredictor {
     double cost = 0.0;
   };
 
+  // `gantry` drives options.motion's kPControl.
   TrackingPredictor(const ReferencePath& path, const solvers::DropletParameters& droplet,
-                    const solvers::Box& domain, const TrackingMpcOptions& options);
+                    const solvers::Box& domain, const TrackingMpcOptions& options,
+                    const solvers::GantryParameters& gantry = {});
   // The forecast of `model`'s current state (one per solve). prepare, costs
   // and trajectory run with subnormals flushed (FTZ/DAZ, kernels/float_env.h)
   // and restore the caller's mode.
@@ -212,6 +233,7 @@ class TrackingPredictor {
   const SpeedProfile& speed_profile() const { return speed_; }
   double target() const;
   int blocks() const { return int(horizons_.size()); }
+  int transit_steps() const { return int(transit_.size()); }
   // The threads the last batch used.
   int threads_used() const { return last_threads_; }
 
@@ -224,9 +246,16 @@ class TrackingPredictor {
   solvers::Box domain_;
   TrackingMpcOptions options_;
   SpeedProfile speed_;
+  solvers::GantryParameters gantry_;
   std::vector<solvers::Horizon> horizons_;  // one per block
-  std::vector<std::unique_ptr<solvers::Forecast>> forecasts_;
-  std::unique_ptr<solvers::Forecast> free_;  // the free response (blocks > 1)
+  // Block 0 with its transit steps dark (empty when no power is left: then
+  // block 0 has no forecast of its own).
+  solvers::Horizon held_;
+  std::vector<solvers::Horizon> transit_;  // transit step k: power in step k only
+  std::vector<std::unique_ptr<solvers::Forecast>> forecasts_;  // one per block (null: none)
+  std::vector<std::unique_ptr<solvers::Forecast>> transit_forecasts_;
+  std::unique_ptr<solvers::Forecast> free_;  // the free response (more than one forecast)
+  int superposed_ = 1;                       // forecasts summed per candidate
   Start start_;
   // Threads per batch, chosen from the timings of past batches (never slower
   // than one thread on a busy host; results/threads.md); one for the run.
