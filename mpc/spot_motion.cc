@@ -21,7 +21,8 @@ GantryState trapezoid_after(const SpotMotionOptions& motion, const GantryState& 
   if (!(d > 0.0)) return at_rest;
   const Vec2 u = line / d;
   const double a = motion.acceleration;
-  const double v0 = std::min({std::max(0.0, start.velocity.dot(u)), motion.feed, std::sqrt(2.0 * a * d)});
+  const double v0 =
+      std::min({std::max(0.0, start.velocity.dot(u)), motion.feed, std::sqrt(2.0 * a * d)});
   // Peak speed: the feed if accelerating to it and braking from it fit in d,
   // else where the two parabolas meet: (v_p^2 - v_0^2) / 2a + v_p^2 / 2a = d.
   double peak = motion.feed;
@@ -53,8 +54,9 @@ GantryState trapezoid_after(const SpotMotionOptions& motion, const GantryState& 
 
 // The plant's recursion (solvers/plant.cc with gantry dynamics): (4.56)-(4.57)
 // then one trapezoidal step (4.43) per plant step, the spot linear in between.
-GantryState p_control_after(const SpotMotionOptions& motion, const solvers::GantryParameters& gantry,
-                            const GantryState& start, const Vec2& target, double t) {
+GantryState p_control_after(const SpotMotionOptions& motion,
+                            const solvers::GantryParameters& gantry, const GantryState& start,
+                            const Vec2& target, double t) {
   assert(motion.control_step > 0.0);
   const double dt = motion.control_step;
   if (t <= 0.0) return start;
@@ -64,10 +66,11 @@ GantryState p_control_after(const SpotMotionOptions& motion, const solvers::Gant
   const double fraction = std::max(0.0, steps - double(whole));
   GantryState s = start;
   for (long k = 0; k < whole; ++k)
-    s = solvers::gantry_step(gantry, s, solvers::p_control_current(gantry, s, target, dt, motion.position_gain), dt);
+    s = solvers::gantry_step(
+        gantry, s, solvers::p_control_current(gantry, s, target, dt, motion.position_gain), dt);
   if (fraction <= 1e-9) return s;
-  const GantryState next =
-      solvers::gantry_step(gantry, s, solvers::p_control_current(gantry, s, target, dt, motion.position_gain), dt);
+  const GantryState next = solvers::gantry_step(
+      gantry, s, solvers::p_control_current(gantry, s, target, dt, motion.position_gain), dt);
   GantryState out;
   out.position = s.position + fraction * (next.position - s.position);
   out.velocity = s.velocity + fraction * (next.velocity - s.velocity);
@@ -77,12 +80,16 @@ GantryState p_control_after(const SpotMotionOptions& motion, const solvers::Gant
 
 }  // namespace
 
-solvers::GantryState spot_after(const SpotMotionOptions& motion, const solvers::GantryParameters& gantry,
+solvers::GantryState spot_after(const SpotMotionOptions& motion,
+                                const solvers::GantryParameters& gantry,
                                 const solvers::GantryState& start, const Vec2& target, double t) {
   switch (motion.model) {
-    case SpotMotion::kInstant: break;
-    case SpotMotion::kTrapezoid: return trapezoid_after(motion, start, target, t);
-    case SpotMotion::kPControl: return p_control_after(motion, gantry, start, target, t);
+    case SpotMotion::kInstant:
+      break;
+    case SpotMotion::kTrapezoid:
+      return trapezoid_after(motion, start, target, t);
+    case SpotMotion::kPControl:
+      return p_control_after(motion, gantry, start, target, t);
   }
   GantryState at_target;
   at_target.position = target;

@@ -22,7 +22,7 @@ using solvers::GantryState;
 constexpr double mm = 1e-3;
 
 const solvers::LiquidProperties kWater{997.0, 4186.0, 0.6, 1.4e-3, 70.7};  // Tab. 3.2, 3.3
-const solvers::Box kDomain{{0, 0}, {16 * mm, 12 * mm}};                      // Tab. 4.5
+const solvers::Box kDomain{{0, 0}, {16 * mm, 12 * mm}};                    // Tab. 4.5
 
 std::unique_ptr<solvers::PulseSumModel> pulse_sum(
     solvers::PulseQuadrature quadrature = solvers::PulseQuadrature::kLeft) {
@@ -36,7 +36,8 @@ std::unique_ptr<solvers::PulseSumModel> pulse_sum(
 ReferencePath straight_path() {
   ReferencePath path;
   std::string error;
-  EXPECT_TRUE(ReferencePath::Create(std::vector<Vec2>{{2 * mm, 6 * mm}, {15 * mm, 6 * mm}}, 0.0, &path, &error));
+  EXPECT_TRUE(ReferencePath::Create(std::vector<Vec2>{{2 * mm, 6 * mm}, {15 * mm, 6 * mm}}, 0.0,
+                                    &path, &error));
   return path;
 }
 
@@ -87,10 +88,12 @@ TEST(SpotAfter, TrapezoidArrivesAtDistanceOverFeedPlusFeedOverAcceleration) {
   const SpotMotionOptions m = trapezoid(v, a);
   const Vec2 x0(1 * mm, 1 * mm), dir(1.0, 0.0), target = x0 + d * dir;
   std::printf("trapezoid: d = %g mm, feed %g m/s, T = %.6f ms\n", d / mm, v, T * 1e3);
-  struct Point { double t, s, speed; };
+  struct Point {
+    double t, s, speed;
+  };
   for (const Point& p : {Point{0.005, 0.5 * a * 0.005 * 0.005, a * 0.005},
-                        Point{0.1, 0.5 * mm + v * (0.1 - 0.01), v},
-                        Point{T - 0.004, d - 0.5 * a * 0.004 * 0.004, a * 0.004}}) {
+                         Point{0.1, 0.5 * mm + v * (0.1 - 0.01), v},
+                         Point{T - 0.004, d - 0.5 * a * 0.004 * 0.004, a * 0.004}}) {
     const GantryState g = spot_after(m, {}, at(x0), target, p.t);
     EXPECT_NEAR(g.position.x() - x0.x(), p.s, 1e-15) << p.t;
     EXPECT_EQ(g.position.y(), x0.y());
@@ -110,11 +113,13 @@ TEST(SpotAfter, StartVelocityAlongTheLineShortensTheMoveAndAReversalStartsAtRest
   const Vec2 x0(1 * mm, 1 * mm), target = x0 + Vec2(d, 0.0);
   const double T = 0.005 + (d - 0.375 * mm - 0.5 * mm) / v + 0.01;
   const GantryState along = at(x0, {0.05, 0.02});  // the sideways part is dropped
-  EXPECT_NEAR(spot_after(m, {}, along, target, 0.004).position.x() - x0.x(), 0.05 * 0.004 + 0.5 * a * 0.004 * 0.004, 1e-15);
+  EXPECT_NEAR(spot_after(m, {}, along, target, 0.004).position.x() - x0.x(),
+              0.05 * 0.004 + 0.5 * a * 0.004 * 0.004, 1e-15);
   EXPECT_LT(spot_after(m, {}, along, target, T - 1e-6).position.x(), target.x());
   EXPECT_EQ(spot_after(m, {}, along, target, T + 1e-9).position, target);
   const GantryState away = at(x0, {-0.05, 0.0});
-  EXPECT_NEAR(spot_after(m, {}, away, target, 0.004).position.x() - x0.x(), 0.5 * a * 0.004 * 0.004, 1e-15);
+  EXPECT_NEAR(spot_after(m, {}, away, target, 0.004).position.x() - x0.x(), 0.5 * a * 0.004 * 0.004,
+              1e-15);
   EXPECT_LT(spot_after(m, {}, away, target, 0.31 - 1e-6).position.x(), target.x());
   EXPECT_EQ(spot_after(m, {}, away, target, 0.31 + 1e-9).position, target);
 }
@@ -162,7 +167,8 @@ TEST(SpotAfter, InstantIsAtTheTargetAtOnce) {
 // A history of the laser along x, so that the free response is not zero.
 void heat_history(solvers::ThermalModel& model, int steps, double dt) {
   for (int k = 0; k < steps; ++k)
-    model.step(dt, {(3 + 0.05 * k) * mm, 5.5 * mm}, {(3 + 0.05 * (k + 1)) * mm, 5.5 * mm}, 0.3, 0.3);
+    model.step(dt, {(3 + 0.05 * k) * mm, 5.5 * mm}, {(3 + 0.05 * (k + 1)) * mm, 5.5 * mm}, 0.3,
+               0.3);
 }
 
 struct TransitCase {
@@ -177,7 +183,7 @@ class TransitPrediction : public ::testing::TestWithParam<TransitCase> {};
 // the triangle's closed form. The reference steps a copy of the thermal model
 // with the laser there (then at the blocks' positions) and the prediction's
 // integrator; they agree to rounding (1e-9 of the displacement: the
-// superposition of up to 8 forecasts, the free response taken away 7 times).
+// superposition of up to 7 forecasts, the free response taken away 6 times).
 TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
   const bool blocks = GetParam().parametrisation == ControlParametrisation::kBlocks;
   auto model = pulse_sum();
@@ -189,7 +195,7 @@ TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
   o.power = 0.3;
   o.laser_on = 0.08;  // kSingle: 4 transit steps, then 4 at x_L, then dark
   o.parametrisation = GetParam().parametrisation;
-  o.blocks = 3;       // kBlocks: 10 steps each, transit in the first 4
+  o.blocks = 3;  // kBlocks: 10 steps each, transit in the first 4
   o.block_power = true;
   o.motion = trapezoid(0.5, 10.0);
   TrackingPredictor predictor(path, {}, kDomain, o);
@@ -203,7 +209,10 @@ TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
 
   const int nb = blocks ? 3 : 1;
   const double a = 10.0;
-  struct Candidate { std::vector<Vec2> laser; std::vector<double> fraction; };
+  struct Candidate {
+    std::vector<Vec2> laser;
+    std::vector<double> fraction;
+  };
   std::vector<Candidate> candidates;
   const Vec2 dir = Vec2(0.6, 0.8);
   for (double fraction : {1.0, 0.5}) {
@@ -222,10 +231,16 @@ TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
   }
   std::vector<double> batch(candidates.size());
   predictor.costs(all, all_fraction, batch);
-  double worst = 0.0;
+  // The seed's instant spot, to show that the transit is what the reference sees.
+  TrackingMpcOptions seed_options = o;
+  seed_options.motion = {};
+  TrackingPredictor seed(path, {}, kDomain, seed_options);
+  seed.prepare(*model, start);
+  double worst = 0.0, instant = 0.0;
   for (std::size_t i = 0; i < candidates.size(); ++i) {
     const Candidate& c = candidates[i];
     const auto predicted = predictor.trajectory(c.laser, c.fraction);
+    const auto at_once = seed.trajectory(c.laser, c.fraction);
     EXPECT_EQ(batch[i], predicted.cost);
     const double d = (c.laser[0] - start.spot.position).norm(), T = 2.0 * std::sqrt(d / a);
     auto copy = model->clone();
@@ -233,9 +248,13 @@ TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
     Vec2 g = start.gradient;
     for (int k = 0; k < o.steps(); ++k) {
       const double t = (k + 0.5) * o.step;
-      const double s = t >= T ? d : t <= 0.5 * T ? 0.5 * a * t * t : d - 0.5 * a * (T - t) * (T - t);
+      const double s = t >= T         ? d
+                       : t <= 0.5 * T ? 0.5 * a * t * t
+                                      : d - 0.5 * a * (T - t) * (T - t);
       const std::size_t j = blocks ? std::size_t(k / o.block_steps()) : 0;
-      const Vec2 spot = k < 4 ? Vec2(start.spot.position + s * (c.laser[0] - start.spot.position) / d) : c.laser[j];
+      const Vec2 spot = k < 4
+                            ? Vec2(start.spot.position + s * (c.laser[0] - start.spot.position) / d)
+                            : c.laser[j];
       const bool on = blocks || k < o.on_steps();
       const double p = on ? c.fraction[j] * o.power : 0.0;
       copy->step(o.step, spot, spot, p, p);
@@ -247,9 +266,13 @@ TEST_P(TransitPrediction, EqualsSteppingTheModelWithTheSpotAtItsMidpoints) {
       const double error = (predicted.droplet[std::size_t(k + 1)].position - z.position).norm();
       ASSERT_LE(error, 1e-9 * moved + 1e-15) << "candidate " << i << " step " << k + 1;
       worst = std::max(worst, error / moved);
+      instant = std::max(
+          instant, (at_once.droplet[std::size_t(k + 1)].position - z.position).norm() / moved);
     }
   }
-  std::printf("%s: worst |z_pred - z_ref| / |z - z0| = %.3g\n", GetParam().name, worst);
+  std::printf("%s: worst |z_pred - z_ref| / |z - z0| = %.3g (instant spot: %.3g)\n",
+              GetParam().name, worst, instant);
+  EXPECT_GT(instant, 1e-3);
 }
 
 INSTANTIATE_TEST_SUITE_P(Parametrisations, TransitPrediction,
@@ -261,8 +284,10 @@ INSTANTIATE_TEST_SUITE_P(Parametrisations, TransitPrediction,
 // the midpoint quadrature (each step's pulse at the middle of the spot's
 // sweep, which is where spot_after puts the transit step), stepped with
 // x_L commanded at h = dt_MPC. With the whole horizon in transit the
-// prediction is the plant to rounding; with K_t = 4 the rest of the P-control's
-// approach is what the prediction leaves out (printed).
+// prediction is the plant to rounding (1e-9 of the displacement). With K_t = 4
+// the prediction puts the spot at x_L from step 4 on while the P-control is
+// still settling (its trapezoidal position row overshoots and rings): that
+// approximation stays within 2 % of the displacement here (printed).
 TEST(TransitPrediction, PControlEqualsAPlantWithGantryDynamics) {
   const double h = 0.03, power = 0.3;
   const ReferencePath path = straight_path();
@@ -290,7 +315,8 @@ TEST(TransitPrediction, PControlEqualsAPlantWithGantryDynamics) {
   const solvers::Plant reference = make_plant();
   const solvers::PlantState& s0 = reference.state();
   ASSERT_GT(s0.gantry.velocity.norm(), 0.0);
-  TrackingPredictor::Start start{s0.droplet, s0.gradient, s0.temperature, path.project(s0.droplet.position)};
+  TrackingPredictor::Start start{s0.droplet, s0.gradient, s0.temperature,
+                                 path.project(s0.droplet.position)};
   start.spot = s0.gantry;
   for (int transit : {10, 4}) {
     o.motion.max_transit_steps = transit;
@@ -304,12 +330,17 @@ TEST(TransitPrediction, PControlEqualsAPlantWithGantryDynamics) {
       for (int k = 1; k <= o.steps(); ++k) {
         plant.step({x, power});
         moved = (plant.state().droplet.position - s0.droplet.position).norm();
-        worst = std::max(worst, (predicted.droplet[std::size_t(k)].position - plant.state().droplet.position).norm());
+        worst = std::max(
+            worst,
+            (predicted.droplet[std::size_t(k)].position - plant.state().droplet.position).norm());
       }
-      std::printf("p-control, K_t = %d, x_L = (%g, %g) mm: droplet moved %.4g mm, worst error %.3g mm\n",
-                  transit, x.x() / mm, x.y() / mm, moved / mm, worst / mm);
-      if (transit == 10) EXPECT_LE(worst, 1e-9 * moved);
-      else EXPECT_LE(worst, 0.05 * moved);
+      std::printf(
+          "p-control, K_t = %d, x_L = (%g, %g) mm: droplet moved %.4g mm, worst error %.3g mm\n",
+          transit, x.x() / mm, x.y() / mm, moved / mm, worst / mm);
+      if (transit == 10)
+        EXPECT_LE(worst, 1e-9 * moved);
+      else
+        EXPECT_LE(worst, 0.02 * moved);
     }
   }
 }
@@ -320,7 +351,8 @@ TEST(TransitPrediction, InstantIgnoresTheMotionFieldsBitForBit) {
   auto model = pulse_sum();
   heat_history(*model, 30, 0.01);
   const ReferencePath path = straight_path();
-  for (ControlParametrisation p : {ControlParametrisation::kSingle, ControlParametrisation::kBlocks}) {
+  for (ControlParametrisation p :
+       {ControlParametrisation::kSingle, ControlParametrisation::kBlocks}) {
     TrackingMpcOptions plain;
     plain.horizon = 0.3;
     plain.step = 0.01;
@@ -330,7 +362,8 @@ TEST(TransitPrediction, InstantIgnoresTheMotionFieldsBitForBit) {
     touched.motion.feed = 0.01;
     touched.motion.acceleration = 0.1;
     touched.motion.max_transit_steps = 30;
-    TrackingPredictor a(path, {}, kDomain, plain), b(path, {}, kDomain, touched, {2.0, 1.0, 1.0, 0.5, 0.1});
+    TrackingPredictor a(path, {}, kDomain, plain),
+        b(path, {}, kDomain, touched, {2.0, 1.0, 1.0, 0.5, 0.1});
     TrackingPredictor::Start start;
     start.droplet = {{6 * mm, 6.2 * mm}, {0.4 * mm, 0.0}};
     model->probe(start.droplet.position, &start.temperature, &start.gradient);
@@ -374,9 +407,10 @@ TEST(TransitPrediction, AFarSpotHeatsLaterAndPredictsLessProgress) {
     start.spot = at(from);
     moving.prepare(*model, start);
     const auto t = moving.trajectory(behind);
-    std::printf("spot from (%g, %g) mm: s_N - s_0 = %.5g mm in transit, %.5g mm at once; J %.6g vs %.6g\n",
-                from.x() / mm, from.y() / mm, (t.xi.back().s - start.xi.s) / mm,
-                (seed.xi.back().s - start.xi.s) / mm, t.cost, seed.cost);
+    std::printf(
+        "spot from (%g, %g) mm: s_N - s_0 = %.5g mm in transit, %.5g mm at once; J %.6g vs %.6g\n",
+        from.x() / mm, from.y() / mm, (t.xi.back().s - start.xi.s) / mm,
+        (seed.xi.back().s - start.xi.s) / mm, t.cost, seed.cost);
     if (from == behind) {
       EXPECT_NEAR(t.cost, seed.cost, 1e-12 * std::abs(seed.cost));
     } else {
@@ -432,8 +466,10 @@ TEST(TransitPrediction, ControllerStartsTheSpotAtThePlantsGantry) {
 std::string mpc_scenario(const std::string& extra) {
   std::string s = marangoni::testing::kFixedSpotScenario;
   const std::string from = "[program]\ntype = \"fixed\"\nposition = [0.0, 0.0]\n";
-  return s.replace(s.find(from), from.size(),
-                   "[path]\npoints = [[-5e-3, 0.0], [5e-3, 0.0]]\n\n[mpc]\nhorizon = 1.0\nstep = 0.03\n" + extra);
+  return s.replace(
+      s.find(from), from.size(),
+      "[path]\npoints = [[-5e-3, 0.0], [5e-3, 0.0]]\n\n[mpc]\nhorizon = 1.0\nstep = 0.03\n" +
+          extra);
 }
 
 TEST(SpotScenario, KeysReachTheOptionsAndRoundTrip) {
@@ -441,7 +477,8 @@ TEST(SpotScenario, KeysReachTheOptionsAndRoundTrip) {
   io::ScenarioError e;
   ASSERT_TRUE(io::parse_scenario(mpc_scenario("spot_motion = \"trapezoid\"\nspot_feed = 0.25\n"
                                               "spot_acceleration = 3.0\nspot_transit_steps = 6\n"),
-                                 "s.toml", &s, &e)) << e.what();
+                                 "s.toml", &s, &e))
+      << e.what();
   const TrackingMpcOptions o = io::make_mpc_options(s);
   EXPECT_EQ(o.motion.model, SpotMotion::kTrapezoid);
   EXPECT_EQ(o.motion.feed, 0.25);
@@ -449,7 +486,8 @@ TEST(SpotScenario, KeysReachTheOptionsAndRoundTrip) {
   EXPECT_EQ(o.motion.max_transit_steps, 6);
   ASSERT_TRUE(io::parse_scenario(io::to_toml(s), "s.toml", &back, &e)) << e.what();
   EXPECT_TRUE(back == s);
-  ASSERT_TRUE(io::parse_scenario(mpc_scenario("spot_motion = \"p-control\"\n"), "s.toml", &s, &e)) << e.what();
+  ASSERT_TRUE(io::parse_scenario(mpc_scenario("spot_motion = \"p-control\"\n"), "s.toml", &s, &e))
+      << e.what();
   EXPECT_EQ(io::make_mpc_options(s).motion.model, SpotMotion::kPControl);
   EXPECT_EQ(io::make_mpc_options(s).motion.max_transit_steps, 4);
   ASSERT_TRUE(io::parse_scenario(mpc_scenario(""), "s.toml", &s, &e)) << e.what();
@@ -457,13 +495,19 @@ TEST(SpotScenario, KeysReachTheOptionsAndRoundTrip) {
 }
 
 TEST(SpotScenario, BadValuesNameTheKeyAndWhatIsAllowed) {
-  struct Bad { std::string extra, key, says; };
-  for (const Bad& b : {Bad{"spot_motion = \"jerk\"\n", "mpc.spot_motion", "must be one of"},
-                       Bad{"spot_motion = \"trapezoid\"\nspot_feed = 0.0\n", "mpc.spot_feed", "in (0, 100]"},
-                       Bad{"spot_motion = \"trapezoid\"\nspot_acceleration = -1.0\n", "mpc.spot_acceleration", "in (0, 100000]"},
-                       Bad{"spot_motion = \"p-control\"\nspot_transit_steps = -1\n", "mpc.spot_transit_steps", "in [0, 100000]"},
-                       Bad{"spot_motion = \"p-control\"\nspot_feed = 0.1\n", "mpc.spot_feed", "applies only with mpc.spot_motion = \"trapezoid\""},
-                       Bad{"spot_transit_steps = 2\n", "mpc.spot_transit_steps", "applies only with"}}) {
+  struct Bad {
+    std::string extra, key, says;
+  };
+  for (const Bad& b :
+       {Bad{"spot_motion = \"jerk\"\n", "mpc.spot_motion", "must be one of"},
+        Bad{"spot_motion = \"trapezoid\"\nspot_feed = 0.0\n", "mpc.spot_feed", "in (0, 100]"},
+        Bad{"spot_motion = \"trapezoid\"\nspot_acceleration = -1.0\n", "mpc.spot_acceleration",
+            "in (0, 100000]"},
+        Bad{"spot_motion = \"p-control\"\nspot_transit_steps = -1\n", "mpc.spot_transit_steps",
+            "in [0, 100000]"},
+        Bad{"spot_motion = \"p-control\"\nspot_feed = 0.1\n", "mpc.spot_feed",
+            "applies only with mpc.spot_motion = \"trapezoid\""},
+        Bad{"spot_transit_steps = 2\n", "mpc.spot_transit_steps", "applies only with"}}) {
     io::Scenario s;
     io::ScenarioError e;
     ASSERT_FALSE(io::parse_scenario(mpc_scenario(b.extra), "bad.toml", &s, &e)) << b.extra;

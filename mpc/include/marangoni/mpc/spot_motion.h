@@ -13,7 +13,8 @@ using solvers::Vec2;
 
 enum class SpotMotion {
   kInstant,    // the seed: the spot at x_L at once
-  kTrapezoid,  // GRBL/Marlin: straight line at `feed` with `acceleration` (from the start velocity along the line, to rest at the target)
+  kTrapezoid,  // GRBL/Marlin: straight line at `feed` with `acceleration` (from the start velocity
+               // along the line, to rest at the target)
   kPControl,   // the simulated gantry: (4.56)-(4.57) with the plant's GantryParameters
 };
 
@@ -26,7 +27,9 @@ struct SpotMotionOptions {
   // than the block can stop from) to s'(T) = 0 at s(T) = d, time-optimally.
   double feed = 0.5;           // m/s (GRBL $110 / 60e3, Marlin F)
   double acceleration = 10.0;  // m/s^2 (GRBL $120 / 1e3)
-  int max_transit_steps = 4;   // steps of dt_MPC predicted with the moving spot; beyond, the spot is at its target
+  // Steps of dt_MPC predicted with the moving spot; beyond, the spot is at its
+  // target (and no more than block 0's steps with power: TrackingMpcOptions::transit_steps).
+  int max_transit_steps = 4;
   // kPControl: the plant's step dt (s) and kappa of (4.56) (1/s; 0: 1/dt).
   // Between the plant's steps the spot moves linearly (the plant's laser sweep).
   // TrackingMpcController sets both from its plant.
@@ -35,7 +38,8 @@ struct SpotMotionOptions {
 };
 
 // The spot's state `t` seconds after it was sent from `start` (position, velocity) to `target`.
-solvers::GantryState spot_after(const SpotMotionOptions& motion, const solvers::GantryParameters& gantry,
+solvers::GantryState spot_after(const SpotMotionOptions& motion,
+                                const solvers::GantryParameters& gantry,
                                 const solvers::GantryState& start, const Vec2& target, double t);
 
 }  // namespace marangoni::mpc
