@@ -7,6 +7,7 @@
 #include <deque>
 #include <optional>
 
+#include "marangoni/mpc/spot_motion.h"
 #include "solver_thread.h"
 
 namespace marangoni::live {
@@ -123,6 +124,8 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
   std::optional<Frame> last_fix, previous_fix;
   solvers::DropletState seen = model.state().droplet;
   std::vector<Frame> delivered;
+  hw::GantryStatus last_report;
+  Vec2 spot_velocity = Vec2::Zero();
   // The model's droplet after each step (kModel: a frame's estimate at its
   // capture time corrects the model's droplet by the difference then).
   std::deque<std::pair<double, solvers::DropletState>> history;
@@ -212,6 +215,12 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     // 1-2. The world, then the model with the laser where the gantry reports it.
     if (parts_.rig) parts_.rig->step();
     const hw::GantryStatus g = gantry.status();
+    // The spot's velocity from consecutive reports (for its motion model).
+    if (g.at != last_report.at && last_report.at != hw::Clock::time_point{}) {
+      const double span = std::chrono::duration<double>(g.at - last_report.at).count();
+      if (span > 0.0) spot_velocity = (g.position - last_report.position) / span;
+    }
+    last_report = g;
     const double applied_power = g.laser_on && gantry.healthy() ? g.power : 0.0;
     model.step({g.position, applied_power});
     history.push_back({model.state().time, model.state().droplet});
@@ -322,9 +331,24 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
         const long ahead_steps = send_steps + long(std::ceil(o.transport / dt - 1e-9));
         SolveRequest request{solve_index++, t, t + o.solve_budget * period,
                              t + double(send_steps) * dt + o.transport, model, e.state, {}, {}};
-        // The command in force until then, the spot placed as the model's plant places it.
-        for (long i = 0; i < ahead_steps; ++i) request.ahead.push_back({target, power});
-        request.spot.position = target;
+        // The command in force until then: the spot where the gantry's motion
+        // model takes it from its report (instant: the plant's convention,
+        // at the target).
+        const mpc::SpotMotionOptions& motion = parts_.mpc.motion;
+        solvers::GantryState from;
+        from.position = g.position;
+        from.velocity = spot_velocity;
+        for (long i = 1; i <= ahead_steps; ++i) {
+          const Vec2 at = motion.model == mpc::SpotMotion::kInstant
+                              ? target
+                              : mpc::spot_after(motion, model.gantry_parameters(), from, target, double(i) * dt).position;
+          request.ahead.push_back({at, power});
+        }
+        if (motion.model == mpc::SpotMotion::kInstant) {
+          request.spot.position = target;
+        } else {
+          request.spot = mpc::spot_after(motion, model.gantry_parameters(), from, target, double(ahead_steps) * dt);
+        }
         CycleRecord c;
         c.index = request.index;
         c.launched = t;
