@@ -18,19 +18,11 @@ import time
 
 import h5py
 
+from report_pulse_sum import cpu_model  # noqa: E402 (bench/ is on sys.path: the script's folder)
+
 SCENARIOS = ["sec4_5_rig", "rig_s_curve", "rig_corner"]
 DIALECTS = ["grbl", "marlin"]
 LOOPS = {"live": [], "legacy": ["--legacy-loop"]}
-
-
-def cpu_model():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 def main():
@@ -63,18 +55,24 @@ def main():
                                 row["stderr"] = p.stderr[-400:]
                             rows.append(row)
                             done += 1
+                            write(out, runs, rows)  # as it goes: an interrupted run keeps what it measured
                             print(f"\r[{done}/{total}] {scenario} {dialect} {loop} seed {seed}: rc {p.returncode}",
                                   end="", file=sys.stderr, flush=True)
     finally:
         hog.kill()
         hog.wait()
     print(file=sys.stderr)
+    write(out, runs, rows)
+
+
+def write(out, runs, rows):
     compiler = subprocess.run(["c++", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     meta = {"machine": platform.node(), "cpu": cpu_model(), "cores": os.cpu_count(), "compiler": compiler,
             "isa": platform.machine(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "runs": runs,
             "load": "a busy loop pinned to core 0 (taskset -c 0) throughout"}
-    with open(out, "w") as f:
+    with open(out + ".partial", "w") as f:
         json.dump({"meta": meta, "rows": rows}, f, indent=1)
+    os.replace(out + ".partial", out)
 
 
 if __name__ == "__main__":
