@@ -2,7 +2,7 @@ include(GoogleTest)
 set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test pulse_sum_model_test compression_test fe_test spectral_test scenario_test hardening_test archive_test
   subnormal_test thread_chooser_test
   estimation_test dual_estimation_test pattern_search_test reference_path_test path_library_test tracking_mpc_test spot_motion_test hw_test emulator_test tracker_test
-  tracked_data_test simulated_gantry_test)
+  tracked_data_test simulated_gantry_test hw_realtime_test emulator_realtime_test)
 # The closed-loop path suite: minutes of CPU, one ctest test per case (run in
 # parallel); too slow under the sanitizers (the models are tested there).
 add_executable(tracking_suite_test tracking_suite_test.cc)
@@ -15,8 +15,14 @@ foreach(t ${MARANGONI_TESTS})
   target_link_libraries(${t} PRIVATE marangoni::io marangoni::hw GTest::gtest GTest::gtest_main fmt::fmt marangoni_warnings)
   target_compile_definitions(${t} PRIVATE
     MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}" MARANGONI_BINARY="$<TARGET_FILE:marangoni>")
-  if(t STREQUAL "hw_test" OR t STREQUAL "emulator_test")
-    # Latencies are asserted (laser off within 100 ms): run alone, not beside a busy suite.
+  if(t STREQUAL "hw_realtime_test" OR t STREQUAL "emulator_realtime_test")
+    # Latencies and durations asserted on the wall clock (laser off within
+    # 100 ms): `./run realtime` only, alone, not beside a busy suite; their
+    # simulated-time ports (simulated_faults_test) are part of the suite.
+    gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "realtime;no_sanitize" RUN_SERIAL TRUE)
+  elseif(t STREQUAL "hw_test" OR t STREQUAL "emulator_test")
+    # Emulators on pseudo-terminals with threads: alone, so that a busy suite
+    # cannot starve their waits (no latency is asserted here).
     gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60 PROPERTIES RUN_SERIAL TRUE)
   else()
     gtest_discover_tests(${t} DISCOVERY_TIMEOUT 60)

@@ -3,90 +3,21 @@
 // run in real time on a pty; results/hw.md says how), byte for byte where
 // the answer is text, by state and FS fields where it is a status report.
 // Where the firmware refuses, the emulator must refuse the same way: it may
-// never be more lenient than the device.
+// never be more lenient than the device. What asserts a duration on the
+// wall clock (the soft reset's alarm delay, the homing cycle) is in
+// emulator_realtime_test.cc (label realtime) and, in simulated time, in
+// simulated_faults_test.cc.
 #include <gtest/gtest.h>
 
 #include <thread>
 
-#include "marangoni/hw/emulator.h"
-#include "marangoni/hw/port.h"
-#include "marangoni/hw/protocol.h"
+#include "grbl_session.h"
 
 namespace marangoni::hw {
 namespace {
 
 using namespace std::chrono_literals;
-
-// A host that speaks raw bytes to the emulator, as the recording did.
-// GRBL's default motion settings ($110 = 500 mm/min, $120 = 10 mm/s^2), as recorded.
-EmulatorOptions firmware_defaults() {
-  EmulatorOptions o;
-  o.max_feed = 500.0;
-  o.acceleration = 10.0;
-  return o;
-}
-
-class Session {
- public:
-  explicit Session(EmulatorOptions o = firmware_defaults()) {
-    std::string error;
-    emulator_ = make_grbl_emulator(o, &error);
-    EXPECT_TRUE(emulator_) << error;
-    SerialOptions so;
-    so.reset_on_open = false;
-    port_ = open_serial(emulator_->device(), so, &error);
-    EXPECT_TRUE(port_) << error;
-    welcome = lines(300ms);
-  }
-  // Everything answered within `quiet` of the last byte received.
-  std::vector<std::string> lines(Millis quiet = 120ms) {
-    std::string error;
-    auto last = Clock::now();
-    while (Clock::now() - last < quiet) {
-      std::string bytes;
-      if (!port_->read(&bytes, 5ms, &error)) break;
-      if (!bytes.empty()) last = Clock::now();
-      buffer_ += bytes;
-    }
-    std::vector<std::string> out;
-    std::size_t at;
-    while ((at = buffer_.find("\r\n")) != std::string::npos) {
-      if (at > 0) out.push_back(buffer_.substr(0, at));
-      buffer_.erase(0, at + 2);
-    }
-    return out;
-  }
-  std::vector<std::string> send(const std::string& bytes, Millis quiet = 120ms) {
-    std::string error;
-    EXPECT_TRUE(port_->write(bytes, &error)) << error;
-    return lines(quiet);
-  }
-  GrblStatus status() {
-    const auto got = send("?", 60ms);
-    GrblStatus s;
-    for (const auto& l : got)
-      if (l.front() == '<') {
-        EXPECT_TRUE(parse_grbl_status(l, &s)) << l;
-      }
-    return s;
-  }
-  // Waits until the state reads `state` (polling as a host does).
-  bool wait_state(const std::string& state, Millis timeout = 3000ms) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end)
-      if (status().state == state) return true;
-    return false;
-  }
-  Emulator& emulator() { return *emulator_; }
-  std::vector<std::string> welcome;
-
- private:
-  std::unique_ptr<Emulator> emulator_;
-  std::unique_ptr<Port> port_;
-  std::string buffer_;
-};
-
-using Lines = std::vector<std::string>;
+using namespace test;
 
 TEST(GrblFirmware, BootsWithTheWelcomeAndLocksInAlarmWhenHomingIsEnabled) {
   Session plain;
@@ -129,29 +60,6 @@ TEST(GrblFirmware, DuringAJogGcodeIsLockedOutAndIdleOnlyCommandsRefused) {
   for (const char* line : {"$#", "$10=1", "$32=1", "$I", "$N", "$C", "$H"})
     EXPECT_EQ(s.send(std::string(line) + "\n"), Lines({"error:8"})) << line;
   EXPECT_EQ(s.status().state, "Jog");
-}
-
-// "g. soft reset": ALARM:3 while moving, the welcome ~0.6 s later, locked.
-TEST(GrblFirmware, SoftResetWhileMovingAlarmsAndLocks) {
-  Session s;
-  EXPECT_EQ(s.send("G1 X5 F100\n"), Lines({"ok"}));
-  ASSERT_TRUE(s.wait_state("Run"));
-  const auto t0 = Clock::now();
-  EXPECT_EQ(s.send("\x18", 300ms), Lines({"ALARM:3"}));
-  const auto rest = s.lines(500ms);
-  EXPECT_GE(Clock::now() - t0, 450ms);  // report_alarm_message()'s delay_ms(500)
-  EXPECT_EQ(rest, Lines({"Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"}));
-  const GrblStatus st = s.status();
-  EXPECT_EQ(st.state, "Alarm");
-  EXPECT_GT(st.machine.x(), 0.0);  // MPos survives the reset
-  EXPECT_EQ(st.spindle, 0.0);
-  EXPECT_EQ(s.send("G0 X0\n"), Lines({"error:9"}));
-  EXPECT_EQ(s.send("$J=G91 X1 F100\n"), Lines({"error:8"}));
-  EXPECT_EQ(s.send("$G\n").back(), "ok");
-  EXPECT_EQ(s.send("$10=1\n"), Lines({"ok"}));
-  EXPECT_EQ(s.send("$H\n"), Lines({"error:5"}));  // $22=0
-  EXPECT_EQ(s.send("$X\n"), Lines({"[MSG:Caution: Unlocked]", "ok"}));
-  EXPECT_EQ(s.status().state, "Idle");
 }
 
 TEST(GrblFirmware, SoftResetInIdleOrCompletedHoldOnlyGreets) {
@@ -258,27 +166,6 @@ TEST(GrblFirmware, SettingsOnlyInIdleOrAlarm) {
   EXPECT_EQ(s.send("$32=1\n"), Lines({"ok"}));
 }
 
-// Homing: error:5 with $22=0; with $22=1 the answer comes at the end of the
-// cycle: ok on a rig with switches; without (the recorded simulator) ALARM:9,
-// ok, then the welcome and the lock message.
-TEST(GrblFirmware, HomingAnswersAtTheEndOfTheCycle) {
-  Session off;
-  EXPECT_EQ(off.send("$H\n"), Lines({"error:5"}));
-  EmulatorOptions o = firmware_defaults();
-  o.settings = {{22, 1}};
-  o.homing_seconds = 0.5;
-  Session on(o);
-  EXPECT_EQ(on.send("$H\n", 200ms), Lines({}));  // still homing
-  EXPECT_EQ(on.lines(600ms), Lines({"ok"}));
-  EXPECT_EQ(on.status().state, "Idle");
-  o.homing_switches = false;
-  Session none(o);
-  EXPECT_EQ(none.send("$H\n", 200ms), Lines({}));
-  EXPECT_EQ(none.lines(1200ms), Lines({"ALARM:9", "ok", "Grbl 1.1h ['$' for help]", "[MSG:'$H'|'$X' to unlock]"}));
-  EXPECT_EQ(none.status().state, "Alarm");
-}
-
-// The parser: what GRBL refuses, the emulator refuses with the same code.
 TEST(GrblFirmware, ParserErrors) {
   Session s;
   EXPECT_EQ(s.send("G1 X1\n"), Lines({"error:22"}));  // no feed rate yet

@@ -1,8 +1,11 @@
 // The gantry drivers against the protocol emulators on pseudo-terminals:
-// transcripts from the protocols' documentation, conformance, fault injection
-// (laser off within 100 ms by a command the state accepts, latched, one fault
-// per cause, nothing outside the work area) and streaming. The emulators'
-// own fidelity to the firmware is tested in emulator_test.cc.
+// transcripts from the protocols' documentation, conformance and streaming.
+// Fault injection (laser off within 100 ms by a command the state accepts,
+// latched, one fault per cause, nothing outside the work area) is asserted in
+// simulated time in simulated_faults_test.cc; its wall-clock run, and every
+// other latency or duration asserted on the wall clock, in
+// hw_realtime_test.cc (label realtime). The emulators' own fidelity to the
+// firmware is tested in emulator_test.cc.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +15,7 @@
 
 #include <fmt/format.h>
 
+#include "hw_rig.h"
 #include "marangoni/hw/emulator.h"
 #include "marangoni/hw/gantry_driver.h"
 #include "marangoni/hw/protocol.h"
@@ -20,7 +24,7 @@ namespace marangoni::hw {
 namespace {
 
 using namespace std::chrono_literals;
-constexpr double mm = 1e-3;
+using namespace test;
 
 // ---- Documentation transcripts ------------------------------------------------
 
@@ -117,79 +121,7 @@ TEST(Port, PseudoTerminalCarriesBytesAt115200And250000Baud) {
 
 // ---- Conformance ---------------------------------------------------------------
 
-GantryConfig config_for(Dialect d) {
-  GantryConfig c;
-  c.dialect = d;
-  c.work_area = {{0.0, 0.0}, {0.1, 0.1}};
-  if (d == Dialect::kMarlin) {
-    c.axes.y = 'Z';  // the EvoBot's horizontal plane is Marlin X and Z
-    c.laser = LaserCommand::kM42;
-  } else {
-    c.laser = LaserCommand::kSpindleConstant;
-  }
-  c.target_deadline = 150ms;
-  c.response_timeout = 50ms;
-  c.status_interval = 10ms;
-  c.greeting_timeout = 2000ms;
-  c.feed = 6000.0;
-  return c;
-}
-
-struct Rig {
-  std::unique_ptr<Emulator> emulator;
-  std::unique_ptr<GantryDriver> driver;
-};
-
-Rig connect(Dialect d, EmulatorOptions eo = {}, GantryConfig c = config_for(Dialect::kAuto), bool expect = true) {
-  Rig r;
-  std::string error;
-  r.emulator = d == Dialect::kGrbl ? make_grbl_emulator(eo, &error) : make_marlin_emulator(eo, &error);
-  EXPECT_TRUE(r.emulator) << error;
-  if (!r.emulator) return r;
-  SerialOptions so;
-  so.baud = d == Dialect::kGrbl ? 115200 : 250000;
-  auto port = open_serial(r.emulator->device(), so, &error);
-  EXPECT_TRUE(port) << error;
-  if (c.dialect == Dialect::kAuto) c = config_for(d);
-  c.dialect = Dialect::kAuto;  // detected from the greeting
-  r.driver = connect_gantry(std::move(port), c, &error);
-  if (expect) {
-    EXPECT_TRUE(r.driver) << error;
-  }
-  return r;
-}
-
-template <class Pred>
-bool eventually(Pred pred, Millis timeout = 2000ms) {
-  const auto end = Clock::now() + timeout;
-  while (Clock::now() < end) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(2ms);
-  }
-  return pred();
-}
-
-bool has_line(const Emulator& e, const std::string& fragment) {
-  for (const auto& [t, l] : e.received_lines())
-    if (l.find(fragment) != std::string::npos) return true;
-  return false;
-}
-
-int replies(const GantryDriver& d, const std::string& reply) {
-  for (const auto& [r, n] : d.error_counts())
-    if (r == reply) return n;
-  return 0;
-}
-
-// Keeps a target alive (the deadline) for `time`.
-void keep(GantryDriver& d, const Vec2& target, Millis time) {
-  std::string error;
-  const auto end = Clock::now() + time;
-  while (Clock::now() < end) {
-    d.retarget(target, &error);
-    std::this_thread::sleep_for(10ms);
-  }
-}
+// The rig (config_for, connect, eventually, keep, ...): hw_rig.h.
 
 TEST(Grbl, HandshakeSetsLaserModeAndStatusMaskThenUnitsAndLaserOff) {
   Rig r = connect(Dialect::kGrbl);
@@ -329,33 +261,6 @@ TEST(Grbl, DestroyingADriverInAlarmDoesNotCrash) {
   }
 }
 
-// $H waits for the firmware's own answer: error:5 with $22=0 (the old driver
-// took the ok of the preceding M5), the ok at the end of the cycle with $22=1.
-TEST(Grbl, HomeReportsTheFirmwaresAnswerAndWaitsForTheCycle) {
-  {
-    Rig r = connect(Dialect::kGrbl);
-    ASSERT_TRUE(r.driver);
-    std::string error;
-    EXPECT_FALSE(r.driver->home(&error));
-    EXPECT_NE(error.find("error:5"), std::string::npos) << error;
-  }
-  EmulatorOptions eo;
-  eo.settings = {{22, 1}};
-  eo.homing_seconds = 0.6;
-  Rig r = connect(Dialect::kGrbl, eo);
-  ASSERT_TRUE(r.driver);
-  std::string error;
-  const auto start = Clock::now();
-  ASSERT_TRUE(r.driver->home(&error)) << error;
-  EXPECT_GE(Clock::now() - start, 550ms);  // not before the cycle ended
-  EXPECT_FALSE(r.driver->halted());  // homing clears the alarm at connect
-  EXPECT_TRUE(eventually([&] { return r.driver->status().state == "Idle"; }));
-  EXPECT_TRUE(has_line(*r.emulator, "$H"));
-  EXPECT_TRUE(r.driver->retarget({10 * mm, 10 * mm}, &error)) << error;
-}
-
-// An exception thrown in the middle of a jog with the laser on: the driver's
-// destructor commands the laser off by a means the state accepts.
 TEST(Grbl, AnExceptionMidJogLeavesTheLaserOff) {
   std::unique_ptr<Emulator> emulator;
   try {
@@ -446,168 +351,6 @@ TEST(Marlin, KillLeavesTheOutputsSoTheOffLineGoesFirst) {
   EXPECT_FALSE(off.verified);
   EXPECT_NE(r.driver->faults().front().what.find("cut its power"), std::string::npos);
 }
-
-// ---- Fault injection -------------------------------------------------------------
-
-struct FaultCase {
-  Dialect dialect;
-  FaultKind fault;  // kNone: the host stops sending targets
-  bool jogging = false;  // inject while a long jog runs
-};
-
-class Faults : public ::testing::TestWithParam<FaultCase> {};
-
-// Every fault: the laser commanded off within 100 ms, by a command the state
-// accepts (GRBL: the soft reset, accepted in every state; never M5 in Jog or
-// Alarm), the driver halted and refusing targets, one fault per cause, no storm.
-TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
-  const FaultCase c = GetParam();
-  EmulatorOptions eo;
-  eo.rate = 0.3;
-  Rig r = connect(c.dialect, eo);
-  ASSERT_TRUE(r.driver);
-  std::string error;
-  ASSERT_TRUE(r.driver->set_laser(0.3, &error)) << error;
-  ASSERT_TRUE(eventually([&] {
-    r.driver->retarget({10 * mm, 10 * mm}, &error);
-    return r.emulator->laser_watts() > 0.0;
-  })) << "the laser never came on";
-  Clock::time_point last_target;
-  for (int i = 0; i < 10; ++i) {
-    r.driver->retarget({(10 + i) * mm, 10 * mm}, &error);
-    last_target = Clock::now();
-    std::this_thread::sleep_for(20ms);
-  }
-  if (c.jogging) {
-    r.driver->retarget({90 * mm, 10 * mm}, &error);  // ~0.8 s at 6000 mm/min
-    last_target = Clock::now();
-    std::this_thread::sleep_for(50ms);
-  }
-  const auto injected = Clock::now();
-  if (c.fault != FaultKind::kNone) r.emulator->inject(c.fault);
-  // The host goes on retargeting (some of them outside the work area) unless it is the one that stalls.
-  int accepted_after_halt = 0, tried_after_halt = 0;
-  for (int i = 0; i < 40 && c.fault != FaultKind::kNone; ++i) {
-    const bool halted = r.driver->halted();
-    const bool accepted = r.driver->retarget({(20 + i) * mm, (i % 2 ? 200.0 : 10.0) * mm}, &error);
-    if (halted && i % 2 == 0) {
-      ++tried_after_halt;
-      accepted_after_halt += accepted;
-    }
-    r.driver->set_laser(0.3, &error);
-    std::this_thread::sleep_for(10ms);
-  }
-  if (c.fault == FaultKind::kNone) std::this_thread::sleep_for(400ms);
-  const auto faults = r.driver->faults();
-  ASSERT_FALSE(faults.empty()) << "no fault recorded for " << to_string(c.fault);
-  // A corrupting link turns some byte into a fault at a random moment after
-  // the injection: there the latency counts from the fault's detection, and
-  // the detection itself must come within 500 ms.
-  const bool corrupting = c.fault == FaultKind::kDropBytes || c.fault == FaultKind::kGarble;
-  if (corrupting) {
-    EXPECT_LT(std::chrono::duration<double>(faults.front().seen - injected).count(), 0.5);
-  }
-  const auto reference = c.fault == FaultKind::kNone ? last_target + r.driver->config().target_deadline
-                         : corrupting                ? faults.front().seen
-                                                     : injected;
-  const double latency = std::chrono::duration<double>(faults.front().laser_off - reference).count();
-  std::printf("[ fault    ] %s / %s%s: \"%s\", laser commanded off after %.1f ms; %zu fault(s)\n",
-              to_string(c.dialect), c.fault == FaultKind::kNone ? "host stall" : to_string(c.fault),
-              c.jogging ? " in Jog" : "", faults.front().what.c_str(), 1e3 * latency, faults.size());
-  EXPECT_LT(latency, 0.100);
-  EXPECT_TRUE(r.driver->halted());
-  EXPECT_FALSE(r.driver->status().laser_on);
-  if (c.fault != FaultKind::kNone) {
-    EXPECT_GT(tried_after_halt, 5);
-    EXPECT_EQ(accepted_after_halt, 0);  // no re-arming by retarget()
-  }
-  // One fault per cause.
-  std::vector<std::string> causes;
-  for (const auto& f : faults) {
-    EXPECT_EQ(std::count(causes.begin(), causes.end(), f.cause), 0) << f.cause;
-    causes.push_back(f.cause);
-  }
-  EXPECT_LE(faults.size(), 3u);
-  // No storm: after the fault stop, nothing but status polls (and, for GRBL,
-  // the one soft reset) went out.
-  // Marlin: a line the board rejects (a stale move arriving after a reboot)
-  // brings "Resend: n"; sending the laser-off line n again is the protocol, not
-  // a storm, and only a line sent as the stop may come back that way.
-  int after = 0, resets = 0, off_resends = 0;
-  std::vector<std::string> stop_lines;
-  bool resend_asked = false;
-  for (const auto& e : r.driver->log()) {
-    if (!e.sent) {
-      if (e.at >= injected && e.text.find("Resend:") != std::string::npos) resend_asked = true;
-      continue;
-    }
-    if (e.at <= faults.front().laser_off) {
-      if (e.at >= faults.front().seen) stop_lines.push_back(e.text);
-      continue;
-    }
-    if (e.text == "?" || e.text.find(" M114*") != std::string::npos) continue;  // status polls
-    if (e.text == "\x18") ++resets;
-    const bool off_again = resend_asked && std::count(stop_lines.begin(), stop_lines.end(), e.text) > 0;
-    if (off_again) {
-      ++off_resends;
-      continue;
-    }
-    ++after;
-    std::printf("  sent after the fault: %s\n", e.text.c_str());
-  }
-  EXPECT_EQ(after, resets) << "lines sent after the fault";
-  EXPECT_LE(resets, 1) << "a reset storm";
-  EXPECT_LE(off_resends, 2) << "a resend storm";
-  // Where the link still carries bytes intact, the device's laser must be
-  // dark (a silent or unplugged device cannot be checked; on a corrupting
-  // link the off command itself may arrive damaged; Marlin's kill() keeps it).
-  const bool intact = c.fault == FaultKind::kNone || c.fault == FaultKind::kDelayOk ||
-                      c.fault == FaultKind::kReset || c.fault == FaultKind::kSoftReset ||
-                      c.fault == FaultKind::kFeedHold || c.fault == FaultKind::kForeignHold ||
-                      (c.fault == FaultKind::kAlarm && c.dialect == Dialect::kGrbl);
-  if (intact) {
-    EXPECT_TRUE(eventually([&] { return r.emulator->laser_watts() == 0.0; }, 500ms)) << "the device's laser stayed on";
-    // (A dropped '$' turns "$J=..." into G-code: error:9 is the link's doing there.)
-    EXPECT_EQ(replies(*r.driver, "error:9"), 0);
-  }
-  // Nothing the driver sent lies outside the 100 x 100 mm work area.
-  for (const auto& entry : r.driver->log()) {
-    if (!entry.sent) continue;
-    const std::string& line = entry.text;
-    for (char axis : {'X', 'Y', 'Z'}) {
-      const auto at = line.find(std::string(" ") + axis);
-      if (at == std::string::npos || line.find("M110") != std::string::npos) continue;
-      const double v = std::atof(line.c_str() + at + 2);
-      EXPECT_LE(v, 100.0 + 1e-9) << line;
-      EXPECT_GE(v, 0.0) << line;
-    }
-  }
-}
-
-std::vector<FaultCase> all_faults() {
-  std::vector<FaultCase> out;
-  for (Dialect d : {Dialect::kGrbl, Dialect::kMarlin})
-    for (FaultKind f : {FaultKind::kNone, FaultKind::kSilent, FaultKind::kDelayOk, FaultKind::kAlarm,
-                        FaultKind::kReset, FaultKind::kDisconnect, FaultKind::kDropBytes, FaultKind::kGarble})
-      out.push_back({d, f});
-  for (FaultKind f : {FaultKind::kSoftReset, FaultKind::kFeedHold, FaultKind::kAlarm, FaultKind::kDisconnect})
-    out.push_back({Dialect::kGrbl, f, true});
-  // A '!' from a second program while GRBL is idle between short jogs (in a
-  // long jog it is a jog cancel that GRBL does not report: the port is locked
-  // against second programs instead, see Port.*).
-  for (FaultKind f : {FaultKind::kFeedHold, FaultKind::kForeignHold}) out.push_back({Dialect::kGrbl, f, false});
-  return out;
-}
-
-INSTANTIATE_TEST_SUITE_P(Injected, Faults, ::testing::ValuesIn(all_faults()),
-                         [](const auto& param_info) {
-                           const FaultCase& p = param_info.param;
-                           std::string name = std::string(to_string(p.dialect)) + "_" +
-                                              (p.fault == FaultKind::kNone ? "host stall" : to_string(p.fault)) +
-                                              (p.jogging ? "_in_jog" : "");
-                           std::replace(name.begin(), name.end(), ' ', '_');
-                           return name;
-                         });
 
 // After a fault, unlock() recovers GRBL ($X after the soft reset's ALARM:3)
 // and the laser can be lit again.
