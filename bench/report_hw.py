@@ -1,6 +1,6 @@
 #!/usr/bin/python3
-"""Writes results/hw.md from hw_test / tracker_test output (fault, stream and
-tracker lines) and marangoni_bench_hw's JSON (both from one ./run bench)."""
+"""Writes results/hw.md from simulated_faults_test / hw_test / tracker_test
+output (fault, stream and tracker lines) and marangoni_bench_hw's JSON (both from one ./run bench)."""
 import datetime
 import json
 import re
@@ -17,9 +17,12 @@ def main():
          f"Machine: AMD EPYC, {b['context'].get('num_cpus')} cores (shared VM), GCC 12.2, OpenCV 4.6; benchmark "
          f"{b['context']['date']}, driver tests {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%dT%H:%M}Z. "
          "Produced by `./run bench`: the drivers against the project's protocol "
-         "emulators on pseudo-terminals (`tests/hw_test.cc`), the tracker on synthetic frames "
+         "emulators, in simulated time for the faults (`tests/simulated_faults_test.cc`), on "
+         "pseudo-terminals for streaming (`tests/hw_test.cc`), the tracker on synthetic frames "
          "(`tests/tracker_test.cc`, `bench/bench_hw.cc`), this script.", "",
          "## Fault injection: laser commanded off, latched", "",
+         "In simulated time (SimulatedGantry: the emulator and the driver on an in-memory 8N1 line, "
+         "GRBL 115200 baud, Marlin 250000, stepped by 1 ms ticks; the same figures on every run). "
          "Driver settings of the test: target deadline 150 ms, response timeout 50 ms, status poll every 10 ms. "
          "Latency from the fault's injection (for the host that stops sending targets: from the deadline's "
          "expiry; for dropped or garbled bytes, which turn into a fault at a random later moment, from the "
