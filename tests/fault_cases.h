@@ -120,6 +120,23 @@ inline void expect_no_storm(const std::vector<LogEntry>& log, const Fault& first
   EXPECT_LE(off_resends, 2) << "a resend storm";
 }
 
+// The stop itself went out: bytes written between the fault's detection and
+// its laser_off, wherever the driver could write and had to (not on a lost
+// port; not where the controller stopped the laser itself: an ALARM, in
+// GRBL's mc_reset(), and Marlin's kill() that reads nothing any more).
+inline void expect_stop_written(const std::vector<LogEntry>& log, const Fault& first) {
+  const bool needed = first.cause != "port lost" &&
+                      first.what.find("the alarm stopped the laser") == std::string::npos &&
+                      first.what.find("kill()") == std::string::npos;
+  int written = 0;
+  for (const auto& e : log)
+    if (e.sent && e.at >= first.seen && e.at <= first.laser_off) ++written;
+  if (needed) {
+    EXPECT_TRUE(first.off_written) << first.what;
+    EXPECT_GT(written, 0) << "no stop was written for: " << first.what;
+  }
+}
+
 // Nothing the driver sent lies outside the 100 x 100 mm work area.
 inline void expect_inside_work_area(const std::vector<LogEntry>& log) {
   for (const auto& entry : log) {

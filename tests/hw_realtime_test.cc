@@ -84,6 +84,7 @@ TEST_P(Faults, LaserOffWithin100msLatchedOncePerCause) {
     EXPECT_GT(tried_after_halt, 5);
     EXPECT_EQ(accepted_after_halt, 0);  // no re-arming by retarget()
   }
+  expect_stop_written(r.driver->log(), faults.front());
   expect_one_fault_per_cause(faults);
   expect_no_storm(r.driver->log(), faults.front(), injected);
   if (link_intact(c)) {

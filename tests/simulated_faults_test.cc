@@ -142,6 +142,7 @@ TEST_P(SimulatedFaults, LaserOffWithin100msLatchedOncePerCause) {
     EXPECT_GT(tried_after_halt, 5);
     EXPECT_EQ(accepted_after_halt, 0);  // no re-arming by retarget()
   }
+  expect_stop_written(driver.log(), faults.front());
   expect_one_fault_per_cause(faults);
   expect_no_storm(driver.log(), faults.front(), injected);
   if (link_intact(c)) {
