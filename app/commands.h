@@ -100,7 +100,7 @@ struct GantryArgs {
   std::uint64_t seed = 1;         // simulated camera noise, drops and mismatch signs
   double mismatch = 0.2;          // software in the loop: c_D, b_D, r_L of the model off by this fraction
   std::string controller_model = "auto";  // auto, pulse-sum, scenario
-  double solve_budget = 0.8;      // fraction of T_MPC
+  double solve_budget = 1.0;      // fraction of T_MPC
   double transport = 0.0;         // s
   double solve_time = 0.5;        // simulated time: fraction of T_MPC per solve
   double x = 0.0, y = 0.0;   // move, mm

@@ -57,6 +57,7 @@ std::unique_ptr<LiveLoop> LiveLoop::Create(Parts parts, const LoopOptions& optio
     mpc.clock = {};
   } else if (options.mode == LoopMode::kEstimated) {
     const LoopClock* clock = parts.clock;
+    // The anytime stop counts from the launch (LoopClock time, set per solve).
     mpc.deadline = options.solve_budget * options.anytime_fraction;
     mpc.clock = [clock] { return clock->now(); };
   }
@@ -356,6 +357,8 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
         c.covariance = e.covariance;
         cycles_.push_back(c);
         if (impl_->worker) {
+          // On the clock the MPC reads (the LoopClock's own time, not the loop's).
+          request.anytime_deadline = base + t + o.anytime_fraction * o.solve_budget * period;
           impl_->worker->submit(std::move(request));
         } else {
           const long index = request.index;

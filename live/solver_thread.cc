@@ -19,7 +19,7 @@ SolveResult Planner::solve(SolveRequest request) {
   r.effect = request.effect;
   r.predicted = state.droplet;
   r.spot = request.spot;
-  r.record = controller_.solve(state);
+  r.record = controller_.solve(state, request.anytime_deadline);
   return r;
 }
 

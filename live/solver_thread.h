@@ -4,6 +4,7 @@
 #pragma once
 
 #include <condition_variable>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -24,6 +25,8 @@ struct SolveRequest {
   // in force, the spot where the gantry's motion model puts it).
   std::vector<solvers::LaserCommand> ahead;
   solvers::GantryState spot;            // at the effect time
+  // The MPC's anytime stop on its clock (NaN: none, or its own from the start).
+  double anytime_deadline = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct SolveResult {

@@ -495,15 +495,16 @@ void TrackingMpcController::global_candidates(const solvers::PlantState& state, 
   }
 }
 
-SolveRecord TrackingMpcController::solve(const solvers::PlantState& state) {
+SolveRecord TrackingMpcController::solve(const solvers::PlantState& state, double given_deadline) {
   const auto wall_start = std::chrono::steady_clock::now();
   const std::function<double()> clock =
       options_.clock ? options_.clock : [] {
         return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
       };
   const double started = clock();
-  const double deadline = options_.deadline > 0.0 ? started + options_.deadline * options_.period
-                                                  : std::numeric_limits<double>::infinity();
+  const double deadline = !std::isnan(given_deadline) ? given_deadline
+                          : options_.deadline > 0.0    ? started + options_.deadline * options_.period
+                                                       : std::numeric_limits<double>::infinity();
   SolveRecord r;
   r.time = state.time;
   r.xi = track(state.droplet.position);

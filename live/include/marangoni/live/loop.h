@@ -69,10 +69,13 @@ struct LoopOptions {
   // position (retargeted every 20 ms).
   double settle = 0.3;
   // Fraction of T_MPC after the launch by which a solve's result must be in;
-  // the MPC's own anytime deadline (TrackingMpcOptions::deadline) is set to
-  // `anytime_fraction` of it on the wall clock.
-  double solve_budget = 0.8;
-  double anytime_fraction = 0.75;
+  // the MPC's own anytime search stops `anytime_fraction` of it after the
+  // launch on the wall clock (however late its thread got to run).
+  // 1: due at the next launch; the command is sent at the first step at or
+  // after the due time either way (with dt = T_MPC / 3 a budget of 0.8 gives
+  // the same send time and 6 ms less to search).
+  double solve_budget = 1.0;
+  double anytime_fraction = 0.8;
   double transport = 0.0;  // s from a retarget to the gantry acting on it (the link)
   // Simulated clock: the time a solve takes, as a fraction of T_MPC, and the
   // solves (by index) that take 2 T_MPC instead (missed deadlines, in tests).

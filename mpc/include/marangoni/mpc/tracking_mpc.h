@@ -330,7 +330,11 @@ class TrackingMpcController final : public Controller {
   // The bounds on x_L for a solve at this plant state.
   solvers::Box laser_bounds(const solvers::PlantState& state) const;
   // The solve at this plant state (also what command() does every T_MPC).
-  SolveRecord solve(const solvers::PlantState& state);
+  // `deadline` (on options.clock's scale; NaN: options.deadline * T_MPC after
+  // the solve starts) ends the anytime search at a given time: a live loop's
+  // deadline counts from the launch, not from when its thread got to run.
+  SolveRecord solve(const solvers::PlantState& state,
+                    double deadline = std::numeric_limits<double>::quiet_NaN());
   // The droplet's curvilinear coordinates by its tracked progress (updated by
   // every command, which must come at least every progress_window of travel).
   Curvilinear track(const Vec2& droplet) { return tracker_.update(droplet); }
