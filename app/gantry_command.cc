@@ -298,6 +298,11 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
       return kExitBadInput;
     }
   }
+  if (a.simulated_time && a.emulate.empty()) {
+    fmt::print(stderr, "marangoni gantry run: --simulated-time runs the emulator on a simulated clock: give --emulate "
+               "grbl|marlin\n");
+    return kExitBadInput;
+  }
   if (!simulated) {
     if (a.camera.empty() || a.calibration.empty()) {
       fmt::print(stderr,
@@ -318,11 +323,6 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
   Connection c;
   int rc = kExitFailure;
   // The MPC parks the spot for T_MPC: constant power (M3), the driver's still-time limit applies.
-  if (a.simulated_time && a.emulate.empty()) {
-    fmt::print(stderr, "marangoni gantry run: --simulated-time runs the emulator on a simulated clock: give --emulate "
-               "grbl|marlin\n");
-    return kExitBadInput;
-  }
   if (!open_gantry(a, scenario.domain, hw::LaserCommand::kSpindleConstant,
                    scenario.has_hardware ? &scenario.hardware : nullptr, &c, &rc, scenario.max_power))
     return rc;
@@ -449,8 +449,10 @@ int run_loop(const GantryArgs& a, const std::string& command_line) {
                                              a.emulate, simulated_gantry ? "simulated time" : "real time")
                                : fmt::format("on {} with a simulated camera (software in the loop, real time)", a.port))
                  : "on the rig");
-  fmt::print("loop            {}\n", a.legacy_loop ? "legacy (inline solve, finite differences)"
-                                                   : "estimated (UI-EKF, solver thread, planned ahead)");
+  std::string loop_kind = "estimated (UI-EKF, solver thread, planned ahead)";
+  if (simulated_gantry) loop_kind = "estimated (UI-EKF, solves timed on the simulated clock, planned ahead)";
+  if (a.legacy_loop) loop_kind = "legacy (inline solve, finite differences)";
+  fmt::print("loop            {}\n", loop_kind);
   if (rig)
     fmt::print("model           {} thermal model, c_D x {:.2f}, b_D x {:.2f}, r_L x {:.2f} of the world's\n",
                mismatch.pulse_sum ? "pulse-sum" : "the scenario's", scales.drag, scales.gain, scales.radius);

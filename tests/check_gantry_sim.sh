@@ -18,7 +18,8 @@ done
 "$bin" gantry run "$scenario" --emulate "$dialect" --simulated-time --seed 6 --drop-probability 0.1 \
   -o "$dir/c.h5" > "$dir/c.out"
 grep -q "simulated time" "$dir/a.out"
-"$bin" plot "$dir/a.h5" -o "$dir/plots" | grep -q live_timing.png
+"$bin" plot "$dir/a.h5" -o "$dir/plots" > "$dir/plot.out"
+grep -q live_timing.png "$dir/plot.out"
 test -s "$dir/plots/live_estimate.png"
 /usr/bin/python3 - "$dir" <<'PY'
 import sys, h5py, numpy as np
