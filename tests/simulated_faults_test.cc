@@ -17,6 +17,7 @@
 
 #include "fault_cases.h"
 #include "marangoni/hw/simulated_gantry.h"
+#include "simulated_rig.h"
 
 namespace marangoni::hw {
 namespace {
@@ -26,33 +27,15 @@ using namespace test;
 
 constexpr double mm = 1e-3;
 
-double seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+using test_sim::create;
+using test_sim::seconds;
 
-// The wall-clock rig's settings (tests/hw_rig.h, config_for) on the dialect's
-// default line speed (GRBL 115200, Marlin 250000 baud), a 1 ms tick.
+// The wall-clock rig's settings on the dialect's default line speed (GRBL
+// 115200, Marlin 250000 baud), a 1 ms tick, the greeting within 2 s.
 SimulatedGantryOptions options_for(Dialect d) {
-  SimulatedGantryOptions o;
-  o.dialect = d;
-  o.config.work_area = {{0.0, 0.0}, {0.1, 0.1}};
-  if (d == Dialect::kMarlin) {
-    o.config.axes.y = 'Z';  // the EvoBot's horizontal plane is Marlin X and Z
-    o.config.laser = LaserCommand::kM42;
-  } else {
-    o.config.laser = LaserCommand::kSpindleConstant;
-  }
-  o.config.target_deadline = 150ms;
-  o.config.response_timeout = 50ms;
-  o.config.status_interval = 10ms;
+  SimulatedGantryOptions o = test_sim::options_for(d);
   o.config.greeting_timeout = 2000ms;
-  o.config.feed = 6000.0;
   return o;
-}
-
-std::unique_ptr<SimulatedGantry> create(const SimulatedGantryOptions& o) {
-  std::string error;
-  auto g = SimulatedGantry::Create(o, &error);
-  EXPECT_TRUE(g) << error;
-  return g;
 }
 
 // Runs the world in steps of `step` until pred() holds or `timeout` has

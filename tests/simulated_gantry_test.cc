@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "marangoni/hw/simulated_gantry.h"
+#include "simulated_rig.h"
 // The line itself is private to marangoni_hw; its closed form is tested here.
 #include "../hw/serial_link.h"
 
@@ -18,32 +19,9 @@ namespace {
 
 using namespace std::chrono_literals;
 
-double seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
-SimulatedGantryOptions options_for(Dialect d) {
-  SimulatedGantryOptions o;
-  o.dialect = d;
-  o.config.work_area = {{0.0, 0.0}, {0.1, 0.1}};
-  if (d == Dialect::kMarlin) {
-    o.config.axes.y = 'Z';  // the EvoBot's horizontal plane is Marlin X and Z
-    o.config.laser = LaserCommand::kM42;
-  } else {
-    o.config.laser =
-        LaserCommand::kSpindleConstant;  // M3: lit while still, so a stall leaves it on
-  }
-  o.config.target_deadline = 150ms;
-  o.config.response_timeout = 50ms;
-  o.config.status_interval = 10ms;
-  o.config.feed = 6000.0;
-  return o;
-}
-
-std::unique_ptr<SimulatedGantry> create(const SimulatedGantryOptions& o) {
-  std::string error;
-  auto g = SimulatedGantry::Create(o, &error);
-  EXPECT_TRUE(g) << error;
-  return g;
-}
+using test_sim::create;
+using test_sim::seconds;
+using test_sim::options_for;
 
 int default_baud(Dialect d) { return d == Dialect::kGrbl ? 115200 : 250000; }
 
