@@ -46,6 +46,14 @@ expect 2 "not a finite number" "$bin" budget "$scenarios/sec4_4_pulse_sum_mpc.to
 expect 2 "not a finite number" "$bin" gantry laser 0.1 --for nan --emulate grbl
 expect 2 "not a finite number" "$bin" gantry move nan nan --emulate grbl
 expect 2 "not a finite number" "$bin" gantry move 1 1 --feed inf --emulate grbl
+# The live loop's options (gantry run): refused before anything connects.
+rig="$scenarios/sec4_5_rig.toml"
+expect 2 "out of range" "$bin" gantry run "$rig" --emulate grbl --frame-rate 0
+expect 2 "not a finite number" "$bin" gantry run "$rig" --emulate grbl --camera-noise nan
+expect 2 "out of range" "$bin" gantry run "$rig" --emulate grbl --solve-budget 2
+expect 2 "out of range" "$bin" gantry run "$rig" --emulate grbl --mismatch -1
+expect 2 "not in" "$bin" gantry run "$rig" --emulate grbl --controller-model foo
+expect 2 "give --emulate" "$bin" gantry run "$rig" --simulated-time
 # An archive that claims the format but whose series disagree: exit 2, no figures.
 /usr/bin/python3 - "$dir/ok.h5" "$dir/bad.h5" <<'PY'
 import shutil, sys, h5py
