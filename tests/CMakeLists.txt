@@ -176,12 +176,21 @@ add_test(NAME verify_t1 COMMAND $<TARGET_FILE:marangoni> verify -q -o ${CMAKE_BI
 add_executable(live_loop_test live_loop_test.cc)
 target_link_libraries(live_loop_test PRIVATE marangoni::live GTest::gtest GTest::gtest_main marangoni_warnings)
 target_compile_definitions(live_loop_test PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(live_loop_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+if(MARANGONI_SANITIZE)
+  # Under the sanitizers the loop's own tests (every code path: the solver's
+  # timing, the exits, the estimator); the closed-loop path cases (minutes
+  # each there) run in the normal build.
+  gtest_discover_tests(live_loop_test DISCOVERY_TIMEOUT 60 TEST_FILTER "LiveLoop.*" PROPERTIES TIMEOUT 900)
+else()
+  gtest_discover_tests(live_loop_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+endif()
 foreach(dialect grbl marlin)
   add_test(NAME e2e_gantry_run_simulated_${dialect}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_gantry_sim.sh $<TARGET_FILE:marangoni> ${dialect}
             ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_rig.toml ${E2E_DIR}/gantry_sim_${dialect})
-  set_tests_properties(e2e_gantry_run_simulated_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir)
+  # Three closed-loop runs of the CLI: the normal build (the loop's code is
+  # under the sanitizers in live_loop_test).
+  set_tests_properties(e2e_gantry_run_simulated_${dialect} PROPERTIES FIXTURES_REQUIRED e2e_dir LABELS no_sanitize)
   add_test(NAME e2e_gantry_run_${dialect}
     COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_gantry.sh $<TARGET_FILE:marangoni> ${dialect}
             ${CMAKE_SOURCE_DIR}/scenarios/sec4_5_rig.toml ${E2E_DIR}/gantry_${dialect}.h5)
