@@ -56,9 +56,9 @@ std::unique_ptr<LiveLoop> LiveLoop::Create(Parts parts, const LoopOptions& optio
     mpc.deadline = 0.0;
     mpc.clock = {};
   } else if (options.mode == LoopMode::kEstimated) {
+    // The anytime stop counts from the launch: each request carries it on
+    // the LoopClock's time (SolveRequest::anytime_deadline).
     const LoopClock* clock = parts.clock;
-    // The anytime stop counts from the launch (LoopClock time, set per solve).
-    mpc.deadline = options.solve_budget * options.anytime_fraction;
     mpc.clock = [clock] { return clock->now(); };
   }
   loop->impl_->planner = std::make_unique<Planner>(*parts.model, parts.path, parts.domain, mpc);
@@ -157,10 +157,10 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
         d.velocity += dv;
       }
   };
+  // One solve at a time: the result is the last cycle launched, which holds
+  // the estimate at its launch.
   auto record_cycle = [&](const SolveResult& r, bool in_time) {
-    CycleRecord c;
-    c.index = r.index;
-    c.launched = r.launched;
+    CycleRecord& c = cycles_.back();
     c.due = r.due;
     c.finished = r.finished;
     c.effect = r.effect;
@@ -174,15 +174,6 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
     // Simulated time: the solve's simulated duration (the wall time would
     // make two runs of one seed differ).
     c.solve_seconds = clock.simulated() ? r.finished - r.launched : r.record.wall_time;
-    // The estimate at the launch was stored when it was launched.
-    for (auto it = cycles_.rbegin(); it != cycles_.rend(); ++it)
-      if (it->index == r.index) {
-        c.estimate = it->estimate;
-        c.covariance = it->covariance;
-        *it = c;
-        return;
-      }
-    cycles_.push_back(c);
   };
   auto take_result = [&](SolveResult r) {
     if (impl_->worker) r.finished -= base;  // the worker read the clock
@@ -295,6 +286,7 @@ LoopSummary LiveLoop::run_steps(const std::atomic<bool>* stop, const std::functi
       request.spot.position = g.position;
       CycleRecord c;
       c.index = request.index;
+      c.launched = t;
       c.estimate = seen;
       cycles_.push_back(c);
       SolveResult r = impl_->planner->solve(std::move(request));
