@@ -6,11 +6,16 @@
 #include <string>
 #include <vector>
 
+#include "marangoni/io/synthetic_experiment.h"
+
 namespace marangoni::app {
 
 constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;
 constexpr int kExitBadInput = 2;
+
+// The synthetic camera of estimate and identify (--frame-rate, --camera-noise, --drop, --seed).
+io::CameraOptions camera_options(double frame_rate, double noise, double drop, std::uint64_t seed);
 
 // The median of a sample (0 for an empty one).
 double median(std::vector<double> v);
@@ -70,6 +75,33 @@ struct EstimateArgs {
 };
 // `estimate`: a state estimator over tracked frames, archived (HDF5).
 int run_estimate(const EstimateArgs& args, const std::string& command_line);
+
+struct IdentifyArgs {
+  std::string data;      // tracked CSV or archive (.h5)
+  std::string scenario;  // empty: the archive's /scenario/text
+  std::string validate;  // a snippet of identified values: validation mode (§3.2.2)
+  std::vector<double> steady;  // START END, s: steady-state identification (3.16) on that segment
+  bool point_source = false;   // --steady: (3.16) as printed, for a point source
+  std::string residual = "distance";  // distance (3.3) or position
+  std::string free;      // comma-separated parameter names; empty: gain,drag,radius,bias,velocity
+  std::vector<std::string> bounds;  // NAME=LOW:HIGH
+  double bias_guess = 0.5e-3;       // m
+  bool no_global = false;
+  int global_evaluations = 600;
+  int threads = 0;
+  // The synthetic camera on a simulate/mpc archive.
+  double camera_noise = 90e-3 / 480.0;  // m
+  double frame_rate = 8.0;              // fps
+  std::uint64_t seed = 1;
+  double drop = 0.0;
+  std::string output;  // empty: <data stem>_identify.h5
+  std::string toml;    // empty: <data stem>_identified.toml
+  bool force = false;
+  bool quiet = false;
+  bool no_progress = false;
+};
+// `identify`: parameter identification (seed §3.2), archived (HDF5) with a TOML snippet.
+int run_identify(const IdentifyArgs& args, const std::string& command_line);
 
 struct BudgetArgs {
   std::string scenario;

@@ -25,6 +25,15 @@ bool exists(const std::string& path) {
 
 }  // namespace
 
+io::CameraOptions camera_options(double frame_rate, double noise, double drop, std::uint64_t seed) {
+  io::CameraOptions camera;
+  camera.frame_rate = frame_rate;
+  camera.position_noise = noise;
+  camera.drop_probability = drop;
+  camera.seed = seed;
+  return camera;
+}
+
 int run_estimate(const EstimateArgs& args, const std::string& command_line) {
   namespace est = marangoni::estimation;
   // ---- Options (CLI11 has checked their ranges and names) ----
@@ -74,18 +83,11 @@ int run_estimate(const EstimateArgs& args, const std::string& command_line) {
   const bool sampled = data.source == io::TrackedSource::kSimulation && !gantry;
   if (sampled) {
     // Every plant step of a simulation: film it at the camera's rate, truth kept.
-    io::CameraOptions camera;
-    camera.frame_rate = args.frame_rate;
-    camera.position_noise = args.camera_noise;
-    camera.drop_probability = args.drop;
-    camera.seed = args.seed;
-    io::TrackedData frames;
-    if (!io::sample_camera(data, camera, &frames, &error)) {
+    data.file = args.data;
+    if (!io::film_simulation(camera_options(args.frame_rate, args.camera_noise, args.drop, args.seed), &data, &error)) {
       fmt::print(stderr, "{}: {}: the synthetic camera: {}\n", kWho, args.data, error);
       return kExitBadInput;
     }
-    frames.file = args.data;
-    data = std::move(frames);
   }
   // The filter's camera noise: --position-noise, else the synthetic camera's, else 1 px.
   options.filter.position_noise = args.position_noise >= 0.0 ? args.position_noise

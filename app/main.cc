@@ -33,7 +33,7 @@ CLI::Validator finite_range(double lo, double hi) {
       fmt::format("FINITE in [{} - {}]", lo, hi));
 }
 
-const char* const kCommands[] = {"simulate", "mpc", "estimate", "budget", "gantry", "plot", "verify"};
+const char* const kCommands[] = {"simulate", "mpc", "estimate", "identify", "budget", "gantry", "plot", "verify"};
 
 }  // namespace
 
@@ -212,6 +212,45 @@ int main(int argc, char** argv) {
         ->check(finite_range(-1e6, 1e6))
         ->capture_default_str();
 
+  IdentifyArgs identify;
+  auto* ident = app.add_subcommand("identify", "Identify the droplet and beam parameters from a tracked experiment (seed §3.2)");
+  ident->add_option("data", identify.data,
+                    "Tracked CSV (t,laser_x,laser_y,laser_on,droplet_x,droplet_y) or archive (.h5)")->required();
+  ident->add_option("--scenario", identify.scenario,
+                    "Scenario: the liquid, droplet mass, drag law, beam profile, thermal model and the guess "
+                    "(default: the archive's own)");
+  ident->add_option("--validate", identify.validate,
+                    "Validation (§3.2.2): gain, drag and radius from this snippet of identify; fit bias and velocity");
+  ident->add_option("--steady", identify.steady,
+                    "START END (s): steady-state identification (3.12)-(3.16) of c_D/(b_D beta) on that segment")
+      ->expected(2)->check(finite_range(0.0, 1e7));
+  ident->add_flag("--point-source", identify.point_source, "--steady: (3.16) as printed (point source)");
+  ident->add_option("--residual", identify.residual, "distance (the seed's 3.3) or position (both coordinates)")
+      ->check(CLI::IsMember({"distance", "position"}))->capture_default_str();
+  ident->add_option("--free", identify.free,
+                    "Parameters to fit, comma-separated: gain, drag, radius, bias, velocity, position "
+                    "(default: gain,drag,radius,bias,velocity)");
+  ident->add_option("--bound", identify.bounds, "NAME=LOW:HIGH in SI units (repeatable), e.g. radius=0.5e-3:3e-3");
+  ident->add_option("--bias-guess", identify.bias_guess, "m: the guess of delta (3.5)")
+      ->check(finite_range(0.0, 0.01))->capture_default_str();
+  ident->add_flag("--no-global", identify.no_global, "Skip the pattern-search stage (Ceres from the guess)");
+  ident->add_option("--global-evaluations", identify.global_evaluations, "Simulations of the global stage, at most")
+      ->check(CLI::Range(1, 100000))->capture_default_str();
+  ident->add_option("--threads", identify.threads, "Simulations in parallel (0: all the process may use)")
+      ->check(CLI::Range(0, 1024))->capture_default_str();
+  ident->add_option("--camera-noise", identify.camera_noise, "m: the synthetic camera's noise on a simulate archive")
+      ->check(finite_range(0.0, 0.01))->capture_default_str();
+  ident->add_option("--frame-rate", identify.frame_rate, "fps: the synthetic camera's rate")
+      ->check(finite_range(0.1, 1000.0))->capture_default_str();
+  ident->add_option("--seed", identify.seed, "The synthetic camera's random seed")->capture_default_str();
+  ident->add_option("--drop", identify.drop, "The synthetic camera's probability of a dropped frame")
+      ->check(finite_range(0.0, 0.9))->capture_default_str();
+  ident->add_option("-o,--output", identify.output, "Archive to write (default: <data>_identify.h5)");
+  ident->add_option("--toml", identify.toml, "Snippet of the identified values (default: <data>_identified.toml)");
+  ident->add_flag("--force", identify.force, "Replace existing output files");
+  ident->add_flag("-q,--quiet", identify.quiet, "Print nothing but errors");
+  ident->add_flag("--no-progress", identify.no_progress, "No progress bar");
+
   PlotArgs plot;
   auto* plt = app.add_subcommand("plot", "Write PNG figures of an archive (matplotlib)");
   plt->add_option("archive", plot.archive, "Archive written by simulate")->required();
@@ -228,7 +267,7 @@ int main(int argc, char** argv) {
   if (argc > 1 && argv[1][0] != '-' &&
       std::none_of(std::begin(kCommands), std::end(kCommands),
                    [&](const char* c) { return std::string(argv[1]) == c; })) {
-    fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, estimate, "
+    fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, estimate, identify, "
                "budget, gantry, plot, verify\nRun 'marangoni --help' for the commands and their options.\n",
                argv[1]);
     return kExitBadInput;
@@ -252,6 +291,7 @@ int main(int argc, char** argv) {
     if (sim->parsed()) return run_simulate(simulate, command_line);
     if (mpc->parsed()) return run_simulate(closed, command_line);
     if (esti->parsed()) return run_estimate(estimate, command_line);
+    if (ident->parsed()) return run_identify(identify, command_line);
     if (bud->parsed()) return run_budget(budget);
     if (gan->parsed()) {
       for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run})

@@ -21,7 +21,13 @@ loop archive (/hw/loop, `marangoni gantry run`) adds live_timing.png (each
 step's lateness, the gaps between retargets against T_MPC + 5 ms, each solve's
 finish against its due time, misses marked) and live_estimate.png (the droplet
 filter's estimate +-2 sigma per axis against the truth and the frames, and the
-state predicted to each command's effect time against the truth then).
+state predicted to each command's effect time against the truth then). An
+identification archive (/identification, `marangoni identify`) adds, like the
+seed's Figs 3.1-3.3, identification.png (laser, tracked and predicted droplet
+paths; measured and predicted laser-droplet distance; the residuals) and,
+for --validate, validation.png (the same and the prediction error over time);
+--steady adds steady_state.png (the Monte Carlo's ratios and the sensitivity
+map of c_D/(b_D beta) over v_ss and xi_ss, Fig. 3.5).
 """
 import argparse
 import os
@@ -62,6 +68,80 @@ def load(path):
                     for k in f["hw"][group]:
                         live[group + "/" + k] = f["hw"][group][k][()]
     return ts, snaps, name, mpc, estimation, live
+
+
+def load_identification(path):
+    with h5py.File(path, "r") as f:
+        if "identification" not in f:
+            return None
+        out = {}
+        f["identification"].visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+        out["summary"] = {k: float(v) for k, v in f["summary"].attrs.items()}
+        return out
+
+
+def panel_identification(axes, d, prefix, title):
+    """Figs 3.1-3.3: paths, distance measured and predicted, residuals (/identification[/validation])."""
+    g = lambda k: d[prefix + k]
+    t, laser, meas, pred = g("t"), g("laser"), g("measured"), g("predicted")
+    ax = axes[0]
+    ax.plot(1e3 * laser[:, 0], 1e3 * laser[:, 1], color="tab:red", lw=1.2, label="laser")
+    ax.plot(1e3 * meas[:, 0], 1e3 * meas[:, 1], ".", ms=2.5, color="0.4", label="tracked droplet")
+    ax.plot(1e3 * pred[:, 0], 1e3 * pred[:, 1], color="tab:blue", lw=1.2, label="predicted droplet")
+    pm = g("point_mass")
+    ax.plot(1e3 * pm[:, 0], 1e3 * pm[:, 1], "--", color="tab:blue", lw=0.8, label="point mass (3.5)")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.set_title(title + ": paths")
+    ax.grid(alpha=0.3)
+    ax = axes[1]
+    ax.plot(t, 1e3 * g("measured_distance"), ".", ms=2.5, color="0.4", label="measured d̂")
+    ax.plot(t, 1e3 * g("distance"), color="tab:blue", label="model d + delta")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("laser-droplet distance [mm]")
+    ax.legend(fontsize=8)
+    ax.set_title("distance (3.3)")
+    ax.grid(alpha=0.3)
+    ax = axes[2]
+    if prefix + "position_error" in d:
+        ax.plot(t, 1e3 * g("position_error"), color="tab:orange", label="|predicted - tracked|")
+        ax.axhline(1.0, color="k", ls=":", lw=0.8, label="1 mm")
+        ax.set_ylabel("prediction error [mm]")
+        ax.set_title(f"prediction error (horizon {d['summary'].get('identification_validation_horizon', 0):.1f} s)")
+    else:
+        r = g("residual")
+        ax.plot(np.arange(r.size), 1e3 * r, ".", ms=2.5, color="tab:green")
+        ax.set_xlabel("residual index (frame order)")
+        ax.set_ylabel("residual [mm]")
+        ax.set_title("residuals at the estimate")
+    ax.grid(alpha=0.3)
+    if prefix + "position_error" in d:
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=8)
+
+
+def panel_steady(axes, d):
+    """Fig. 3.5: the ratio over (v_ss, xi_ss) and the Monte Carlo's non-Gaussian spread."""
+    s = d["summary"]
+    ax = axes[0]
+    samples = d["steady/samples"]
+    ax.hist(samples, bins=60, color="tab:blue", alpha=0.7)
+    for key, style in (("steady_ratio", "-"), ("steady_lower", ":"), ("steady_upper", ":")):
+        ax.axvline(s[key], color="k", ls=style, lw=1)
+    ax.set_xlabel("c_D / (b_D beta)")
+    ax.set_ylabel("replicates")
+    ax.set_title(f"Monte Carlo (skewness {s['steady_skewness']:.2f}); 95 % dotted")
+    ax = axes[1]
+    v, xi, r = d["steady/map_speed"], d["steady/map_distance"], d["steady/map_ratio"]
+    c = ax.contourf(1e3 * v, 1e3 * xi, np.log10(np.abs(r)), levels=30, cmap="viridis")
+    plt.colorbar(c, ax=ax, label="log10 |c_D / (b_D beta)|")
+    ax.plot(1e3 * s["steady_speed"], 1e3 * s["steady_distance"], "r+", ms=12, mew=2, label="measured")
+    ax.set_xlabel("v_ss [mm/s]")
+    ax.set_ylabel("xi_ss [mm]")
+    ax.legend(fontsize=8)
+    ax.set_title("sensitivity (Fig. 3.5)")
 
 
 def panel_live_timing(axes, live):
@@ -350,6 +430,7 @@ def main():
     p.add_argument("--final-dir", help="where the figures end up (printed); default: --output-dir")
     a = p.parse_args()
     ts, snaps, name, mpc, estimation, live = load(a.archive)
+    ident = load_identification(a.archive)
     os.makedirs(a.output_dir, exist_ok=True)
     has_snap = snaps["t"].size > 0
     written = []
@@ -448,6 +529,18 @@ def main():
         fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
         panel_live_estimate(axes, live, ts)
         save(fig, "live_estimate")
+    if ident is not None and "t" in ident:
+        fig, axes = plt.subplots(1, 3, figsize=(17, 5))
+        panel_identification(axes, ident, "", "identification")
+        save(fig, "identification")
+    if ident is not None and "validation/t" in ident:
+        fig, axes = plt.subplots(1, 3, figsize=(17, 5))
+        panel_identification(axes, ident, "validation/", "validation")
+        save(fig, "validation")
+    if ident is not None and "steady/samples" in ident:
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+        panel_steady(axes, ident)
+        save(fig, "steady_state")
     for w in written:
         print(os.path.join(a.final_dir, os.path.basename(w)) if a.final_dir else w)
 

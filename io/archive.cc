@@ -564,6 +564,16 @@ bool dataset_allows_nan(const std::string& name) {
                         "estimation/liquid/innovation_covariance", "estimation/liquid/nis", "hw/frames/measured",
                         "hw/frames/truth", "hw/frames/nis"})
     if (name == n) return true;
+  // Identification: frames without a droplet, and what the model leaves
+  // undefined there (or everywhere, where its state stopped being finite).
+  if (name.rfind("identification/", 0) == 0) {
+    for (const char* n : {"/measured", "/predicted", "/point_mass", "/distance", "/measured_distance",
+                          "/position_error", "/distance_error"}) {
+      const std::string suffix(n);
+      if (name.size() >= suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0)
+        return true;
+    }
+  }
   return false;
 }
 

@@ -214,4 +214,13 @@ bool synthesize_gantry(const Scenario& scenario, const GantryReportOptions& opti
   return true;
 }
 
+bool film_simulation(const CameraOptions& options, TrackedData* data, std::string* error) {
+  if (data->source != TrackedSource::kSimulation) return true;
+  TrackedData frames;
+  if (!sample_camera(*data, options, &frames, error)) return false;
+  frames.file = data->file;
+  *data = std::move(frames);
+  return true;
+}
+
 }  // namespace marangoni::io

@@ -2,13 +2,21 @@ include(GoogleTest)
 set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test pulse_sum_model_test compression_test fe_test spectral_test scenario_test hardening_test archive_test
   subnormal_test thread_chooser_test
   estimation_test dual_estimation_test pattern_search_test reference_path_test path_library_test tracking_mpc_test spot_motion_test hw_test emulator_test tracker_test
-  tracked_data_test simulated_gantry_test simulated_faults_test hw_realtime_test emulator_realtime_test)
+  tracked_data_test simulated_gantry_test simulated_faults_test hw_realtime_test emulator_realtime_test
+  identification_test steady_state_test)
 # The closed-loop path suite: minutes of CPU, one ctest test per case (run in
 # parallel); too slow under the sanitizers (the models are tested there).
 add_executable(tracking_suite_test tracking_suite_test.cc)
 target_link_libraries(tracking_suite_test PRIVATE marangoni::io GTest::gtest GTest::gtest_main marangoni_warnings)
 target_compile_definitions(tracking_suite_test PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(tracking_suite_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS no_sanitize TIMEOUT 900)
+
+# Identification over noisy replicates, FE data and the steady state: minutes
+# of CPU, not under the sanitizers (identification_test runs the same code there).
+add_executable(identification_coverage_test identification_coverage_test.cc)
+target_link_libraries(identification_coverage_test PRIVATE marangoni::io GTest::gtest GTest::gtest_main marangoni_warnings)
+target_compile_definitions(identification_coverage_test PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(identification_coverage_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS no_sanitize TIMEOUT 900)
 
 foreach(t ${MARANGONI_TESTS})
   add_executable(${t} ${t}.cc)
@@ -52,6 +60,10 @@ add_test(NAME e2e_require_tracking
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_require_tracking.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}
           ${E2E_DIR}/require_tracking)
 set_tests_properties(e2e_require_tracking PROPERTIES FIXTURES_REQUIRED e2e_dir LABELS no_sanitize TIMEOUT 600)
+add_test(NAME e2e_identify
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_identify.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}/scenarios
+          ${E2E_DIR}/identify)
+set_tests_properties(e2e_identify PROPERTIES FIXTURES_REQUIRED e2e_dir LABELS no_sanitize TIMEOUT 600)
 add_test(NAME h5py_archive_check
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_archive.py
           ${E2E_DIR}/appA.h5 ${E2E_DIR}/exp1.h5 ${E2E_DIR}/gantry.h5)

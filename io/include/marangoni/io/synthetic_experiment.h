@@ -45,6 +45,11 @@ struct CameraOptions {
 bool sample_camera(const TrackedData& dense, const CameraOptions& options, TrackedData* frames,
                    std::string* error);
 
+// Films `data` in place when it is every plant step of a simulation
+// (TrackedSource::kSimulation): sample_camera, the file name kept. Other
+// sources are left as they are. False with *error from sample_camera.
+bool film_simulation(const CameraOptions& options, TrackedData* data, std::string* error);
+
 struct SyntheticOptions {
   CameraOptions camera;
   double duration = 0.0;  // s; 0: the scenario's [time] duration
