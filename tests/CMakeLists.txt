@@ -29,6 +29,11 @@ foreach(t ${MARANGONI_TESTS})
   endif()
 endforeach()
 
+# The minimum-time OCP (seed §4.3): its library only (IPOPT; one solve at a time).
+add_executable(ocp_test ocp_test.cc)
+target_link_libraries(ocp_test PRIVATE marangoni::ocp GTest::gtest GTest::gtest_main marangoni_warnings)
+gtest_discover_tests(ocp_test DISCOVERY_TIMEOUT 60)
+
 # ---- End to end: the CLI, an independent NumPy/h5py check, the plots --------
 set(E2E_DIR ${CMAKE_BINARY_DIR}/e2e)
 add_test(NAME e2e_simulate_appA
