@@ -71,6 +71,16 @@ struct EstimateArgs {
 // `estimate`: a state estimator over tracked frames, archived (HDF5).
 int run_estimate(const EstimateArgs& args, const std::string& command_line);
 
+struct OcpArgs {
+  std::string scenario;
+  std::string output;              // empty: <scenario stem>.h5 in the working directory
+  bool finite_difference = false;  // IPOPT on the finite-difference Jacobian (the twin)
+  bool quiet = false;
+};
+// `ocp`: the minimum-time optimal control problem (seed §4.3) on IPOPT.
+// Exit 0 converged, 1 IPOPT failed (its status printed), 2 bad input.
+int run_ocp(const OcpArgs& args, const std::string& command_line);
+
 struct BudgetArgs {
   std::string scenario;
   double warmup = 1.0;  // s of closed loop before measuring

@@ -33,7 +33,7 @@ CLI::Validator finite_range(double lo, double hi) {
       fmt::format("FINITE in [{} - {}]", lo, hi));
 }
 
-const char* const kCommands[] = {"simulate", "mpc", "estimate", "budget", "gantry", "plot", "verify"};
+const char* const kCommands[] = {"simulate", "mpc", "ocp", "estimate", "budget", "gantry", "plot", "verify"};
 
 }  // namespace
 
@@ -125,6 +125,14 @@ int main(int argc, char** argv) {
   esti->add_option("-o,--output", estimate.output, "Archive to write (default: <data>_estimate.h5)");
   esti->add_flag("--force", estimate.force, "Replace an existing output file");
   esti->add_flag("-q,--quiet", estimate.quiet, "Print nothing but errors");
+
+  OcpArgs ocp_args;
+  auto* ocp_cmd = app.add_subcommand("ocp", "Minimum-time trajectory (seed 4.3): MPC guess, then IPOPT on the transcribed OCP");
+  ocp_cmd->add_option("scenario", ocp_args.scenario, "Scenario file (TOML) with [ocp], [mpc] and [path]")->required();
+  ocp_cmd->add_option("-o,--output", ocp_args.output, "Archive to write (default: <scenario>.h5)");
+  ocp_cmd->add_flag("--finite-differences", ocp_args.finite_difference,
+                    "Give IPOPT the central-difference Jacobian instead of the analytic one (App. B)");
+  ocp_cmd->add_flag("-q,--quiet", ocp_args.quiet, "Print nothing but errors");
 
   BudgetArgs budget;
   auto* bud = app.add_subcommand("budget", "Measure dt_int and print the Eq. 4.55 time budget of an MPC scenario");
@@ -229,7 +237,7 @@ int main(int argc, char** argv) {
       std::none_of(std::begin(kCommands), std::end(kCommands),
                    [&](const char* c) { return std::string(argv[1]) == c; })) {
     fmt::print(stderr, "marangoni: '{}' is not a command; the commands are: simulate, mpc, estimate, "
-               "budget, gantry, plot, verify\nRun 'marangoni --help' for the commands and their options.\n",
+               "budget, gantry, plot, verify, ocp\nRun 'marangoni --help' for the commands and their options.\n",
                argv[1]);
     return kExitBadInput;
   }
@@ -253,6 +261,7 @@ int main(int argc, char** argv) {
     if (mpc->parsed()) return run_simulate(closed, command_line);
     if (esti->parsed()) return run_estimate(estimate, command_line);
     if (bud->parsed()) return run_budget(budget);
+    if (ocp_cmd->parsed()) return run_ocp(ocp_args, command_line);
     if (gan->parsed()) {
       for (CLI::App* sub : {g_probe, g_home, g_unlock, g_move, g_laser, g_stream, g_run})
         if (sub->parsed()) gantry.action = sub->get_name();

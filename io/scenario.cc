@@ -535,6 +535,48 @@ void read_path(Section& root, const std::string& file, Scenario& s) {
   p.finish();
 }
 
+// [ocp] (README "Scenario format"): validated against the rest of the scenario.
+void read_ocp(Section& root, Scenario& s) {
+  Section o = root.table("ocp", true);
+  OcpSpec& g = s.ocp;
+  if (!s.has_mpc)
+    o.fail("final_velocity", "[ocp] needs an [mpc] section and a [path]: the tracking MPC gives the guess (seed §4.3)");
+  if (!s.gantry_dynamics)
+    o.fail("final_velocity", "[ocp] needs gantry.dynamics = true: the OCP moves the laser with the robot's model (4.17)");
+  if (s.droplet.drag_law != solvers::DragLaw::kQuadratic)
+    o.fail("final_velocity", "[ocp] needs droplet.drag_law = \"quadratic\" (the seed's 4.17)");
+  if (s.point_source)
+    o.fail("final_velocity", "[ocp] needs laser.profile = \"gaussian\" (the point source is singular at age 0)");
+  g.final_velocity_zero = o.choice("final_velocity", {"free", "zero"}, "free") == "zero";
+  g.trapezoid = o.choice("scheme", {"trapezoid", "euler"}, "trapezoid") == "trapezoid";
+  const Vec2 path_end = s.path.points.back();
+  g.target = o.vec2("target", kAny, "m", &path_end);
+  if (!s.domain.contains(g.target))
+    o.fail("target", fmt::format("{} m lies outside the domain [{}, {}] x [{}, {}] m", fmt_vec(g.target),
+                                 s.domain.lower.x(), s.domain.upper.x(), s.domain.lower.y(), s.domain.upper.y()));
+  if ((g.target - s.droplet_position).norm() < 1e-6)
+    o.fail("target", "coincides with droplet.position: nothing to do (T = 0)");
+  g.nodes = int(o.integer("nodes", 0, 2000, 0));
+  if (g.nodes == 1) o.fail("nodes", "must be 0 (from the guess) or in [2, 2000]");
+  g.power = o.number("power", Range{0.0, 1e4, true, false}, "W (p_L)", s.max_power);
+  g.control_weight = o.number("control_weight", Range{0.0, 1e6}, "s/A^2 (w_u)", 0.0);
+  g.velocity_weight = o.number("velocity_weight", Range{0.0, 1e6}, "s^3/m^2 (w_v)", 0.0);
+  g.min_final_time = o.number("min_final_time", Range{0.0, 1e5, true, false}, "s", 1e-2);
+  g.max_final_time = o.number("max_final_time", Range{0.0, 1e5, true, false}, "s", 100.0);
+  if (!(g.min_final_time < g.max_final_time))
+    o.fail("max_final_time", fmt::format("= {} s must exceed ocp.min_final_time = {} s: the bounds on T are infeasible",
+                                         g.max_final_time, g.min_final_time));
+  g.guess_step = o.number("guess_step", Range{1e-4, 10.0}, "s", 0.05);
+  g.guess_duration = o.number("guess_duration", Range{0.0, 1e5, true, false}, "s", s.duration);
+  g.arrival_tolerance = o.number("arrival_tolerance", Range{1e-9, 1.0}, "m", 1e-4);
+  g.max_iterations = int(o.integer("max_iterations", 1, 100000, 300));
+  g.tolerance = o.number("tolerance", Range{1e-12, 1.0}, "IPOPT tol", 1e-3);
+  g.constraint_tolerance = o.number("constraint_tolerance", Range{1e-15, 1.0}, "IPOPT constr_viol_tol, mm", 1e-9);
+  g.mu_init = o.number("mu_init", Range{1e-12, 1e3}, "IPOPT mu_init", 1e-2);
+  g.substeps = int(o.integer("substeps", 1, 1000, 10));
+  o.finish();
+}
+
 void read_mpc(Section& root, Scenario& s) {
   Section m = root.table("mpc", true);
   MpcSpec& g = s.mpc;
@@ -876,6 +918,12 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     h.finish();
   }
 
+  s.has_ocp = root.has("ocp");
+  if (s.has_ocp)
+    read_ocp(root, s);
+  else
+    root.node("ocp", false);
+
   Section output = root.table("output", false);
   s.snapshot_interval = output.number("snapshot_interval", Range{0.0, 1e7}, "s, 0 = none", 0.0);
   if (s.snapshot_interval > 0.0 && s.snapshot_interval < s.step * (1 - 1e-9))
@@ -929,6 +977,7 @@ bool Scenario::operator==(const Scenario& o) const {
          modes_y == o.modes_y &&
          has_mpc == o.has_mpc && (has_mpc ? mpc == o.mpc && path == o.path : program == o.program) &&
          has_hardware == o.has_hardware && (!has_hardware || hardware == o.hardware) &&
+         has_ocp == o.has_ocp && (!has_ocp || ocp == o.ocp) &&
          snapshot_interval == o.snapshot_interval && snapshot_nx == o.snapshot_nx &&
          snapshot_ny == o.snapshot_ny && record_every == o.record_every;
 }
@@ -1209,6 +1258,27 @@ std::string to_toml(const Scenario& s) {
     line("target_deadline = " + num(h.target_deadline) + "  # s");
     line("response_timeout = " + num(h.response_timeout) + "  # s");
     line("max_still_on = " + num(h.max_still_on) + "  # s");
+  }
+  if (s.has_ocp) {
+    const OcpSpec& g = s.ocp;
+    line("\n[ocp]");
+    line("target = " + vec(g.target) + "  # m");
+    line(std::string("final_velocity = ") + (g.final_velocity_zero ? "\"zero\"" : "\"free\""));
+    line(std::string("scheme = ") + (g.trapezoid ? "\"trapezoid\"" : "\"euler\""));
+    line(fmt::format("nodes = {}", g.nodes));
+    line("power = " + num(g.power) + "  # W");
+    line("control_weight = " + num(g.control_weight) + "  # s/A^2");
+    line("velocity_weight = " + num(g.velocity_weight) + "  # s^3/m^2");
+    line("min_final_time = " + num(g.min_final_time) + "  # s");
+    line("max_final_time = " + num(g.max_final_time) + "  # s");
+    line("guess_step = " + num(g.guess_step) + "  # s");
+    line("guess_duration = " + num(g.guess_duration) + "  # s");
+    line("arrival_tolerance = " + num(g.arrival_tolerance) + "  # m");
+    line(fmt::format("max_iterations = {}", g.max_iterations));
+    line("tolerance = " + num(g.tolerance));
+    line("constraint_tolerance = " + num(g.constraint_tolerance));
+    line("mu_init = " + num(g.mu_init));
+    line(fmt::format("substeps = {}", g.substeps));
   }
   line("\n[output]");
   line("snapshot_interval = " + num(s.snapshot_interval) + "  # s, 0 = none");

@@ -58,7 +58,7 @@ struct Dataset {
 };
 
 // The top-level groups that hold `datasets` (each optional).
-inline constexpr const char* kDatasetGroups[] = {"mpc", "hw", "estimation"};
+inline constexpr const char* kDatasetGroups[] = {"mpc", "hw", "estimation", "ocp"};
 // Datasets that may hold NaN (never infinity), where README "Archive schema"
 // says what a NaN means: a dropped frame's measurement and what it leaves
 // undefined (its innovation, NIS). Every other value of an archive is finite.

@@ -149,6 +149,30 @@ struct HardwareSpec {
   bool operator==(const HardwareSpec&) const = default;
 };
 
+// [ocp]: the minimum-time optimal control problem (seed §4.3, `marangoni ocp`).
+// Needs [mpc] and [path] (the §4.4 controller and straight path that give the
+// guess) and gantry.dynamics = true (the OCP has the robot's dynamics, 4.17).
+struct OcpSpec {
+  Vec2 target = Vec2::Zero();      // x_D(T), m (default: the path's end)
+  bool final_velocity_zero = false;  // final_velocity = "zero" | "free"
+  bool trapezoid = true;           // scheme = "trapezoid" | "euler" (4.20)
+  int nodes = 0;                   // N; 0: round(T_guess / guess_step)
+  double power = 0.0;              // p_L, W (default laser.max_power)
+  double control_weight = 0.0;     // w_u, s/A^2 (paper Eq. 19)
+  double velocity_weight = 0.0;    // w_v, s^3/m^2
+  double min_final_time = 1e-2;    // s
+  double max_final_time = 100.0;   // s
+  double guess_step = 0.05;        // s (seed: 50 ms)
+  double guess_duration = 60.0;    // s, the MPC guess gives up after this
+  double arrival_tolerance = 1e-4; // m
+  int max_iterations = 300;        // Tab. 4.2
+  double tolerance = 1e-3;         // Tab. 4.2 OptimalityTolerance
+  double constraint_tolerance = 1e-9;  // scaled rows (mm, mm/s)
+  double mu_init = 1e-2;
+  int substeps = 10;               // re-simulation steps per OCP interval
+  bool operator==(const OcpSpec&) const = default;
+};
+
 struct Scenario {
   std::string name;
   std::string description;
@@ -181,6 +205,8 @@ struct Scenario {
   PathSpec path;
   bool has_hardware = false;
   HardwareSpec hardware;
+  bool has_ocp = false;
+  OcpSpec ocp;
   double snapshot_interval = 0.0;  // s; 0: no field snapshots
   std::size_t snapshot_nx = 101, snapshot_ny = 101;
   long record_every = 1;
