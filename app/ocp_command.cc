@@ -35,6 +35,7 @@ ocp::Problem make_problem(const io::Scenario& s) {
   p.scheme = s.ocp.trapezoid ? ocp::Scheme::kTrapezoid : ocp::Scheme::kEuler;
   p.control_weight = s.ocp.control_weight;
   p.velocity_weight = s.ocp.velocity_weight;
+  p.max_laser_travel = s.ocp.max_laser_travel;
   p.min_final_time = s.ocp.min_final_time;
   p.max_final_time = s.ocp.max_final_time;
   return p;

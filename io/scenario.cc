@@ -561,6 +561,7 @@ void read_ocp(Section& root, Scenario& s) {
   g.power = o.number("power", Range{0.0, 1e4, true, false}, "W (p_L)", s.max_power);
   g.control_weight = o.number("control_weight", Range{0.0, 1e6}, "s/A^2 (w_u)", 0.0);
   g.velocity_weight = o.number("velocity_weight", Range{0.0, 1e6}, "s^3/m^2 (w_v)", 0.0);
+  g.max_laser_travel = o.number("max_laser_travel", Range{0.0, 1.0}, "m per interval, 0 = no limit", s.beam.radius);
   g.min_final_time = o.number("min_final_time", Range{0.0, 1e5, true, false}, "s", 1e-2);
   g.max_final_time = o.number("max_final_time", Range{0.0, 1e5, true, false}, "s", 100.0);
   if (!(g.min_final_time < g.max_final_time))
@@ -1269,6 +1270,7 @@ std::string to_toml(const Scenario& s) {
     line("power = " + num(g.power) + "  # W");
     line("control_weight = " + num(g.control_weight) + "  # s/A^2");
     line("velocity_weight = " + num(g.velocity_weight) + "  # s^3/m^2");
+    line("max_laser_travel = " + num(g.max_laser_travel) + "  # m");
     line("min_final_time = " + num(g.min_final_time) + "  # s");
     line("max_final_time = " + num(g.max_final_time) + "  # s");
     line("guess_step = " + num(g.guess_step) + "  # s");

@@ -46,6 +46,7 @@ std::string validate(const Problem& p) {
   if (!positive(p.gantry.mass) || !positive(p.gantry.gain) || !(p.gantry.friction >= 0.0) ||
       !positive(p.gantry.max_current) || !positive(p.gantry.max_speed))
     return "gantry mass, gain, max_current, max_speed must be > 0 and friction >= 0";
+  if (!(std::isfinite(p.max_laser_travel) && p.max_laser_travel >= 0.0)) return "max_laser_travel must be >= 0";
   if (!(p.min_final_time > 0.0 && p.min_final_time < p.max_final_time && std::isfinite(p.max_final_time)))
     return fmt::format("final-time bounds [{}, {}] s: need 0 < min < max < inf", p.min_final_time,
                        p.max_final_time);
@@ -198,6 +199,19 @@ void Transcription::constraints(const Eigen::VectorXd& x, Eigen::VectorXd* g) co
     residual_block(x, k, &r);
     g->segment<kStateSize>(layout_.dynamics_row(problem_.final_velocity, k)) = r;
   }
+  if (problem_.max_laser_travel > 0.0) {
+    const double l2 = problem_.max_laser_travel * problem_.max_laser_travel;
+    for (int k = 0; k < problem_.nodes; ++k) {
+      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) - x.segment<2>(layout_.state(k) + kLaserPosition);
+      (*g)[layout_.travel_row(problem_.final_velocity, k)] = d.squaredNorm() / l2 - 1.0;
+    }
+  }
+}
+
+void Transcription::constraint_bounds(Eigen::VectorXd* lower, Eigen::VectorXd* upper) const {
+  lower->setZero(constraints());
+  upper->setZero(constraints());
+  for (int i = equality_constraints(); i < constraints(); ++i) (*lower)[i] = -kInfinity;
 }
 
 // Entries in a fixed order, shared by structure and values:
@@ -229,6 +243,11 @@ void Transcription::jacobian_structure(std::vector<int>* rows, std::vector<int>*
         for (int j = 0; j < 2; ++j)
           add(row + kDropletVelocity + i, layout_.state(h) + kLaserPosition + j);
   }
+  if (problem_.max_laser_travel > 0.0)
+    for (int k = 0; k < problem_.nodes; ++k)
+      for (int node = k; node <= k + 1; ++node)
+        for (int j = 0; j < 2; ++j)
+          add(layout_.travel_row(problem_.final_velocity, k), layout_.state(node) + kLaserPosition + j);
 }
 
 void Transcription::jacobian_values(const Eigen::VectorXd& x, std::vector<double>* values) const {
@@ -307,6 +326,14 @@ void Transcription::jacobian_values(const Eigen::VectorXd& x, std::vector<double
         for (int j = 0; j < 2; ++j) values->push_back(m(i, j));
     }
   }
+  if (p.max_laser_travel > 0.0) {
+    const double l2 = p.max_laser_travel * p.max_laser_travel;
+    for (int k = 0; k < N; ++k) {
+      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) - x.segment<2>(layout_.state(k) + kLaserPosition);
+      for (int j = 0; j < 2; ++j) values->push_back(-2.0 * d[j] / l2);
+      for (int j = 0; j < 2; ++j) values->push_back(2.0 * d[j] / l2);
+    }
+  }
 }
 
 Eigen::VectorXd Transcription::variable_scale() const {
@@ -325,7 +352,8 @@ Eigen::VectorXd Transcription::variable_scale() const {
 
 Eigen::VectorXd Transcription::constraint_scale() const {
   Eigen::VectorXd s(constraints());
-  s.setConstant(1e-3);  // every row is a position (m) or a velocity (m/s)
+  s.setConstant(1e-3);  // every equality row is a position (m) or a velocity (m/s)
+  s.tail(constraints() - equality_constraints()).setConstant(1.0);  // travel rows: dimensionless
   return s;
 }
 

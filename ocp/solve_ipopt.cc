@@ -46,7 +46,12 @@ class MinTimeNlp final : public Ipopt::TNLP {
       xl[i] = lo[i] / xs_[i];
       xu[i] = hi[i] / xs_[i];
     }
-    for (Index i = 0; i < m; ++i) gl[i] = gu[i] = 0.0;
+    Eigen::VectorXd glo, ghi;
+    t_.constraint_bounds(&glo, &ghi);
+    for (Index i = 0; i < m; ++i) {
+      gl[i] = glo[i] / gs_[i];
+      gu[i] = ghi[i] / gs_[i];
+    }
     return true;
   }
   bool get_starting_point(Index n, bool init_x, Number* x, bool, Number*, Number*, Index, bool,
@@ -237,9 +242,10 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, co
   summary.x = nlp->solution.size() ? nlp->solution : guess;
   summary.final_time = summary.x[0];
   summary.objective = transcription.objective(summary.x);
-  Eigen::VectorXd g;
+  Eigen::VectorXd g, glo, ghi;
   transcription.constraints(summary.x, &g);
-  summary.constraint_violation = g.cwiseAbs().maxCoeff();
+  transcription.constraint_bounds(&glo, &ghi);
+  summary.constraint_violation = (g - ghi).cwiseMax(glo - g).cwiseMax(0.0).maxCoeff();
   summary.jacobian_evaluations = nlp->jacobian_evaluations;
   summary.jacobian_time = nlp->jacobian_time;
   summary.wall_time = seconds_since(t0);

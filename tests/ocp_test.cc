@@ -68,6 +68,7 @@ Eigen::VectorXd random_point(const Transcription& t, std::mt19937_64& rng) {
 struct DerivativeCase {
   Scheme scheme;
   FinalVelocity final_velocity;
+  double travel = 0.0;  // max_laser_travel, m
 };
 
 class OcpDerivatives : public ::testing::TestWithParam<DerivativeCase> {};
@@ -77,7 +78,9 @@ class OcpDerivatives : public ::testing::TestWithParam<DerivativeCase> {};
 // |a - f| / max(|a|, |f|, 1e-8 max|J|) <= 1e-6.
 TEST_P(OcpDerivatives, AnalyticJacobianMatchesCentralDifferences) {
   const DerivativeCase c = GetParam();
-  const Transcription t(paper_problem(12, c.scheme, c.final_velocity));
+  Problem problem = paper_problem(12, c.scheme, c.final_velocity);
+  problem.max_laser_travel = c.travel;
+  const Transcription t(problem);
   std::mt19937_64 rng(42);
   const Eigen::VectorXd xs = t.variable_scale(), gs = t.constraint_scale();
   std::vector<int> rows, cols;
@@ -128,10 +131,12 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(DerivativeCase{Scheme::kEuler, FinalVelocity::kFree},
                       DerivativeCase{Scheme::kEuler, FinalVelocity::kZero},
                       DerivativeCase{Scheme::kTrapezoid, FinalVelocity::kFree},
-                      DerivativeCase{Scheme::kTrapezoid, FinalVelocity::kZero}),
+                      DerivativeCase{Scheme::kTrapezoid, FinalVelocity::kZero},
+                      DerivativeCase{Scheme::kTrapezoid, FinalVelocity::kZero, 0.5e-3}),
     [](const ::testing::TestParamInfo<DerivativeCase>& param_info) {
       return std::string(param_info.param.scheme == Scheme::kEuler ? "Euler" : "Trapezoid") +
-             (param_info.param.final_velocity == FinalVelocity::kFree ? "Free" : "Zero");
+             (param_info.param.final_velocity == FinalVelocity::kFree ? "Free" : "Zero") +
+             (param_info.param.travel > 0.0 ? "Travel" : "");
     });
 
 // Paper Eq. 27 against central differences of Eq. 25 (weights w_u, w_v = 1).

@@ -160,6 +160,7 @@ struct OcpSpec {
   double power = 0.0;              // p_L, W (default laser.max_power)
   double control_weight = 0.0;     // w_u, s/A^2 (paper Eq. 19)
   double velocity_weight = 0.0;    // w_v, s^3/m^2
+  double max_laser_travel = 0.0;   // m per interval (default laser.radius; 0: none)
   double min_final_time = 1e-2;    // s
   double max_final_time = 100.0;   // s
   double guess_step = 0.05;        // s (seed: 50 ms)

@@ -71,6 +71,14 @@ struct Problem {
   Scheme scheme = Scheme::kEuler;
   double control_weight = 0.0;   // w_u, s/A^2 (paper Eq. 19)
   double velocity_weight = 0.0;  // w_v, s^3/m^2
+  // The laser's travel per interval, |x_L,k+1 - x_L,k| <= this (m; 0: no
+  // limit). Beyond the seed: the pulse sum puts each interval's energy at one
+  // point (a node, or the segment's midpoint), a fair model of the swept
+  // spot only while the segment is short against r_L. Without the limit the
+  // optimiser can jump the spot across the droplet between two nodes, and
+  // the re-simulated droplet goes elsewhere (measured on the zero-velocity
+  // case: 2.9 mm off). Rows h_k = |dx_L|^2 / travel^2 - 1 <= 0.
+  double max_laser_travel = 0.0;
   double min_final_time = 1e-2;  // T bounds, s
   double max_final_time = 100.0;
 };
@@ -86,6 +94,7 @@ struct Layout {
   int control(int k) const { return 1 + (nodes + 1) * kStateSize + k * kControlSize; }
   int final_rows(FinalVelocity v) const { return v == FinalVelocity::kZero ? 4 : 2; }
   int constraints(FinalVelocity v) const { return kStateSize + final_rows(v) + nodes * kStateSize; }
+  int travel_row(FinalVelocity v, int k) const { return constraints(v) + k; }  // after the equalities
   int dynamics_row(FinalVelocity v, int k) const { return kStateSize + final_rows(v) + k * kStateSize; }
 };
 
@@ -105,7 +114,13 @@ class Transcription {
   const Problem& problem() const { return problem_; }
   const Layout& layout() const { return layout_; }
   int variables() const { return layout_.variables(); }
-  int constraints() const { return layout_.constraints(problem_.final_velocity); }
+  // Equality rows (4.23), then N travel rows when max_laser_travel > 0.
+  int equality_constraints() const { return layout_.constraints(problem_.final_velocity); }
+  int constraints() const {
+    return equality_constraints() + (problem_.max_laser_travel > 0.0 ? problem_.nodes : 0);
+  }
+  // g_l <= g(x) <= g_u: 0 for the equalities, (-inf, 0] for the travel rows.
+  void constraint_bounds(Eigen::VectorXd* lower, Eigen::VectorXd* upper) const;
 
   // f (4.17 without T): dchi/dt at a node, given the gradient there.
   State rate(const State& chi, const Vec2& control, const Vec2& gradient) const;
