@@ -64,6 +64,85 @@ def load(path):
     return ts, snaps, name, mpc, estimation, live
 
 
+def load_ocp(path):
+    """The /ocp group of `marangoni ocp` (README "marangoni ocp"), or None."""
+    with h5py.File(path, "r") as f:
+        if "ocp" not in f:
+            return None
+        o = {}
+        f["ocp"].visititems(lambda k, v: o.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)
+        o["summary"] = {k: float(v) for k, v in f["summary"].attrs.items()}
+    return o
+
+
+def panel_ocp_paths(ax, ts, o):
+    """Seed Fig. 4.4: droplet and laser paths (OCP nodes, re-simulation, MPC guess)."""
+    ax.plot(1e3 * o["guess/laser_position"][:, 0], 1e3 * o["guess/laser_position"][:, 1], ":",
+            color="tab:red", alpha=0.5, label="laser, MPC guess")
+    ax.plot(1e3 * o["laser_position"][:, 0], 1e3 * o["laser_position"][:, 1], ".-", color="tab:red",
+            ms=3, lw=0.8, label="laser, OCP")
+    ax.plot(1e3 * o["droplet_position"][:, 0], 1e3 * o["droplet_position"][:, 1], ".-", color="tab:blue",
+            ms=3, label="droplet, OCP")
+    ax.plot(1e3 * ts["droplet_position"][:, 0], 1e3 * ts["droplet_position"][:, 1], "--", color="black",
+            lw=1, label="droplet, re-simulated")
+    ax.plot(1e3 * o["target"][0], 1e3 * o["target"][1], "k*", ms=10, label="target")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("droplet and laser paths (Fig. 4.4)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def panel_ocp_x(ax, o):
+    """Seed Fig. 4.5: droplet and laser x positions."""
+    ax.plot(o["time"], 1e3 * o["laser_position"][:, 0], color="tab:red", label="laser")
+    ax.plot(o["time"], 1e3 * o["droplet_position"][:, 0], color="tab:blue", label="droplet")
+    ax.axhline(1e3 * o["target"][0], color="gray", ls=":", label="target")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("x [mm]")
+    ax.set_title("positions along x (Fig. 4.5)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+
+
+def panel_ocp_speed_distance(axes, ts, o):
+    """Seed Fig. 4.6: droplet velocity along x, droplet-laser distance; Eq. 31's optimum."""
+    axes[0].plot(o["time"], 1e3 * o["droplet_velocity"][:, 0], color="tab:blue", label="OCP nodes")
+    axes[0].plot(ts["t"], 1e3 * ts["droplet_velocity"][:, 0], "--", color="black", lw=1, label="re-simulated")
+    u = o["summary"].get("ocp_steady_speed")
+    if u:
+        axes[0].axhline(1e3 * u, color="tab:green", ls=":", label="steady pushing optimum (31)")
+    axes[0].set_ylabel("droplet v_x [mm/s]")
+    axes[0].set_title("droplet velocity (Fig. 4.6a)")
+    axes[0].legend(fontsize=8)
+    d = np.linalg.norm(o["droplet_position"] - o["laser_position"], axis=1)
+    axes[1].plot(o["time"], 1e3 * d, color="tab:purple")
+    xi = o["summary"].get("ocp_steady_offset")
+    if xi:
+        axes[1].axhline(1e3 * xi, color="tab:green", ls=":", label="xi* of (31)")
+        axes[1].legend(fontsize=8)
+    axes[1].set_xlabel("t [s]")
+    axes[1].set_ylabel("|x_D - x_L| [mm]")
+    axes[1].set_title("droplet-laser distance (Fig. 4.6b)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+
+
+def panel_ocp_thermal(axes, ts, o):
+    """Seed Fig. 4.7: temperature rise and gradient at the droplet (re-simulated)."""
+    axes[0].plot(ts["t"], ts["temperature"], color="tab:orange")
+    axes[0].set_ylabel("w at the droplet [K]")
+    axes[0].set_title("temperature (Fig. 4.7a)")
+    axes[1].plot(ts["t"], ts["gradient"][:, 0], color="tab:orange", label="re-simulated")
+    axes[1].plot(o["time"], o["gradient"][:, 0], ".", color="tab:brown", ms=3, label="OCP nodes")
+    axes[1].set_xlabel("t [s]")
+    axes[1].set_ylabel("dw/dx at the droplet [K/m]")
+    axes[1].set_title("temperature gradient (Fig. 4.7b)")
+    axes[1].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+
+
 def panel_live_timing(axes, live):
     """Lateness per step, gaps between retargets, solve finish against due."""
     t = live["loop/t"]
@@ -441,6 +520,20 @@ def main():
         fig, ax = plt.subplots(figsize=(8, 4.5))
         panel_estimation_nis(ax, e)
         save(fig, "estimation_nis")
+    ocp = load_ocp(a.archive)
+    if ocp is not None:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        panel_ocp_paths(ax, ts, ocp)
+        save(fig, "ocp_paths")
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        panel_ocp_x(ax, ocp)
+        save(fig, "ocp_x")
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        panel_ocp_speed_distance(axes, ts, ocp)
+        save(fig, "ocp_speed_distance")
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        panel_ocp_thermal(axes, ts, ocp)
+        save(fig, "ocp_thermal")
     if live is not None:
         fig, axes = plt.subplots(3, 1, figsize=(7.5, 8), sharex=True)
         panel_live_timing(axes, live)

@@ -17,3 +17,6 @@ add_executable(marangoni_bench_estimation_liquid bench_estimation_liquid.cc)
 target_link_libraries(marangoni_bench_estimation_liquid PRIVATE marangoni::estimation benchmark::benchmark marangoni_warnings)
 add_executable(marangoni_bench_estimation bench_estimation.cc)
 target_link_libraries(marangoni_bench_estimation PRIVATE marangoni::estimation benchmark::benchmark marangoni_warnings)
+# The minimum-time OCP (seed §4.3): analytic vs finite-difference Jacobian, whole IPOPT solves.
+add_executable(marangoni_bench_ocp bench_ocp.cc)
+target_link_libraries(marangoni_bench_ocp PRIVATE marangoni::ocp benchmark::benchmark marangoni_warnings)
