@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <chrono>
+#include <cstdint>
 #include <filesystem>
 
 #include "commands.h"
@@ -53,8 +54,20 @@ void add_vec2(io::Archive& a, const std::string& name, const std::vector<Vec2>& 
 }
 
 // The largest relative difference between the analytic Jacobian and its
-// central-difference twin at x (scaled NLP, as ocp_test measures it).
-double derivative_check(const ocp::Transcription& t, const Eigen::VectorXd& x) {
+// central-difference twin (scaled NLP, as ocp_test measures it) near x: at x
+// plus a fixed pseudo-random 1 % of each variable's scale, because at the
+// solution the droplet starts (and, with a zero final velocity, ends) at
+// v_D = 0, where |v| v is only once differentiable and differences lose
+// their second-order accuracy.
+double derivative_check(const ocp::Transcription& t, const Eigen::VectorXd& solution) {
+  const Eigen::VectorXd scale_of = t.variable_scale();
+  Eigen::VectorXd x = solution;
+  std::uint64_t state = 0x9E3779B97F4A7C15ull;
+  for (Eigen::Index i = 1; i < x.size(); ++i) {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    const double u = double(state >> 11) / double(1ull << 53) * 2.0 - 1.0;
+    x[i] += 0.01 * scale_of[i] * u;
+  }
   std::vector<double> a, f;
   std::vector<int> rows, cols;
   t.jacobian_structure(&rows, &cols);
@@ -65,7 +78,8 @@ double derivative_check(const ocp::Transcription& t, const Eigen::VectorXd& x) {
   for (std::size_t e = 0; e < a.size(); ++e) scale = std::max(scale, std::abs(f[e]) * xs[cols[e]] / gs[rows[e]]);
   for (std::size_t e = 0; e < a.size(); ++e) {
     const double ae = a[e] * xs[cols[e]] / gs[rows[e]], fe = f[e] * xs[cols[e]] / gs[rows[e]];
-    worst = std::max(worst, std::abs(ae - fe) / std::max({std::abs(ae), std::abs(fe), 1e-8 * scale}));
+    const double err = std::abs(ae - fe) / std::max({std::abs(ae), std::abs(fe), 1e-8 * scale});
+    worst = std::max(worst, err);
   }
   return worst;
 }
@@ -222,7 +236,8 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
     fmt::print("optimum         T = {:.3f} s, N = {}, n_x = {}, dt = {:.4f} s\n", solved.final_time,
                problem.nodes, layout.variables(), solved.final_time / problem.nodes);
     fmt::print("constraints     max |g| = {:.2e} (m, m/s)\n", solved.constraint_violation);
-    fmt::print("derivatives     analytic vs central differences: max relative error {:.2e}\n", jacobian_error);
+    fmt::print("derivatives     analytic vs central differences near the optimum: max relative error {:.2e}\n",
+               jacobian_error);
     fmt::print("re-simulated    |x_D(T) - target| = {:.4f} mm, |v_D(T)| = {:.4f} mm/s ({} substeps)\n",
                1e3 * resim.final_position_error, 1e3 * resim.final_speed, scenario.ocp.substeps);
     fmt::print("steady pushing  (31): u* = {:.4f} mm/s at xi* = {:.4f} mm ahead of the spot\n",

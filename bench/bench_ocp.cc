@@ -38,7 +38,6 @@ Problem paper_problem(int nodes, Scheme scheme) {
   p.domain.upper = Vec2(10e-3, 5e-3);
   p.nodes = nodes;
   p.scheme = scheme;
-  p.max_laser_travel = 0.5e-3;
   return p;
 }
 
@@ -85,9 +84,9 @@ void BM_Solve(benchmark::State& state) {
   marangoni::ocp::SolveSummary s;
   for (auto _ : state) {
     s = marangoni::ocp::solve(p, x0, options);
-    benchmark::DoNotOptimize(s.final_time);
+    benchmark::ClobberMemory();  // (DoNotOptimize on a double lvalue corrupted it here: benchmark 1.7)
   }
-  state.counters["T"] = s.final_time;
+  state.counters["final_time_s"] = benchmark::Counter(s.final_time);
   state.counters["iterations"] = double(s.iterations + s.warm_start_iterations);
   state.counters["converged"] = s.converged() ? 1.0 : 0.0;
   state.counters["jacobian_s"] = s.jacobian_time;
