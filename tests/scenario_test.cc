@@ -167,3 +167,46 @@ TEST(Scenario, OpenAndClosedLoopCommandsRefuseTheOtherKind) {
 }
 
 }  // namespace
+
+namespace {
+// The MPC base with the robot's dynamics and an [ocp] table (seed §4.3).
+std::string ocp_base(const std::string& ocp_lines) {
+  std::string s = mpc_base();
+  const auto at = s.find("[path]");
+  s.insert(at, "[gantry]\ndynamics = true\nmass = 1.0\nfriction = 10.0\ngain = 10.0\nmax_current = 1.0\n"
+               "max_speed = 0.5\n\n");
+  return s + "\n[ocp]\n" + ocp_lines;
+}
+}  // namespace
+
+TEST(Scenario, OcpTableIsValidatedKeyByKey) {
+  mio::Scenario s;
+  mio::ScenarioError e;
+  ASSERT_TRUE(mio::parse_scenario(ocp_base("final_velocity = \"zero\"\n"), "ocp.toml", &s, &e)) << e.what();
+  EXPECT_TRUE(s.has_ocp);
+  EXPECT_TRUE(s.ocp.final_velocity_zero);
+  EXPECT_EQ(s.ocp.target, marangoni::solvers::Vec2(5e-3, 0.0));  // the path's end
+  EXPECT_EQ(s.ocp.max_laser_travel, s.beam.radius);  // default r_L
+  EXPECT_EQ(s.ocp.power, s.max_power);
+  struct Case {
+    std::string text, key, says;
+  };
+  const std::vector<Case> cases{
+      {ocp_base("target = [1.0, 0.0]\n"), "ocp.target", "outside the domain"},
+      {ocp_base("target = [0.0, 3e-3]\n"), "ocp.target", "coincides with droplet.position"},
+      {ocp_base("min_final_time = 5.0\nmax_final_time = 1.0\n"), "ocp.max_final_time", "infeasible"},
+      {ocp_base("final_velocity = \"slow\"\n"), "ocp.final_velocity", "must be one of"},
+      {ocp_base("nodes = 1\n"), "ocp.nodes", "[2, 2000]"},
+      {ocp_base("nodez = 10\n"), "ocp.nodez", "unknown key"},
+      {ocp_base("max_laser_travel = -1.0\n"), "ocp.max_laser_travel", "out of range"},
+      {mpc_base() + "\n[ocp]\n", "ocp.final_velocity", "gantry.dynamics = true"},
+      {std::string(kBase) + "[ocp]\n", "ocp.final_velocity", "needs an [mpc] section"},
+  };
+  for (const Case& c : cases) {
+    mio::Scenario bad;
+    ASSERT_FALSE(mio::parse_scenario(c.text, "ocp.toml", &bad, &e)) << c.key;
+    EXPECT_EQ(e.key, c.key) << e.what();
+    EXPECT_GT(e.line, 0) << e.what();
+    EXPECT_NE(e.message.find(c.says), std::string::npos) << e.what();
+  }
+}
