@@ -29,9 +29,11 @@ ocp::Problem make_problem(const io::Scenario& s) {
   p.initial.setZero();
   p.initial.segment<2>(ocp::kDropletPosition) = s.droplet_position;
   p.initial.segment<2>(ocp::kDropletVelocity) = s.droplet_velocity;
-  p.initial.segment<2>(ocp::kLaserPosition) = s.gantry_position_given ? s.gantry_position : s.droplet_position;
+  p.initial.segment<2>(ocp::kLaserPosition) =
+      s.gantry_position_given ? s.gantry_position : s.droplet_position;
   p.target = s.ocp.target;
-  p.final_velocity = s.ocp.final_velocity_zero ? ocp::FinalVelocity::kZero : ocp::FinalVelocity::kFree;
+  p.final_velocity =
+      s.ocp.final_velocity_zero ? ocp::FinalVelocity::kZero : ocp::FinalVelocity::kFree;
   p.domain = s.domain;
   p.scheme = s.ocp.trapezoid ? ocp::Scheme::kTrapezoid : ocp::Scheme::kEuler;
   p.control_weight = s.ocp.control_weight;
@@ -46,7 +48,8 @@ void add(io::Archive& a, const std::string& name, std::vector<double> values,
          std::vector<std::size_t> shape, const std::string& units) {
   a.datasets[name] = io::Dataset{std::move(shape), std::move(values), units};
 }
-void add_vec2(io::Archive& a, const std::string& name, const std::vector<Vec2>& v, const std::string& units) {
+void add_vec2(io::Archive& a, const std::string& name, const std::vector<Vec2>& v,
+              const std::string& units) {
   std::vector<double> flat;
   flat.reserve(2 * v.size());
   for (const Vec2& p : v) flat.insert(flat.end(), {p.x(), p.y()});
@@ -75,7 +78,8 @@ double derivative_check(const ocp::Transcription& t, const Eigen::VectorXd& solu
   t.jacobian_values_finite_difference(x, &f, 1e-5);
   const Eigen::VectorXd xs = t.variable_scale(), gs = t.constraint_scale();
   double scale = 0.0, worst = 0.0;
-  for (std::size_t e = 0; e < a.size(); ++e) scale = std::max(scale, std::abs(f[e]) * xs[cols[e]] / gs[rows[e]]);
+  for (std::size_t e = 0; e < a.size(); ++e)
+    scale = std::max(scale, std::abs(f[e]) * xs[cols[e]] / gs[rows[e]]);
   for (std::size_t e = 0; e < a.size(); ++e) {
     const double ae = a[e] * xs[cols[e]] / gs[rows[e]], fe = f[e] * xs[cols[e]] / gs[rows[e]];
     const double err = std::abs(ae - fe) / std::max({std::abs(ae), std::abs(fe), 1e-8 * scale});
@@ -95,12 +99,14 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
     return kExitBadInput;
   }
   if (!scenario.has_ocp) {
-    fmt::print(stderr, "{}: {}: ocp: the scenario has no [ocp] section (see README \"marangoni ocp\")\n", kWho,
-               args.scenario);
+    fmt::print(stderr,
+               "{}: {}: ocp: the scenario has no [ocp] section (see README \"marangoni ocp\")\n",
+               kWho, args.scenario);
     return kExitBadInput;
   }
-  const std::string output =
-      args.output.empty() ? std::filesystem::path(args.scenario).stem().string() + ".h5" : args.output;
+  const std::string output = args.output.empty()
+                                 ? std::filesystem::path(args.scenario).stem().string() + ".h5"
+                                 : args.output;
   std::string output_error;
   if (!io::check_output_path(output, io::scenario_inputs(scenario, args.scenario), &output_error)) {
     fmt::print(stderr, "{}: --output {}\n", kWho, output_error);
@@ -127,15 +133,16 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
     return kExitBadInput;
   }
   if (guess.final_time > problem.max_final_time) {
-    fmt::print(stderr,
-               "{}: {}: ocp.max_final_time: = {} s, but the MPC guess needs {:.3f} s to reach the target: "
-               "this final time is unreachable from the guess; raise ocp.max_final_time\n",
-               kWho, args.scenario, problem.max_final_time, guess.final_time);
+    fmt::print(
+        stderr,
+        "{}: {}: ocp.max_final_time: = {} s, but the MPC guess needs {:.3f} s to reach the target: "
+        "this final time is unreachable from the guess; raise ocp.max_final_time\n",
+        kWho, args.scenario, problem.max_final_time, guess.final_time);
     return kExitBadInput;
   }
   if (guess.final_time < problem.min_final_time) {
-    fmt::print(stderr, "{}: {}: ocp.min_final_time: = {} s exceeds the MPC guess's {:.3f} s\n", kWho,
-               args.scenario, problem.min_final_time, guess.final_time);
+    fmt::print(stderr, "{}: {}: ocp.min_final_time: = {} s exceeds the MPC guess's {:.3f} s\n",
+               kWho, args.scenario, problem.min_final_time, guess.final_time);
     return kExitBadInput;
   }
   problem.nodes = guess.nodes;
@@ -148,7 +155,8 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
   options.finite_difference_jacobian = args.finite_difference;
   if (!args.quiet)
     fmt::print("IPOPT           N = {}, n_x = {}, {} scheme...\n", problem.nodes,
-               ocp::Layout{problem.nodes}.variables(), scenario.ocp.trapezoid ? "trapezoid" : "Euler");
+               ocp::Layout{problem.nodes}.variables(),
+               scenario.ocp.trapezoid ? "trapezoid" : "Euler");
   const ocp::SolveSummary solved = ocp::solve(problem, guess.x, options);
   const ocp::Transcription transcription(problem);
   const ocp::Resimulation resim = ocp::resimulate(problem, solved.x, scenario.ocp.substeps);
@@ -223,30 +231,37 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
     return kExitFailure;
   }
   if (!args.quiet) {
-    fmt::print("scenario        {}{}\n", args.scenario, scenario.name.empty() ? "" : " (" + scenario.name + ")");
+    fmt::print("scenario        {}{}\n", args.scenario,
+               scenario.name.empty() ? "" : " (" + scenario.name + ")");
     fmt::print("final velocity  {}\n", scenario.ocp.final_velocity_zero ? "zero" : "free");
-    fmt::print("guess (MPC)     T = {:.3f} s in {:.2f} s wall\n", guess.final_time, guess.wall_time);
-    fmt::print("IPOPT           {} ({}), {} iterations{}, {:.2f} s wall ({:.2f} s in the Jacobian)\n",
-               solved.message, ocp::termination_name(solved.termination), solved.iterations,
-               solved.warm_start_iterations
-                   ? fmt::format(" after {} Euler iterations (T = {:.3f} s)", solved.warm_start_iterations,
-                                 solved.warm_start_final_time)
-                   : std::string(),
-               solved.wall_time, solved.jacobian_time);
+    fmt::print("guess (MPC)     T = {:.3f} s in {:.2f} s wall\n", guess.final_time,
+               guess.wall_time);
+    fmt::print(
+        "IPOPT           {} ({}), {} iterations{}, {:.2f} s wall ({:.2f} s in the Jacobian)\n",
+        solved.message, ocp::termination_name(solved.termination), solved.iterations,
+        solved.warm_start_iterations
+            ? fmt::format(" after {} Euler iterations (T = {:.3f} s)", solved.warm_start_iterations,
+                          solved.warm_start_final_time)
+            : std::string(),
+        solved.wall_time, solved.jacobian_time);
     fmt::print("optimum         T = {:.3f} s, N = {}, n_x = {}, dt = {:.4f} s\n", solved.final_time,
                problem.nodes, layout.variables(), solved.final_time / problem.nodes);
     fmt::print("constraints     max |g| = {:.2e} (m, m/s)\n", solved.constraint_violation);
-    fmt::print("derivatives     analytic vs central differences near the optimum: max relative error {:.2e}\n",
-               jacobian_error);
-    fmt::print("re-simulated    |x_D(T) - target| = {:.4f} mm, |v_D(T)| = {:.4f} mm/s ({} substeps)\n",
-               1e3 * resim.final_position_error, 1e3 * resim.final_speed, scenario.ocp.substeps);
+    fmt::print(
+        "derivatives     analytic vs central differences near the optimum: max relative error "
+        "{:.2e}\n",
+        jacobian_error);
+    fmt::print(
+        "re-simulated    |x_D(T) - target| = {:.4f} mm, |v_D(T)| = {:.4f} mm/s ({} substeps)\n",
+        1e3 * resim.final_position_error, 1e3 * resim.final_speed, scenario.ocp.substeps);
     fmt::print("steady pushing  (31): u* = {:.4f} mm/s at xi* = {:.4f} mm ahead of the spot\n",
                1e3 * steady.speed, 1e3 * steady.offset);
     fmt::print("archive         {}\n", output);
   }
   if (!solved.converged()) {
-    fmt::print(stderr, "{}: IPOPT did not converge: {} (status {}); the archive holds the last iterate\n", kWho,
-               solved.message, solved.ipopt_status);
+    fmt::print(stderr,
+               "{}: IPOPT did not converge: {} (status {}); the archive holds the last iterate\n",
+               kWho, solved.message, solved.ipopt_status);
     return kExitFailure;
   }
   return kExitOk;

@@ -53,7 +53,8 @@ Eigen::VectorXd guess(const Problem& p, double final_time) {
 
 template <bool kAnalytic>
 void BM_Jacobian(benchmark::State& state) {
-  const Problem p = paper_problem(int(state.range(0)), state.range(1) ? Scheme::kTrapezoid : Scheme::kEuler);
+  const Problem p =
+      paper_problem(int(state.range(0)), state.range(1) ? Scheme::kTrapezoid : Scheme::kEuler);
   const Transcription t(p);
   // Several points, so that the cache does not flatter.
   std::vector<Eigen::VectorXd> xs{guess(p, 3.0), guess(p, 3.5), guess(p, 4.0)};
@@ -72,7 +73,9 @@ void BM_Jacobian(benchmark::State& state) {
 void BM_JacobianAnalytic(benchmark::State& s) { BM_Jacobian<true>(s); }
 void BM_JacobianFiniteDifference(benchmark::State& s) { BM_Jacobian<false>(s); }
 BENCHMARK(BM_JacobianAnalytic)->ArgsProduct({{25, 50, 100}, {0, 1}})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_JacobianFiniteDifference)->ArgsProduct({{25, 50, 100}, {0, 1}})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_JacobianFiniteDifference)
+    ->ArgsProduct({{25, 50, 100}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
 
 // A whole solve (trapezoid after the Euler warm start, N = 40, as ocp_test).
 template <bool kAnalytic>
@@ -84,7 +87,8 @@ void BM_Solve(benchmark::State& state) {
   marangoni::ocp::SolveSummary s;
   for (auto _ : state) {
     s = marangoni::ocp::solve(p, x0, options);
-    benchmark::ClobberMemory();  // (DoNotOptimize on a double lvalue corrupted it here: benchmark 1.7)
+    benchmark::ClobberMemory();  // (DoNotOptimize on a double lvalue corrupted it here:
+                                 // benchmark 1.7)
   }
   state.counters["final_time_s"] = benchmark::Counter(s.final_time);
   state.counters["iterations"] = double(s.iterations + s.warm_start_iterations);

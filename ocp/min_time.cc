@@ -11,7 +11,7 @@ namespace marangoni::ocp {
 namespace {
 
 using Matrix8d = Eigen::Matrix<double, kStateSize, kStateSize>;
-constexpr double kInfinity = 2e19;  // IPOPT's default nlp_upper_bound_inf is 1e19
+constexpr double kInfinity = 2e19;         // IPOPT's default nlp_upper_bound_inf is 1e19
 constexpr double kExponentCutoff = 700.0;  // as kernels::pulse_field: e^-700 ~ 1e-304
 
 bool finite_vec(const Vec2& v) { return std::isfinite(v.x()) && std::isfinite(v.y()); }
@@ -39,15 +39,18 @@ std::string validate(const Problem& p) {
   if (p.nodes < 2 || p.nodes > 2000) return fmt::format("nodes N = {} outside [2, 2000]", p.nodes);
   if (!positive(p.power)) return "laser power must be > 0";
   if (!(std::isfinite(p.beam_radius) && p.beam_radius >= 0.0)) return "beam radius must be >= 0";
-  if (!positive(p.droplet.mass) || !positive(p.droplet.drag) || !std::isfinite(p.droplet.thermal_gain))
+  if (!positive(p.droplet.mass) || !positive(p.droplet.drag) ||
+      !std::isfinite(p.droplet.thermal_gain))
     return "droplet mass and drag must be > 0, thermal gain finite";
   if (p.droplet.drag_law != solvers::DragLaw::kQuadratic)
     return "the OCP uses quadratic drag (2.88), as the seed's 4.17";
   if (!positive(p.gantry.mass) || !positive(p.gantry.gain) || !(p.gantry.friction >= 0.0) ||
       !positive(p.gantry.max_current) || !positive(p.gantry.max_speed))
     return "gantry mass, gain, max_current, max_speed must be > 0 and friction >= 0";
-  if (!(std::isfinite(p.max_laser_travel) && p.max_laser_travel >= 0.0)) return "max_laser_travel must be >= 0";
-  if (!(p.min_final_time > 0.0 && p.min_final_time < p.max_final_time && std::isfinite(p.max_final_time)))
+  if (!(std::isfinite(p.max_laser_travel) && p.max_laser_travel >= 0.0))
+    return "max_laser_travel must be >= 0";
+  if (!(p.min_final_time > 0.0 && p.min_final_time < p.max_final_time &&
+        std::isfinite(p.max_final_time)))
     return fmt::format("final-time bounds [{}, {}] s: need 0 < min < max < inf", p.min_final_time,
                        p.max_final_time);
   if (!(p.control_weight >= 0.0 && p.velocity_weight >= 0.0 && std::isfinite(p.control_weight) &&
@@ -57,9 +60,11 @@ std::string validate(const Problem& p) {
   const Vec2 xd = p.initial.segment<2>(kDropletPosition), xl = p.initial.segment<2>(kLaserPosition);
   if (!p.domain.contains(xd)) return "the droplet starts outside the domain";
   if (!p.domain.contains(xl)) return "the laser starts outside the domain";
-  if (!finite_vec(p.target) || !p.domain.contains(p.target)) return "the target lies outside the domain";
+  if (!finite_vec(p.target) || !p.domain.contains(p.target))
+    return "the target lies outside the domain";
   const Vec2 vl = p.initial.segment<2>(kLaserVelocity);
-  if (vl.cwiseAbs().maxCoeff() > p.gantry.max_speed) return "the laser's initial speed exceeds max_speed";
+  if (vl.cwiseAbs().maxCoeff() > p.gantry.max_speed)
+    return "the laser's initial speed exceeds max_speed";
   return "";
 }
 
@@ -88,7 +93,8 @@ State Transcription::rate(const State& chi, const Vec2& control, const Vec2& gra
 // Euler: pulses j < k at x_L,j, age (k - j) dt; trapezoid: at the midpoints
 // (x_L,j + x_L,j+1)/2, age (k - j - 1/2) dt. Each carries E = p dt.
 static Vec2 pulse_gradient(const Transcription& t, const kernels::PulseConstants& c,
-                           const Eigen::VectorXd& x, int k, const Vec2& droplet, NodeGradient* out) {
+                           const Eigen::VectorXd& x, int k, const Vec2& droplet,
+                           NodeGradient* out) {
   const Problem& p = t.problem();
   const Layout& layout = t.layout();
   const double T = x[0];
@@ -193,7 +199,8 @@ void Transcription::constraints(const Eigen::VectorXd& x, Eigen::VectorXd* g) co
   const State chin = node_state(x, layout_, problem_.nodes);
   g->segment<2>(kStateSize) = chin.segment<2>(kDropletPosition) - problem_.target;
   if (problem_.final_velocity == FinalVelocity::kZero)
-    g->segment<2>(kStateSize + 2) = chin.segment<2>(kDropletVelocity) - problem_.final_droplet_velocity;
+    g->segment<2>(kStateSize + 2) =
+        chin.segment<2>(kDropletVelocity) - problem_.final_droplet_velocity;
   for (int k = 0; k < problem_.nodes; ++k) {
     State r;
     residual_block(x, k, &r);
@@ -202,7 +209,8 @@ void Transcription::constraints(const Eigen::VectorXd& x, Eigen::VectorXd* g) co
   if (problem_.max_laser_travel > 0.0) {
     const double l2 = problem_.max_laser_travel * problem_.max_laser_travel;
     for (int k = 0; k < problem_.nodes; ++k) {
-      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) - x.segment<2>(layout_.state(k) + kLaserPosition);
+      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) -
+                     x.segment<2>(layout_.state(k) + kLaserPosition);
       (*g)[layout_.travel_row(problem_.final_velocity, k)] = d.squaredNorm() / l2 - 1.0;
     }
   }
@@ -247,7 +255,8 @@ void Transcription::jacobian_structure(std::vector<int>* rows, std::vector<int>*
     for (int k = 0; k < problem_.nodes; ++k)
       for (int node = k; node <= k + 1; ++node)
         for (int j = 0; j < 2; ++j)
-          add(layout_.travel_row(problem_.final_velocity, k), layout_.state(node) + kLaserPosition + j);
+          add(layout_.travel_row(problem_.final_velocity, k),
+              layout_.state(node) + kLaserPosition + j);
 }
 
 void Transcription::jacobian_values(const Eigen::VectorXd& x, std::vector<double>* values) const {
@@ -329,7 +338,8 @@ void Transcription::jacobian_values(const Eigen::VectorXd& x, std::vector<double
   if (p.max_laser_travel > 0.0) {
     const double l2 = p.max_laser_travel * p.max_laser_travel;
     for (int k = 0; k < N; ++k) {
-      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) - x.segment<2>(layout_.state(k) + kLaserPosition);
+      const Vec2 d = x.segment<2>(layout_.state(k + 1) + kLaserPosition) -
+                     x.segment<2>(layout_.state(k) + kLaserPosition);
       for (int j = 0; j < 2; ++j) values->push_back(-2.0 * d[j] / l2);
       for (int j = 0; j < 2; ++j) values->push_back(2.0 * d[j] / l2);
     }
@@ -341,10 +351,10 @@ Eigen::VectorXd Transcription::variable_scale() const {
   s[0] = 1.0;  // s
   for (int k = 0; k <= problem_.nodes; ++k) {
     const int o = layout_.state(k);
-    s.segment<2>(o + kDropletPosition).setConstant(1e-3);  // m
-    s.segment<2>(o + kDropletVelocity).setConstant(1e-3);  // m/s
-    s.segment<2>(o + kLaserPosition).setConstant(1e-3);    // m
-    s.segment<2>(o + kLaserVelocity).setConstant(1e-3);    // m/s
+    s.segment<2>(o + kDropletPosition).setConstant(1e-3);                       // m
+    s.segment<2>(o + kDropletVelocity).setConstant(1e-3);                       // m/s
+    s.segment<2>(o + kLaserPosition).setConstant(1e-3);                         // m
+    s.segment<2>(o + kLaserVelocity).setConstant(1e-3);                         // m/s
     s.segment<2>(layout_.control(k)).setConstant(problem_.gantry.max_current);  // A
   }
   return s;
@@ -408,7 +418,8 @@ Eigen::MatrixXd Transcription::dense_jacobian(const std::vector<double>& values)
   return j;
 }
 
-Eigen::VectorXd Transcription::forward(double final_time_value, const std::vector<Vec2>& controls) const {
+Eigen::VectorXd Transcription::forward(double final_time_value,
+                                       const std::vector<Vec2>& controls) const {
   const Problem& p = problem_;
   const int N = p.nodes;
   Eigen::VectorXd x = Eigen::VectorXd::Zero(variables());

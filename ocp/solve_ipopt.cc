@@ -4,8 +4,8 @@
 #include <IpTNLP.hpp>
 #include <chrono>
 #include <cstdlib>
-#include <sstream>
 #include <mutex>
+#include <sstream>
 
 #include "marangoni/ocp/solve.h"
 
@@ -132,22 +132,38 @@ std::mutex& mumps_mutex() {
 
 const char* status_text(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
-    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
-    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
-    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
-    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
-    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
-    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
-    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
-    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
-    case Ipopt::Restoration_Failed: return "Restoration_Failed";
-    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
-    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
-    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
-    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
-    case Ipopt::Invalid_Option: return "Invalid_Option";
-    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
-    default: return "IPOPT internal error";
+    case Ipopt::Solve_Succeeded:
+      return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level:
+      return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected:
+      return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small:
+      return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates:
+      return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop:
+      return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found:
+      return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded:
+      return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed:
+      return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation:
+      return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded:
+      return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom:
+      return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition:
+      return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option:
+      return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected:
+      return "Invalid_Number_Detected";
+    default:
+      return "IPOPT internal error";
   }
 }
 
@@ -155,20 +171,27 @@ const char* status_text(Ipopt::ApplicationReturnStatus s) {
 
 const char* termination_name(SolveSummary::Termination t) {
   switch (t) {
-    case SolveSummary::Termination::kConverged: return "converged";
-    case SolveSummary::Termination::kAcceptable: return "acceptable";
-    case SolveSummary::Termination::kMaxIterations: return "max_iterations";
-    case SolveSummary::Termination::kInfeasible: return "infeasible";
-    case SolveSummary::Termination::kFailed: return "failed";
+    case SolveSummary::Termination::kConverged:
+      return "converged";
+    case SolveSummary::Termination::kAcceptable:
+      return "acceptable";
+    case SolveSummary::Termination::kMaxIterations:
+      return "max_iterations";
+    case SolveSummary::Termination::kInfeasible:
+      return "infeasible";
+    case SolveSummary::Termination::kFailed:
+      return "failed";
   }
   return "failed";
 }
 
 namespace {
-SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, const SolverOptions& options);
+SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess,
+                        const SolverOptions& options);
 }  // namespace
 
-SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess, const SolverOptions& options) {
+SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess,
+                   const SolverOptions& options) {
   if (problem.scheme != Scheme::kTrapezoid || !options.euler_warm_start)
     return solve_once(problem, guess, options);
   Problem euler = problem;
@@ -184,7 +207,8 @@ SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess, const S
 }
 
 namespace {
-SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, const SolverOptions& options) {
+SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess,
+                        const SolverOptions& options) {
   SolveSummary summary;
   const auto t0 = std::chrono::steady_clock::now();
   const Transcription transcription(problem);
@@ -193,7 +217,8 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, co
     return summary;
   }
   std::lock_guard<std::mutex> lock(mumps_mutex());
-  Ipopt::SmartPtr<MinTimeNlp> nlp = new MinTimeNlp(transcription, guess, options.finite_difference_jacobian);
+  Ipopt::SmartPtr<MinTimeNlp> nlp =
+      new MinTimeNlp(transcription, guess, options.finite_difference_jacobian);
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
   app->Options()->SetIntegerValue("print_level", options.print_level);
   app->Options()->SetStringValue("sb", "yes");  // no banner
@@ -224,7 +249,9 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, co
   summary.ipopt_status = int(status);
   summary.message = status_text(status);
   switch (status) {
-    case Ipopt::Solve_Succeeded: summary.termination = SolveSummary::Termination::kConverged; break;
+    case Ipopt::Solve_Succeeded:
+      summary.termination = SolveSummary::Termination::kConverged;
+      break;
     case Ipopt::Solved_To_Acceptable_Level:
       summary.termination = SolveSummary::Termination::kAcceptable;
       break;
@@ -235,7 +262,8 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess, co
     case Ipopt::Infeasible_Problem_Detected:
       summary.termination = SolveSummary::Termination::kInfeasible;
       break;
-    default: summary.termination = SolveSummary::Termination::kFailed;
+    default:
+      summary.termination = SolveSummary::Termination::kFailed;
   }
   if (Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics(); Ipopt::IsValid(stats))
     summary.iterations = stats->IterationCount();

@@ -76,8 +76,9 @@ Eigen::VectorXd guess_from_laser_path(const Problem& problem, double final_time,
     v[std::size_t(k)] = (laser_path[std::size_t(k) + 1] - laser_path[std::size_t(k)]) / dt;
   v[std::size_t(N)] = v[std::size_t(N) - 1];
   for (int k = 0; k < N; ++k)
-    current[std::size_t(k)] =
-        (g.mass * (v[std::size_t(k) + 1] - v[std::size_t(k)]) / dt + g.friction * v[std::size_t(k)]) / g.gain;
+    current[std::size_t(k)] = (g.mass * (v[std::size_t(k) + 1] - v[std::size_t(k)]) / dt +
+                               g.friction * v[std::size_t(k)]) /
+                              g.gain;
   current[std::size_t(N)] = current[std::size_t(N) - 1];
   for (Vec2& c : current) c = c.cwiseMax(-g.max_current).cwiseMin(g.max_current);
   const Transcription t(problem);
@@ -112,9 +113,9 @@ MpcGuess mpc_guess(const Problem& problem_in, const MpcGuessOptions& options) {
   initial.laser_power = problem.power;
   initial.droplet.position = start;
   initial.droplet.velocity = problem.initial.segment<2>(kDropletVelocity);
-  solvers::Plant plant(plant_options, problem.gantry, problem.droplet,
-                       std::make_unique<solvers::PulseSumModel>(problem.liquid, beam_of(problem), pulse),
-                       initial);
+  solvers::Plant plant(
+      plant_options, problem.gantry, problem.droplet,
+      std::make_unique<solvers::PulseSumModel>(problem.liquid, beam_of(problem), pulse), initial);
   mpc::TrackingMpcOptions mpc_options = options.mpc;
   mpc_options.power = problem.power;
   mpc::TrackingMpcController controller(plant, path, problem.domain, mpc_options);
@@ -133,7 +134,8 @@ MpcGuess mpc_guess(const Problem& problem_in, const MpcGuessOptions& options) {
     record();
     const Vec2 xd = plant.state().droplet.position;
     if (!xd.allFinite() || !problem.domain.contains(xd)) {
-      out.message = fmt::format("the MPC guess lost the droplet at t = {:.2f} s", plant.state().time);
+      out.message =
+          fmt::format("the MPC guess lost the droplet at t = {:.2f} s", plant.state().time);
       return out;
     }
     arrived = (xd - problem.target).norm() <= options.arrival_tolerance ||
@@ -197,8 +199,9 @@ Resimulation resimulate(const Problem& problem, const Eigen::VectorXd& x, int su
       const solvers::GantryState after = solvers::gantry_step(problem.gantry, gantry, next, dt);
       const Vec2 gradient_start = field.gradient_at(droplet.position);
       field.step(dt, gantry.position, after.position, problem.power, problem.power);
-      droplet = solvers::droplet_step(problem.droplet, solvers::DropletIntegrator::kHeun, droplet, dt,
-                                      gradient_start, [&field](const Vec2& p) { return field.gradient_at(p); });
+      droplet = solvers::droplet_step(problem.droplet, solvers::DropletIntegrator::kHeun, droplet,
+                                      dt, gradient_start,
+                                      [&field](const Vec2& p) { return field.gradient_at(p); });
       gantry = after;
     }
     record(T * (k + 1) / N);
@@ -211,7 +214,8 @@ Resimulation resimulate(const Problem& problem, const Eigen::VectorXd& x, int su
 double steady_gradient(const Problem& p, double offset, double speed) {
   const double alpha = p.liquid.diffusivity();
   const double r2 = p.beam_radius * p.beam_radius;
-  const double amplitude = (8.0 / std::numbers::pi) * p.liquid.absorption * p.power / p.liquid.heat_capacity();
+  const double amplitude =
+      (8.0 / std::numbers::pi) * p.liquid.absorption * p.power / p.liquid.heat_capacity();
   // a = q / (1 - q), q in [0, 1): the whole half-line on a finite interval.
   const auto integrand = [&](double q) {
     if (q >= 1.0) return 0.0;
@@ -262,9 +266,17 @@ SteadyPushing steady_pushing_optimum(const Problem& p) {
   double fc = steady_speed(p, c), fd = steady_speed(p, d);
   while (b - a > 1e-9) {
     if (fc > fd) {
-      b = d; d = c; fd = fc; c = b - golden * (b - a); fc = steady_speed(p, c);
+      b = d;
+      d = c;
+      fd = fc;
+      c = b - golden * (b - a);
+      fc = steady_speed(p, c);
     } else {
-      a = c; c = d; fc = fd; d = a + golden * (b - a); fd = steady_speed(p, d);
+      a = c;
+      c = d;
+      fc = fd;
+      d = a + golden * (b - a);
+      fd = steady_speed(p, d);
     }
   }
   SteadyPushing out;

@@ -201,7 +201,8 @@ TEST(OcpDiscretisation, EulerFirstOrderTrapezoidSecondOrder) {
   p.initial.segment<2>(kLaserPosition) = Vec2(0.2e-3, 0.1e-3);
   const Vec2 reference = final_droplet(p, T);
   const Vec2 start = p.initial.segment<2>(kDropletPosition);
-  ASSERT_GT((reference - start).norm(), 0.2e-3) << "the droplet must move for the test to mean much";
+  ASSERT_GT((reference - start).norm(), 0.2e-3)
+      << "the droplet must move for the test to mean much";
   for (Scheme scheme : {Scheme::kEuler, Scheme::kTrapezoid}) {
     std::vector<double> errors;
     for (int n : {20, 40, 80, 160}) {
@@ -213,8 +214,8 @@ TEST(OcpDiscretisation, EulerFirstOrderTrapezoidSecondOrder) {
     const double expected = scheme == Scheme::kEuler ? 1.0 : 2.0;
     for (std::size_t i = 1; i < errors.size(); ++i) {
       const double order = std::log2(errors[i - 1] / errors[i]);
-      std::printf("%s N=%d error %.3e m order %.2f\n", scheme == Scheme::kEuler ? "euler" : "trapezoid",
-                  20 << i, errors[i], order);
+      std::printf("%s N=%d error %.3e m order %.2f\n",
+                  scheme == Scheme::kEuler ? "euler" : "trapezoid", 20 << i, errors[i], order);
       EXPECT_NEAR(order, expected, 0.25);
     }
   }
@@ -241,7 +242,8 @@ TEST(OcpDiscretisation, TranscriptionAgreesWithPlantModels) {
   const Resimulation one = resimulate(p, x, 1);
   for (int k = 0; k <= p.nodes; ++k) {
     const State chi = node_state(x, t.layout(), k);
-    EXPECT_LT((one.laser_position[std::size_t(k)] - chi.segment<2>(kLaserPosition)).norm(), 1e-15) << k;
+    EXPECT_LT((one.laser_position[std::size_t(k)] - chi.segment<2>(kLaserPosition)).norm(), 1e-15)
+        << k;
   }
 }
 
@@ -268,7 +270,8 @@ TEST(OcpSteadyPushing, GradientMatchesBruteForcePulseSum) {
   c.heat_capacity = p.liquid.heat_capacity();
   c.absorption = p.liquid.absorption;
   c.beam_radius_squared = p.beam_radius * p.beam_radius;
-  for (const auto& [xi, u] : {std::pair{0.1e-3, 3e-3}, std::pair{0.5e-3, 2e-3}, std::pair{1.5e-3, 1e-3}}) {
+  for (const auto& [xi, u] :
+       {std::pair{0.1e-3, 3e-3}, std::pair{0.5e-3, 2e-3}, std::pair{1.5e-3, 1e-3}}) {
     // Midpoint rule over ages (j + 1/2) h, h = 0.5 ms, up to 400 s.
     const double h = 0.5e-3;
     const std::size_t n = std::size_t(400.0 / h);

@@ -56,8 +56,8 @@ using State = Eigen::Matrix<double, kStateSize, 1>;
 
 struct Problem {
   solvers::LiquidProperties liquid;
-  double beam_radius = 0.5e-3;   // r_L, m (0: point source)
-  double power = 0.5;            // p_L, W, constant on [0, T]
+  double beam_radius = 0.5e-3;         // r_L, m (0: point source)
+  double power = 0.5;                  // p_L, W, constant on [0, T]
   solvers::DropletParameters droplet;  // quadratic drag (2.88) only
   solvers::GantryParameters gantry;    // max_current and max_speed bound u and v_L
   State initial = State::Zero();       // chi^i
@@ -66,8 +66,8 @@ struct Problem {
   // v_D(T) imposed when final_velocity = kZero: zero for the seed's problem;
   // solve_min_time's continuation passes through nonzero values (solve.h).
   Vec2 final_droplet_velocity = Vec2::Zero();
-  solvers::Box domain;                 // x_D and x_L stay inside, m
-  int nodes = 100;                     // N
+  solvers::Box domain;  // x_D and x_L stay inside, m
+  int nodes = 100;      // N
   Scheme scheme = Scheme::kEuler;
   double control_weight = 0.0;   // w_u, s/A^2 (paper Eq. 19)
   double velocity_weight = 0.0;  // w_v, s^3/m^2
@@ -94,18 +94,22 @@ struct Layout {
   int control(int k) const { return 1 + (nodes + 1) * kStateSize + k * kControlSize; }
   int final_rows(FinalVelocity v) const { return v == FinalVelocity::kZero ? 4 : 2; }
   int constraints(FinalVelocity v) const { return kStateSize + final_rows(v) + nodes * kStateSize; }
-  int travel_row(FinalVelocity v, int k) const { return constraints(v) + k; }  // after the equalities
-  int dynamics_row(FinalVelocity v, int k) const { return kStateSize + final_rows(v) + k * kStateSize; }
+  int travel_row(FinalVelocity v, int k) const {
+    return constraints(v) + k;
+  }  // after the equalities
+  int dynamics_row(FinalVelocity v, int k) const {
+    return kStateSize + final_rows(v) + k * kStateSize;
+  }
 };
 
 // The temperature gradient at the droplet at node k (4.13 / B.16) and its
 // derivatives: d g / d x_D,k (2x2), d g / dT (2), d g / d x_L,i for i = 0..k (2x2 each;
 // i < k for kEuler).
 struct NodeGradient {
-  Vec2 gradient = Vec2::Zero();              // K/m
+  Vec2 gradient = Vec2::Zero();  // K/m
   Eigen::Matrix2d d_droplet = Eigen::Matrix2d::Zero();
   Vec2 d_final_time = Vec2::Zero();
-  std::vector<Eigen::Matrix2d> d_laser;      // size k + 1
+  std::vector<Eigen::Matrix2d> d_laser;  // size k + 1
 };
 
 class Transcription {
@@ -128,9 +132,9 @@ class Transcription {
   Vec2 gradient_at_node(const Eigen::VectorXd& x, int k) const;
   NodeGradient node_gradient(const Eigen::VectorXd& x, int k) const;
 
-  double objective(const Eigen::VectorXd& x) const;                       // (25)
+  double objective(const Eigen::VectorXd& x) const;                             // (25)
   void objective_gradient(const Eigen::VectorXd& x, Eigen::VectorXd* g) const;  // (27)
-  void constraints(const Eigen::VectorXd& x, Eigen::VectorXd* g) const;   // (4.23)
+  void constraints(const Eigen::VectorXd& x, Eigen::VectorXd* g) const;         // (4.23)
 
   // The Jacobian's sparsity (fixed for a problem) and its values in that order.
   void jacobian_structure(std::vector<int>* rows, std::vector<int>* cols) const;

@@ -22,9 +22,9 @@ struct SolverOptions {
   // IPOPT's constr_viol_tol on the scaled rows (positions in mm, velocities
   // in mm/s): |g_i| <= constraint_tolerance * 1e-3 in SI (Tab. 4.2 asks 1e-12).
   double constraint_tolerance = 1e-9;
-  int lbfgs_memory = 10;                 // limited_memory_max_history
-  double max_wall_time = 600.0;          // s (IPOPT's max_cpu_time)
-  int print_level = 0;                   // IPOPT's console output (0: none)
+  int lbfgs_memory = 10;                    // limited_memory_max_history
+  double max_wall_time = 600.0;             // s (IPOPT's max_cpu_time)
+  int print_level = 0;                      // IPOPT's console output (0: none)
   bool finite_difference_jacobian = false;  // the analytic Jacobian's twin instead
   // mu_strategy: "adaptive" or "monotone" (IPOPT's barrier-parameter update).
   std::string mu_strategy = "monotone";
@@ -42,16 +42,16 @@ struct SolverOptions {
 struct SolveSummary {
   enum class Termination { kConverged, kAcceptable, kMaxIterations, kInfeasible, kFailed };
   Termination termination = Termination::kFailed;
-  int ipopt_status = 0;       // Ipopt::ApplicationReturnStatus
-  std::string message;        // IPOPT's status in words
+  int ipopt_status = 0;  // Ipopt::ApplicationReturnStatus
+  std::string message;   // IPOPT's status in words
   int iterations = 0;
   int jacobian_evaluations = 0;
-  double final_time = 0.0;    // T, s
+  double final_time = 0.0;  // T, s
   double objective = 0.0;
   double constraint_violation = 0.0;  // max |g_i| (SI: m or m/s)
-  double wall_time = 0.0;     // s
-  double jacobian_time = 0.0; // s inside the Jacobian
-  Eigen::VectorXd x;          // the last iterate (the solution when converged)
+  double wall_time = 0.0;             // s
+  double jacobian_time = 0.0;         // s inside the Jacobian
+  Eigen::VectorXd x;                  // the last iterate (the solution when converged)
   // With euler_warm_start: the Euler stage's T and iterations (else 0).
   double warm_start_final_time = 0.0;
   int warm_start_iterations = 0;
@@ -60,7 +60,8 @@ struct SolveSummary {
   }
 };
 
-SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess, const SolverOptions& options);
+SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess,
+                   const SolverOptions& options);
 
 const char* termination_name(SolveSummary::Termination t);
 

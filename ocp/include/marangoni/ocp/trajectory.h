@@ -23,9 +23,9 @@ Eigen::VectorXd guess_from_laser_path(const Problem& problem, double final_time,
                                       const std::vector<Vec2>& laser_path);
 
 struct MpcGuessOptions {
-  mpc::TrackingMpcOptions mpc;   // the §4.4 controller (its prediction step, horizon, ...)
-  double step = 0.05;            // plant step of the guess run, s (seed: 50 ms)
-  double max_duration = 60.0;    // s; the target not reached by then -> failure
+  mpc::TrackingMpcOptions mpc;  // the §4.4 controller (its prediction step, horizon, ...)
+  double step = 0.05;           // plant step of the guess run, s (seed: 50 ms)
+  double max_duration = 60.0;   // s; the target not reached by then -> failure
   // The run stops once the droplet is within this distance of the target, m.
   double arrival_tolerance = 0.1e-3;
   // N for the OCP: 0 takes round(T_guess / step) (seed §4.3.2: "the number of
@@ -36,12 +36,12 @@ struct MpcGuessOptions {
 struct MpcGuess {
   bool ok = false;
   std::string message;
-  double final_time = 0.0;            // s, when the droplet arrived
-  int nodes = 0;                      // N chosen
-  std::vector<double> time;           // the MPC run, s
-  std::vector<Vec2> laser, droplet;   // m
-  Eigen::VectorXd x;                  // the guess for the OCP with `nodes`
-  double wall_time = 0.0;             // s
+  double final_time = 0.0;           // s, when the droplet arrived
+  int nodes = 0;                     // N chosen
+  std::vector<double> time;          // the MPC run, s
+  std::vector<Vec2> laser, droplet;  // m
+  Eigen::VectorXd x;                 // the guess for the OCP with `nodes`
+  double wall_time = 0.0;            // s
 };
 
 // Runs the tracking MPC with an instantly placed laser on the pulse-sum plant
@@ -55,12 +55,12 @@ MpcGuess mpc_guess(const Problem& problem, const MpcGuessOptions& options);
 // (Heun) with `substeps` plant steps per OCP interval: independent code, and
 // finer in time than the transcription.
 struct Resimulation {
-  std::vector<double> time;                  // s
+  std::vector<double> time;  // s
   std::vector<Vec2> droplet_position, droplet_velocity, laser_position, laser_velocity, current;
-  std::vector<double> temperature;           // K, rise at the droplet
-  std::vector<Vec2> gradient;                // K/m, at the droplet
-  double final_position_error = 0.0;         // |x_D(T) - target|, m
-  double final_speed = 0.0;                  // |v_D(T)|, m/s
+  std::vector<double> temperature;    // K, rise at the droplet
+  std::vector<Vec2> gradient;         // K/m, at the droplet
+  double final_position_error = 0.0;  // |x_D(T) - target|, m
+  double final_speed = 0.0;           // |v_D(T)|, m/s
 };
 Resimulation resimulate(const Problem& problem, const Eigen::VectorXd& x, int substeps);
 
