@@ -40,6 +40,9 @@ touch "$dir/ok.h5.partial-$dead" "$dir/ok.h5.partial-$$"
 "$bin" simulate "$dir/s.toml" -o "$dir/ok.h5" -q
 [ ! -e "$dir/ok.h5.partial-$dead" ] || { echo "the stale partial survived"; exit 1; }
 [ -e "$dir/ok.h5.partial-$$" ] || { echo "a live process's partial was removed"; exit 1; }
+# marangoni ocp refuses a bad output before its guess and IPOPT run.
+expect 2 "is a device" "$bin" ocp "$scenarios/ocp_free_velocity.toml" -o /dev/null
+expect 2 "is the input" "$bin" ocp "$scenarios/ocp_free_velocity.toml" -o "$scenarios/ocp_free_velocity.toml"
 # Commands and options.
 expect 2 "'bogus' is not a command" "$bin" bogus
 expect 2 "not a finite number" "$bin" budget "$scenarios/sec4_4_pulse_sum_mpc.toml" --warmup nan
