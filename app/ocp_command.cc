@@ -214,6 +214,7 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
       {"ocp_ipopt_status", double(solved.ipopt_status)},
       {"ocp_iterations", double(solved.iterations)},
       {"ocp_euler_stage_final_time", solved.warm_start_final_time},
+      {"ocp_warm_start_fallback", solved.warm_start_fallback ? 1.0 : 0.0},
       {"ocp_constraint_violation", solved.constraint_violation},
       {"ocp_jacobian_relative_error", jacobian_error},
       {"ocp_guess_final_time", guess.final_time},
@@ -240,8 +241,11 @@ int run_ocp(const OcpArgs& args, const std::string& command_line) {
         "IPOPT           {} ({}), {} iterations{}, {:.2f} s wall ({:.2f} s in the Jacobian)\n",
         solved.message, ocp::termination_name(solved.termination), solved.iterations,
         solved.warm_start_iterations
-            ? fmt::format(" after {} Euler iterations (T = {:.3f} s)", solved.warm_start_iterations,
-                          solved.warm_start_final_time)
+            ? fmt::format(" after {} Euler iterations (T = {:.3f} s{})",
+                          solved.warm_start_iterations, solved.warm_start_final_time,
+                          solved.warm_start_fallback
+                              ? ", the second try: Euler from the guess's controls"
+                              : "")
             : std::string(),
         solved.wall_time, solved.jacobian_time);
     fmt::print("optimum         T = {:.3f} s, N = {}, n_x = {}, dt = {:.4f} s\n", solved.final_time,

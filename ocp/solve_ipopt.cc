@@ -192,17 +192,45 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess,
 
 SolveSummary solve(const Problem& problem, const Eigen::VectorXd& guess,
                    const SolverOptions& options) {
-  if (problem.scheme != Scheme::kTrapezoid || !options.euler_warm_start)
+  if (problem.scheme != Scheme::kTrapezoid || !options.euler_warm_start ||
+      guess.size() != Layout{problem.nodes}.variables())
     return solve_once(problem, guess, options);
   Problem euler = problem;
   euler.scheme = Scheme::kEuler;
-  const SolveSummary first = solve_once(euler, guess, options);
-  SolveSummary out = solve_once(problem, first.converged() ? first.x : guess, options);
-  out.warm_start_final_time = first.final_time;
-  out.warm_start_iterations = first.iterations;
-  out.wall_time += first.wall_time;
-  out.jacobian_evaluations += first.jacobian_evaluations;
-  out.jacobian_time += first.jacobian_time;
+  double wall = 0.0, jacobian = 0.0;
+  int evaluations = 0;
+  // The Euler NLP from `start`, then the trapezoid from its optimum.
+  const auto two_stages = [&](const Eigen::VectorXd& start) {
+    const SolveSummary first = solve_once(euler, start, options);
+    SolveSummary out = solve_once(problem, first.converged() ? first.x : guess, options);
+    wall += first.wall_time + out.wall_time;
+    jacobian += first.jacobian_time + out.jacobian_time;
+    evaluations += first.jacobian_evaluations + out.jacobian_evaluations;
+    out.warm_start_final_time = first.final_time;
+    out.warm_start_iterations = first.iterations;
+    return out;
+  };
+  SolveSummary out = two_stages(guess);
+  if (!out.converged()) {
+    // Second try: the Euler stage from the guess's controls integrated by the
+    // Euler dynamics (4.20), which it then satisfies as the guess satisfied
+    // the trapezoid's (measured: the zero-velocity preset converges so, to
+    // T = 6.57 s, after the first try ended at T = 35 s).
+    const Transcription t(euler);
+    std::vector<Vec2> controls(std::size_t(problem.nodes) + 1);
+    for (int k = 0; k <= problem.nodes; ++k)
+      controls[std::size_t(k)] = node_control(guess, t.layout(), k);
+    Eigen::VectorXd lower, upper;
+    t.bounds(&lower, &upper);
+    SolveSummary second = two_stages(t.forward(guess[0], controls).cwiseMax(lower).cwiseMin(upper));
+    if (second.converged()) {
+      out = std::move(second);
+      out.warm_start_fallback = true;
+    }
+  }
+  out.wall_time = wall;
+  out.jacobian_time = jacobian;
+  out.jacobian_evaluations = evaluations;
   return out;
 }
 

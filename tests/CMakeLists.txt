@@ -61,7 +61,7 @@ add_test(NAME h5py_archive_check
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_archive.py
           ${E2E_DIR}/appA.h5 ${E2E_DIR}/exp1.h5 ${E2E_DIR}/gantry.h5)
 # marangoni ocp (seed §4.3): bad input, IPOPT failure, the free-velocity preset
-# and its independent h5py check; the zero-velocity preset (Euler, N = 150).
+# and its independent h5py check; the zero-velocity preset (N = 150, ~30 s).
 add_test(NAME ocp_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_ocp_cli.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}/scenarios)
 add_test(NAME e2e_ocp_zero_velocity
@@ -69,7 +69,7 @@ add_test(NAME e2e_ocp_zero_velocity
           -o ${E2E_DIR}/ocp_zero.h5 -q)
 add_test(NAME h5py_ocp_zero_velocity
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/check_ocp_archive.py ${E2E_DIR}/ocp_zero.h5
-          --miss 0.03 --max-final-speed 0.3e-3)
+          --max-final-speed 0.01e-3)
 set_tests_properties(e2e_ocp_zero_velocity PROPERTIES FIXTURES_REQUIRED e2e_dir FIXTURES_SETUP ocp_zero)
 set_tests_properties(h5py_ocp_zero_velocity PROPERTIES FIXTURES_REQUIRED ocp_zero)
 set_tests_properties(ocp_cli e2e_ocp_zero_velocity h5py_ocp_zero_velocity PROPERTIES LABELS no_sanitize)

@@ -34,8 +34,10 @@ struct SolverOptions {
   double mu_init = 1e-2;
   // Trapezoid only: solve the Euler transcription (4.20) on the same grid
   // first and start the trapezoid from its solution (measured here: from an
-  // MPC-like guess the Euler NLP converges more reliably, and its solution
-  // lies close to the trapezoid's).
+  // MPC guess the Euler NLP converges more reliably, and its optimum lies
+  // close to the trapezoid's); should the trapezoid fail, both stages again
+  // with the Euler stage from the guess's controls integrated by Euler
+  // (SolveSummary::warm_start_fallback).
   bool euler_warm_start = true;
 };
 
@@ -55,6 +57,9 @@ struct SolveSummary {
   // With euler_warm_start: the Euler stage's T and iterations (else 0).
   double warm_start_final_time = 0.0;
   int warm_start_iterations = 0;
+  // The first two-stage try did not converge and the second did: this
+  // summary is the second's.
+  bool warm_start_fallback = false;
   bool converged() const {
     return termination == Termination::kConverged || termination == Termination::kAcceptable;
   }
