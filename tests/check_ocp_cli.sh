@@ -45,3 +45,8 @@ expect 1 "Maximum_Iterations_Exceeded" \
 # The preset: converged, then the independent archive check.
 expect 0 "Solve_Succeeded" "$bin" ocp "$free" -o "$dir/free.h5"
 /usr/bin/python3 "$here/check_ocp_archive.py" "$dir/free.h5"
+# Fig. 4.4-4.7-like panels from the /ocp group.
+"$bin" plot "$dir/free.h5" -o "$dir/plots" > /dev/null
+for f in ocp_paths ocp_x ocp_speed_distance ocp_thermal; do
+  [ -s "$dir/plots/$f.png" ] || { echo "marangoni plot drew no $f.png"; exit 1; }
+done
