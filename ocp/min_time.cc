@@ -225,7 +225,8 @@ void Transcription::constraint_bounds(Eigen::VectorXd* lower, Eigen::VectorXd* u
 // Entries in a fixed order, shared by structure and values:
 //   initial rows (8), final rows (2 or 4), then per residual k:
 //   dT (8 rows), d chi_k (8x8), d chi_{k+1} (8x8), d u_k (rows v_L, 2x2),
-//   [trapezoid: d u_{k+1}], d x_L,i for i < k (rows v_D, 2x2 each).
+//   [trapezoid: d u_{k+1}], d x_L,i for i < k (rows v_D, 2x2 each);
+//   then the travel rows (d x_L,k and d x_L,k+1, 2 + 2 entries each).
 void Transcription::jacobian_structure(std::vector<int>* rows, std::vector<int>* cols) const {
   rows->clear();
   cols->clear();

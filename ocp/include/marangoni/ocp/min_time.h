@@ -10,6 +10,8 @@
 //   chi_0 - chi^i = 0                  (8 rows)
 //   B_T chi_N - chi_B^f = 0            (x_D, and v_D for a zero final velocity)
 //   r_k(x) = 0, k = 0 .. N-1           (8 rows each, the discrete dynamics)
+// and, beyond the seed, N inequality rows on the spot's travel per interval
+// (Problem::max_laser_travel).
 // The continuous model (4.14)/(4.17): dx_D/dt = v_D,
 //   m_D dv_D/dt = b_D g_w - c_D |v_D| v_D,  dx_L/dt = v_L,  m_L dv_L/dt = b_L i - c_L v_L.
 // Two transcriptions (`Scheme`):
