@@ -20,3 +20,6 @@ target_link_libraries(marangoni_bench_estimation PRIVATE marangoni::estimation b
 add_executable(marangoni_bench_identification bench_identification.cc)
 target_link_libraries(marangoni_bench_identification PRIVATE marangoni::io benchmark::benchmark marangoni_warnings)
 target_compile_definitions(marangoni_bench_identification PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# The minimum-time OCP (seed §4.3): analytic vs finite-difference Jacobian, whole IPOPT solves.
+add_executable(marangoni_bench_ocp bench_ocp.cc)
+target_link_libraries(marangoni_bench_ocp PRIVATE marangoni::ocp benchmark::benchmark marangoni_warnings)
