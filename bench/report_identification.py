@@ -57,13 +57,14 @@ def main():
         if name.startswith("BM_Simulate"):
             L.append(f"| {name} (one forward simulation) | {t:.1f} {unit} | {b.get('simulations_per_s', 0):.0f} | | |")
         elif name.startswith("BM_Identify"):
-            L.append(f"| {name} (all 8 parameters, position cost, threads = {name.split('/')[-1].split(':')[-1]}) "
+            L.append(f"| {name} (all 8 parameters, position cost, threads = {name.split('/')[1]}) "
                      f"| {t:.2f} {unit} | | {b['global_s']:.2f} s, {b['global_simulations']:.0f} simulations "
                      f"({b['global_simulations_per_s']:.0f}/s) | {b['ceres_s']:.2f} s, "
                      f"{b['ceres_simulations']:.0f} simulations ({b['ceres_simulations_per_s']:.0f}/s) |")
-    L += ["", "The global stage's polls are one batch of 16 simulations (2 x 8 parameters) and Ceres' Jacobian "
-          "one batch of 16 (central differences); both spread over the threads. Ceres adds one serial "
-          "simulation per iteration (the residuals at the trial step).", ""]
+    L += ["", "The global stage's polls are one batch of 16 simulations (2 x 8 parameters), Ceres' Jacobian "
+          "one batch of 8 (forward differences) and the final covariance's one of 16 (central); all spread "
+          "over the threads. Ceres adds one serial simulation per iteration (the residuals at the trial "
+          "step) and runs from two starts.", ""]
     L += ["## Coverage of the 95 % intervals (50 replicates, no model error)", "",
           "`id_exp1` from the pulse sum, delta = 1 mm, the tracked droplet + N(0, sigma^2) per axis, all "
           "eight parameters free, the position cost, the global stage (300 simulations) then Ceres from "
@@ -76,7 +77,7 @@ def main():
         L += ["```", ""]
     L += ["At 1 px the least determined combination (gain - bias + radius: a stronger push from farther "
           "away looks like a weaker one from nearer) is known to ~60 %; the linearised intervals then "
-          "undercover it (the scatter is ~1.3x the reported se). At 1/4 px it is known to ~15 % and the "
+          "undercover it (the scatter is 1.2-1.4x the reported se). At 1/4 px it is known to ~15 % and the "
           "intervals hold.", ""]
     L += ["## Model error: FE data, pulse-sum identification", "", "```"]
     L += section(quarter, "the walls move", "FiniteElementData")[:16]
@@ -88,7 +89,7 @@ def main():
           "halving the elements shrinks it several fold, while the RMS residual stays at microns: far "
           "below the camera's noise, so the residuals cannot reveal it.", ""]
     L += ["## Steady state (3.16) against the full identification", "", "```"]
-    L += [l for l in section(quarter, "truth ", "SteadyState") if "truth" in l][:2]
+    L += [l for l in quarter.splitlines() if l.startswith("full identification:") or l.startswith("truth ")]
     L += ["```", "",
           "`id_steady`, segment 35-60 s, 1 px noise; the full identification fits gain, drag and the start "
           "(the beam radius and delta known, as the shortcut needs them). The shortcut's Monte Carlo "

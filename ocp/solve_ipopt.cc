@@ -3,9 +3,7 @@
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
 #include <chrono>
-#include <cstdlib>
 #include <mutex>
-#include <sstream>
 
 #include "marangoni/ocp/solve.h"
 
@@ -258,20 +256,6 @@ SolveSummary solve_once(const Problem& problem, const Eigen::VectorXd& guess,
   app->Options()->SetNumericValue("max_cpu_time", options.max_wall_time);
   app->Options()->SetStringValue("mu_strategy", options.mu_strategy);
   app->Options()->SetNumericValue("mu_init", options.mu_init);
-  if (const char* extra = std::getenv("MARANGONI_IPOPT_OPTIONS")) {  // developer experiments
-    std::istringstream in(extra);
-    std::string name, value;
-    while (in >> name >> value) {
-      char* end = nullptr;
-      const double number = std::strtod(value.c_str(), &end);
-      if (end && *end == '\0' && value.find_first_of(".eE") == std::string::npos)
-        app->Options()->SetIntegerValue(name, int(number));
-      else if (end && *end == '\0')
-        app->Options()->SetNumericValue(name, number);
-      else
-        app->Options()->SetStringValue(name, value);
-    }
-  }
   Ipopt::ApplicationReturnStatus status = app->Initialize();
   if (status == Ipopt::Solve_Succeeded) status = app->OptimizeTNLP(nlp);
   summary.ipopt_status = int(status);
