@@ -5,7 +5,7 @@ identification_coverage_test prints: the coverage of the 95 % intervals over
 50 noisy replicates at 1/4 px and 1 px of camera noise, the FE model's bias
 and the steady state against the full identification.
 
-usage: report_identification.py BENCH_JSON COVERAGE_QUARTER_PX COVERAGE_ONE_PX OUT_MD
+usage: report_identification.py BENCH_JSON COVERAGE_QUARTER_PX COVERAGE_ONE_PX VALIDATION_TXT OUT_MD
 """
 import json
 import platform
@@ -38,7 +38,8 @@ def main():
     bench = json.load(open(sys.argv[1]))
     quarter = open(sys.argv[2]).read()
     one = open(sys.argv[3]).read()
-    out = sys.argv[4]
+    validation = open(sys.argv[4]).read()
+    out = sys.argv[5]
     ctx = bench["context"]
     isa = "AVX-512F" if "avx512f" in open("/proc/cpuinfo").read() else "AVX2"
     gcc = subprocess.run(["g++", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
@@ -95,6 +96,18 @@ def main():
           "(the beam radius and delta known, as the shortcut needs them). The shortcut's Monte Carlo "
           "interval is slightly skewed; (3.16) as printed (point source) is biased for a 1 mm beam at "
           "2.7 mm (steady_state_test).", ""]
+    L += ["## Validation (§3.2.2) with a model error", "",
+          "Identified on FE data of `id_exp1` (1 px), validated on FE data of `id_exp2` (`id_exp2_fe`, a 2-D "
+          "laser path; gain, drag and radius from the first run's snippet, bias and z0^v fitted), both identified "
+          "with the pulse sum:", "", "```"]
+    L += [l for l in validation.splitlines() if l.startswith(("gain ", "drag ", "radius ", "bias ", "prediction error",
+                                                               "horizon", "fit "))]
+    L += ["```", "",
+          "The seed found its predictions good for about 30 s (Figs 3.2-3.3), on real droplets with convective "
+          "flows and an extent the point mass lacks. The models here differ from each other by microns (the "
+          "FE mesh against the pulse sum): the prediction stays within ~0.4 mm of the tracked droplet for the "
+          "whole 40 s, so the horizon is the experiment's length. The 30 s of the seed measure its model "
+          "error, which no synthetic experiment made with these models has.", ""]
     open(out, "w").write("\n".join(L))
 
 
