@@ -524,6 +524,14 @@ IdentificationSummary identify(const Experiment& e, const ModelSetup& setup,
     out.message = "no parameter is free: nothing to identify";
     return out;
   }
+  const double steps = double(std::max(1, setup.substeps)) * double(e.size() - 1);
+  if (steps > double(o.max_model_steps)) {
+    out.message = fmt::format(
+        "the model grid would have {:.0f} steps ({} frames x {} steps per frame interval); at most {}: use a larger "
+        "[time] step (the longest frame interval sets the steps per interval) or a shorter experiment",
+        steps, e.size(), setup.substeps, o.max_model_steps);
+    return out;
+  }
   const std::size_t frames = e.valid_frames();
   const std::size_t m = frames * (o.residual == Residual::kPosition ? 2 : 1);
   const long n = long(s.free.size());

@@ -254,6 +254,11 @@ TEST(Identification, BadInputIsRefusedWithTheReason) {
   id::IdentificationOptions none = o;
   none.free.fill(false);
   refuse(good, none, "no parameter is free");
+  id::ModelSetup fine = setup;
+  fine.substeps = 1000;  // 160 intervals x 1000 steps
+  const id::IdentificationSummary rf = id::identify(good, fine, o);
+  EXPECT_EQ(rf.status, id::IdentificationSummary::Status::kInvalidInput);
+  EXPECT_NE(rf.message.find("160000 steps"), std::string::npos) << rf.message;
   id::ModelSetup point = setup;
   point.point_source = true;
   const id::IdentificationSummary r = id::identify(good, point, o);

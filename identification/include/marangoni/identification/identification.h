@@ -149,6 +149,9 @@ struct IdentificationOptions {
   // Jacobian falls below this: some combination is not determined by the data.
   double singular_ratio = 1e-7;
   int threads = 0;                  // simulations in parallel; 0: all the process may use
+  // Refused above this many model steps per simulation (the exact pulse sum
+  // costs O(steps^2): 50 000 steps take ~1 s per simulation, an hour per fit).
+  long max_model_steps = 50000;
   // Called now and then from the caller's thread: stage ("global", "ceres"),
   // simulations so far.
   std::function<void(const char* stage, long simulations)> progress;
