@@ -6,72 +6,12 @@
 
 #include <fmt/format.h>
 
+#include "marangoni/kernels/moving_source.h"
 #include "marangoni/kernels/portable_random.h"
 
 namespace marangoni::identification {
 
 namespace {
-
-// 20-point Gauss-Legendre on [-1, 1]: nodes and weights by Newton on P_20.
-struct GaussLegendre {
-  static constexpr int kN = 20;
-  double x[kN], w[kN];
-  GaussLegendre() {
-    for (int i = 0; i < kN; ++i) {
-      double z = std::cos(M_PI * (i + 0.75) / (kN + 0.5));
-      for (int it = 0; it < 100; ++it) {
-        double p0 = 1.0, p1 = 0.0;
-        for (int j = 1; j <= kN; ++j) {
-          const double p2 = p1;
-          p1 = p0;
-          p0 = ((2.0 * j - 1.0) * z * p1 - (j - 1.0) * p2) / j;
-        }
-        const double dp = kN * (z * p0 - p1) / (z * z - 1.0);
-        const double dz = p0 / dp;
-        z -= dz;
-        if (std::abs(dz) < 1e-16) {
-          x[i] = z;
-          w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
-          break;
-        }
-        x[i] = z;
-        w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
-      }
-    }
-  }
-};
-
-const GaussLegendre& gauss_legendre() {
-  static const GaussLegendre rule;
-  return rule;
-}
-
-// The Gaussian moving source: g = -(8/pi) (p / rho c_p) int_0^inf f(a) da.
-double gaussian_steady_gradient(const solvers::LiquidProperties& liquid, double power, double radius,
-                                double v, double xi) {
-  const double alpha = liquid.diffusivity();
-  const double r2 = radius * radius;
-  auto f = [&](double a) {
-    const double off = xi + v * a, s = 8.0 * alpha * a + r2;
-    return off / (s * s) * std::exp(-2.0 * off * off / s);
-  };
-  const GaussLegendre& gl = gauss_legendre();
-  // Geometric intervals from a tenth of the beam's diffusion time.
-  double a0 = 0.0, h = std::max(r2, 1e-12) / (8.0 * alpha) * 0.1;
-  double sum = 0.0;
-  const double turn = std::abs(xi) / v;  // where the offset xi + v a stops shrinking
-  for (int interval = 0; interval < 400; ++interval) {
-    const double a1 = a0 + h, mid = 0.5 * (a0 + a1), half = 0.5 * h;
-    double part = 0.0;
-    for (int i = 0; i < GaussLegendre::kN; ++i) part += gl.w[i] * f(mid + half * gl.x[i]);
-    sum += half * part;
-    a0 = a1;
-    const double off = xi + v * a0, s = 8.0 * alpha * a0 + r2;
-    if (a0 > turn && 2.0 * off * off / s > 80.0) break;  // the rest is below e^-80 and shrinking
-    h *= 1.5;
-  }
-  return -(8.0 / M_PI) * (power / liquid.heat_capacity()) * sum;
-}
 
 // Least-squares line y = a + b (t - tm) of values against times; residual scatter.
 struct LineFit {
@@ -102,7 +42,15 @@ LineFit fit_line(const std::vector<double>& t, const std::vector<double>& y) {
 
 double steady_gradient(const solvers::LiquidProperties& liquid, double power, double radius, double v,
                        double xi) {
-  if (radius > 0.0) return gaussian_steady_gradient(liquid, power, radius, v, xi);
+  if (radius > 0.0) {
+    // Per unit beta: the kernel with beta = 1.
+    kernels::PulseConstants c;
+    c.diffusivity = liquid.diffusivity();
+    c.heat_capacity = liquid.heat_capacity();
+    c.absorption = 1.0;
+    c.beam_radius_squared = radius * radius;
+    return kernels::moving_gaussian_source_gradient(c, power, v, xi);
+  }
   // (3.11) on the axis (|xi| = r), divided by beta.
   const double alpha = liquid.diffusivity();
   const double sigma = v * xi / (2.0 * alpha);

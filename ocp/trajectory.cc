@@ -1,5 +1,7 @@
 #include "marangoni/ocp/trajectory.h"
 
+#include "marangoni/kernels/moving_source.h"
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -28,33 +30,6 @@ Vec2 interpolate(const std::vector<double>& t, const std::vector<Vec2>& v, doubl
   const std::size_t i = std::size_t(it - t.begin());
   const double w = (at - t[i - 1]) / (t[i] - t[i - 1]);
   return (1.0 - w) * v[i - 1] + w * v[i];
-}
-
-// Adaptive Simpson on [a, b] (relative tolerance on the whole integral).
-double simpson(const std::function<double(double)>& f, double a, double b, double fa, double fm,
-               double fb, double whole, double tolerance, int depth) {
-  const double m = 0.5 * (a + b);
-  const double lm = 0.5 * (a + m), rm = 0.5 * (m + b);
-  const double flm = f(lm), frm = f(rm);
-  const double left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
-  const double right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
-  const double delta = left + right - whole;
-  if (depth <= 0 || std::abs(delta) <= 15.0 * tolerance) return left + right + delta / 15.0;
-  return simpson(f, a, m, fa, flm, fm, left, 0.5 * tolerance, depth - 1) +
-         simpson(f, m, b, fm, frm, fb, right, 0.5 * tolerance, depth - 1);
-}
-
-double integrate(const std::function<double(double)>& f, double a, double b, double tolerance) {
-  // Split into panels first so that the adaptive rule sees the peak.
-  constexpr int kPanels = 64;
-  double sum = 0.0;
-  for (int i = 0; i < kPanels; ++i) {
-    const double lo = a + (b - a) * i / kPanels, hi = a + (b - a) * (i + 1) / kPanels;
-    const double flo = f(lo), fhi = f(hi), fmid = f(0.5 * (lo + hi));
-    const double whole = (hi - lo) / 6.0 * (flo + 4.0 * fmid + fhi);
-    sum += simpson(f, lo, hi, flo, fmid, fhi, whole, tolerance / kPanels, 40);
-  }
-  return sum;
 }
 
 }  // namespace
@@ -212,23 +187,12 @@ Resimulation resimulate(const Problem& problem, const Eigen::VectorXd& x, int su
 }
 
 double steady_gradient(const Problem& p, double offset, double speed) {
-  const double alpha = p.liquid.diffusivity();
-  const double r2 = p.beam_radius * p.beam_radius;
-  const double amplitude =
-      (8.0 / std::numbers::pi) * p.liquid.absorption * p.power / p.liquid.heat_capacity();
-  // a = q / (1 - q), q in [0, 1): the whole half-line on a finite interval.
-  const auto integrand = [&](double q) {
-    if (q >= 1.0) return 0.0;
-    const double a = q / (1.0 - q);
-    const double jac = 1.0 / ((1.0 - q) * (1.0 - q));
-    const double d = offset + speed * a;
-    const double s = 8.0 * alpha * a + r2;
-    if (s <= 0.0) return 0.0;
-    const double e = 2.0 * d * d / s;
-    if (e > 700.0) return 0.0;
-    return -amplitude * d / (s * s) * std::exp(-e) * jac;
-  };
-  return integrate(integrand, 0.0, 1.0, 1e-10 * amplitude / std::max(r2, 1e-12));
+  kernels::PulseConstants c;
+  c.diffusivity = p.liquid.diffusivity();
+  c.heat_capacity = p.liquid.heat_capacity();
+  c.absorption = p.liquid.absorption;
+  c.beam_radius_squared = p.beam_radius * p.beam_radius;
+  return kernels::moving_gaussian_source_gradient(c, p.power, speed, offset);
 }
 
 double steady_speed(const Problem& p, double offset) {
