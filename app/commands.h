@@ -83,7 +83,8 @@ struct IdentifyArgs {
   std::vector<double> steady;  // START END, s: steady-state identification (3.16) on that segment
   bool point_source = false;   // --steady: (3.16) as printed, for a point source
   std::string residual = "distance";  // distance (3.3) or position
-  std::string free;      // comma-separated parameter names; empty: gain,drag,radius,bias,velocity
+  std::string free;      // comma-separated parameter names (default: gain,drag,radius,bias,velocity)
+  bool free_given = false;  // --free was on the command line (an empty list is an error)
   std::vector<std::string> bounds;  // NAME=LOW:HIGH
   double bias_guess = 0.5e-3;       // m
   bool no_global = false;

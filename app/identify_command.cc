@@ -3,7 +3,9 @@
 // are in identification/, the data, snippet and archive glue in io/.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
+#include <utility>
 #include <filesystem>
 #include <fstream>
 #include <sys/stat.h>
@@ -37,6 +39,10 @@ int bad(const std::string& what) {
 // "gain,drag,velocity" -> the free mask ("velocity" and "position" are both components).
 bool parse_free(const std::string& list, std::array<bool, id::kParameterCount>* free, std::string* error) {
   free->fill(false);
+  if (list.empty()) {
+    *error = "--free: empty; name the parameters to fit, e.g. --free gain,drag,radius,bias,velocity";
+    return false;
+  }
   std::size_t start = 0;
   while (start <= list.size()) {
     const std::size_t comma = list.find(',', start);
@@ -130,6 +136,18 @@ int run_identify(const IdentifyArgs& args, const std::string& command_line) {
   io::TrackedData data;
   std::string error;
   if (!io::read_tracked(args.data, &data, &error)) return bad(error);
+  if (data.source == io::TrackedSource::kSimulation) {
+    // An archive of identify itself has a /timeseries too (the model's own
+    // prediction): it is no experiment.
+    io::Archive a;
+    if (io::read_archive(args.data, &a, &error)) {
+      for (const auto& [name, d] : a.datasets)
+        if (name.rfind("identification/", 0) == 0 || name.rfind("estimation/", 0) == 0)
+          return bad(fmt::format("{}: an archive of marangoni {} (its /timeseries is a model's, not a tracked "
+                                 "experiment); identify reads tracked CSVs and archives of simulate, mpc and gantry run",
+                                 args.data, name.rfind("identification/", 0) == 0 ? "identify" : "estimate"));
+    }
+  }
   const bool sampled = data.source == io::TrackedSource::kSimulation;
   // Every plant step of a simulation: film it at the camera's rate.
   data.file = args.data;
@@ -154,15 +172,37 @@ int run_identify(const IdentifyArgs& args, const std::string& command_line) {
   }
   const id::Experiment experiment = io::to_experiment(data, scenario.max_power);
   if (!id::validate_experiment(experiment, &error)) return bad(fmt::format("{}: {}", args.data, error));
+  const std::string scenario_name = scenario_path.empty() ? args.data + " (its /scenario/text)" : scenario_path;
+  if (scenario.droplet.thermal_gain == 0.0)
+    return bad(fmt::format("{}: droplet.thermal_gain = 0: the guess of beta b_D must be non-zero (the fit keeps "
+                           "its sign; b_D < 0 pushes the droplet away from the laser)", scenario_name));
+  // Laser and droplet in the dish: data outside the scenario's domain belong to another set-up (or units).
+  const solvers::Box& dish = scenario.domain;
+  for (std::size_t i = 0; i < experiment.size(); ++i) {
+    const bool seen = std::isfinite(experiment.droplet[i].x());
+    for (const auto& [what, at] : {std::pair<const char*, solvers::Vec2>{"laser", experiment.laser[i]},
+                                   std::pair<const char*, solvers::Vec2>{"droplet", experiment.droplet[i]}}) {
+      if (std::string(what) == "droplet" && !seen) continue;
+      if (!dish.contains(at))
+        return bad(fmt::format("{}: frame {} (t = {:.6g} s): the {} at ({:.6g}, {:.6g}) mm is outside the domain of "
+                               "{} (x {:.6g} to {:.6g} mm, y {:.6g} to {:.6g} mm): positions are in m", args.data, i,
+                               experiment.time[i], what, 1e3 * at.x(), 1e3 * at.y(), scenario_name,
+                               1e3 * dish.lower.x(), 1e3 * dish.upper.x(), 1e3 * dish.lower.y(),
+                               1e3 * dish.upper.y()));
+    }
+  }
 
   // ---- Options ----
   id::IdentificationOptions options;
   options.residual = args.residual == "position" ? id::Residual::kPosition : id::Residual::kDistance;
-  if (!args.free.empty() && !parse_free(args.free, &options.free, &error)) return bad(error);
+  if ((args.free_given || !args.free.empty()) && !parse_free(args.free, &options.free, &error)) return bad(error);
   options.initial = io::identification_guess(scenario, experiment, args.bias_guess);
   id::default_bounds(options.initial, &options.lower, &options.upper);
   for (const std::string& b : args.bounds)
     if (!parse_bound(b, &options.lower, &options.upper, &error)) return bad(error);
+  // The velocity guess is computed from the first frames, not given: kept within its bounds.
+  for (int k : {id::kVelocityX, id::kVelocityY})
+    options.initial[k] = std::clamp(options.initial[k], options.lower[k], options.upper[k]);
   options.global_stage = !args.no_global;
   options.global_evaluations = args.global_evaluations;
   options.threads = args.threads;
@@ -174,11 +214,16 @@ int run_identify(const IdentifyArgs& args, const std::string& command_line) {
     options.initial[id::kDrag] = identified.drag;
     if (!scenario.point_source) {
       if (!(identified.radius > 0.0))
-        return bad(fmt::format("--validate {}: laser.radius is missing; the scenario's beam is Gaussian", args.validate));
+        return bad(fmt::format("--validate {}: laser.radius must be given and > 0: the scenario's beam is Gaussian",
+                               args.validate));
       options.initial[id::kRadius] = identified.radius;
     }
   }
   const bool steady = !args.steady.empty();
+  if (args.point_source && !steady) return bad("--point-source applies to --steady only");
+  if (!args.toml.empty() && (validating || steady))
+    return bad("--toml: validation and --steady write no snippet (only the archive)");
+  if (validating && steady) return bad("--validate and --steady are separate modes: use one");
   id::SteadyStateOptions steady_options;
   if (steady) {
     if (args.steady.size() != 2 || !(args.steady[1] > args.steady[0]))
@@ -205,6 +250,9 @@ int run_identify(const IdentifyArgs& args, const std::string& command_line) {
   if (!io::check_output_path(output, inputs, &error)) return bad("--output " + error);
   if (!args.force && exists(output)) return bad(fmt::format("--output {}: exists; --force replaces it", output));
   if (!toml.empty()) {
+    std::error_code ec1, ec2;
+    if (std::filesystem::weakly_canonical(toml, ec1) == std::filesystem::weakly_canonical(output, ec2))
+      return bad(fmt::format("--toml {}: the same file as --output {}", toml, output));
     inputs.push_back(output);
     if (!io::check_output_path(toml, inputs, &error)) return bad("--toml " + error);
     if (!args.force && exists(toml)) return bad(fmt::format("--toml {}: exists; --force replaces it", toml));

@@ -235,7 +235,7 @@ int main(int argc, char** argv) {
   ident->add_flag("--point-source", identify.point_source, "--steady: (3.16) as printed (point source)");
   ident->add_option("--residual", identify.residual, "distance (the seed's 3.3) or position (both coordinates)")
       ->check(CLI::IsMember({"distance", "position"}))->capture_default_str();
-  ident->add_option("--free", identify.free,
+  auto* ident_free = ident->add_option("--free", identify.free,
                     "Parameters to fit, comma-separated: gain, drag, radius, bias, velocity, position "
                     "(default: gain,drag,radius,bias,velocity)");
   ident->add_option("--bound", identify.bounds, "NAME=LOW:HIGH in SI units (repeatable), e.g. radius=0.5e-3:3e-3");
@@ -299,7 +299,10 @@ int main(int argc, char** argv) {
     if (sim->parsed()) return run_simulate(simulate, command_line);
     if (mpc->parsed()) return run_simulate(closed, command_line);
     if (esti->parsed()) return run_estimate(estimate, command_line);
-    if (ident->parsed()) return run_identify(identify, command_line);
+    if (ident->parsed()) {
+      identify.free_given = ident_free->count() > 0;
+      return run_identify(identify, command_line);
+    }
     if (bud->parsed()) return run_budget(budget);
     if (ocp_cmd->parsed()) return run_ocp(ocp_args, command_line);
     if (gan->parsed()) {

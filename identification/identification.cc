@@ -338,8 +338,10 @@ bool validate_experiment(const Experiment& e, std::string* error) {
                          kMinFrames);
     return false;
   }
-  if (std::none_of(e.power.begin(), e.power.end(), [](double p) { return p > 0.0; })) {
-    *error = "the laser is never switched on: nothing excites the droplet, so no parameter can be identified";
+  // The power of frame i acts from t_i to t_{i+1}: the last frame's never acts.
+  if (std::none_of(e.power.begin(), e.power.end() - 1, [](double p) { return p > 0.0; })) {
+    *error = "the laser is never switched on (before the last frame): nothing excites the droplet, so no "
+             "parameter can be identified";
     return false;
   }
   return true;
@@ -528,7 +530,8 @@ IdentificationSummary identify(const Experiment& e, const ModelSetup& setup,
   if (steps > double(o.max_model_steps)) {
     out.message = fmt::format(
         "the model grid would have {:.0f} steps ({} frames x {} steps per frame interval); at most {}: use a larger "
-        "[time] step (the longest frame interval sets the steps per interval) or a shorter experiment",
+        "[time] step (the longest frame interval sets the steps per interval), a shorter experiment, or "
+        "[thermal] compression_tolerance (the pulse sum is O(steps^2) exact)",
         steps, e.size(), setup.substeps, o.max_model_steps);
     return out;
   }
@@ -726,8 +729,18 @@ IdentificationSummary identify(const Experiment& e, const ModelSetup& setup,
     const double se_x = std::sqrt(cov_scaled(j, j));
     const double a = s.to_parameter(std::size_t(j), x[j] - z * se_x), b = s.to_parameter(std::size_t(j), x[j] + z * se_x);
     out.standard_error[k] = se[j];
-    out.lower_interval[k] = std::min(a, b);
-    out.upper_interval[k] = std::max(a, b);
+    // Within the bounds: the parameter cannot lie outside them (and a log-
+    // symmetric interval of a barely determined parameter would overflow).
+    out.lower_interval[k] = std::max(std::min(a, b), o.lower[k]);
+    out.upper_interval[k] = std::min(std::max(a, b), o.upper[k]);
+    if (!std::isfinite(out.lower_interval[k])) out.lower_interval[k] = o.lower[k];
+    if (!std::isfinite(out.upper_interval[k])) out.upper_interval[k] = o.upper[k];
+    if (!std::isfinite(out.standard_error[k])) {
+      out.status = IdentificationSummary::Status::kSingular;
+      out.message = fmt::format("the standard error of {} is not finite: the data do not determine it",
+                                parameter_name(k));
+      return out;
+    }
   }
   std::string at_bound;
   for (long j = 0; j < n; ++j) {

@@ -119,6 +119,15 @@ SteadyStateSummary steady_state_identify(const Experiment& e, const solvers::Liq
   out.lateral = feta.intercept;
   out.distance_drift = fxi.slope;
   out.droplet_speed = fs.slope;
+  // Steady means the droplet keeps pace: its speed is the laser's and the
+  // distance does not drift (within 10 % of v_ss over the segment).
+  if (std::abs(out.droplet_speed - out.speed) > 0.1 * out.speed ||
+      std::abs(out.distance_drift) > 0.1 * out.speed) {
+    out.message = fmt::format("the segment is not steady: the droplet moves at {:.4g} mm/s along the laser's motion, "
+                              "the laser at {:.4g} mm/s (the distance drifts by {:.4g} mm/s); (3.12)-(3.16) need them "
+                              "equal within 10 %", 1e3 * out.droplet_speed, 1e3 * out.speed, 1e3 * out.distance_drift);
+    return out;
+  }
   if (!(out.distance - o.bias > 0.0)) {
     out.message = fmt::format("the droplet is not ahead of the laser (xi_ss - delta = {:.3g} mm): "
                               "a pushed droplet leads the spot", 1e3 * (out.distance - o.bias));

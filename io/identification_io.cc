@@ -163,7 +163,7 @@ bool read_identified(const std::string& path, IdentifiedValues* v, std::string* 
     return false;
   if (!(r.absorption > 0.0) || !(r.drag > 0.0) || r.thermal_gain == 0.0 || r.radius < 0.0) {
     *error = path + ": liquid.absorption and droplet.drag must be > 0, droplet.thermal_gain non-zero, "
-                    "laser.radius >= 0";
+                    "laser.radius > 0 (absent for the point source)";
     return false;
   }
   *v = r;

@@ -98,6 +98,18 @@ printf '[liquid]\nabsorption = 70.7\n[droplet]\nthermal_gain = -7.5e-8\ndrag = n
 expect 2 "droplet.drag" "$bin" identify "$dir/id_exp2.h5" --validate "$bad/p.toml" -o "$bad/a.h5"
 expect 2 "the laser is off" "$bin" identify "$dir/id_exp3.h5" --steady 13 19 -o "$bad/a.h5"
 expect 2 "exists; --force" "$bin" identify "$dir/id_exp1.h5" -o "$dir/e1_id.h5"
+{ echo "t,laser_x,laser_y,laser_on,droplet_x,droplet_y"
+  for i in $(seq 0 20); do echo "$(awk -v i="$i" "BEGIN{print i * 0.125}"),0,0,$([ "$i" -eq 20 ] && echo 1 || echo 0),0,0.00$((2 + i % 3))"; done; } > "$bad/last_on.csv"
+expect 2 "never switched on" "$bin" identify "$bad/last_on.csv" --scenario "$scenarios/id_exp3.toml" -o "$bad/a.h5"
+{ echo "t,laser_x,laser_y,laser_on,droplet_x,droplet_y"
+  for i in $(seq 0 20); do echo "$(awk -v i="$i" "BEGIN{print i * 0.125}"),$([ "$i" -eq 7 ] && echo 1e3 || echo 0),0,1,0,0.00$((2 + i % 3))"; done; } > "$bad/far.csv"
+expect 2 "frame 7 (t = 0.875 s): the laser at (1e+06, 0) mm is outside the domain" "$bin" identify "$bad/far.csv" \
+  --scenario "$scenarios/id_exp3.toml" -o "$bad/a.h5"
+expect 2 "an archive of marangoni identify" "$bin" identify "$dir/e1_id.h5" -o "$bad/a.h5"
+expect 2 "the same file as --output" "$bin" identify "$dir/id_exp1.h5" -o "$bad/same.h5" --toml "$bad/./same.h5"
+expect 2 "--free: empty" "$bin" identify "$dir/id_exp1.h5" --free "" -o "$bad/a.h5"
+expect 2 "not steady" "$bin" identify "$dir/id_steady.h5" --steady 0 1 -o "$bad/a.h5"
+expect 2 "--point-source applies to --steady only" "$bin" identify "$dir/id_steady.h5" --point-source -o "$bad/a.h5"
 # A singular problem: the distance cost cannot see a rotation about EXP3's fixed spot.
 expect 2 "singular" "$bin" identify "$dir/id_exp3.h5" --free gain,drag,radius,bias,velocity,position --no-global \
   -o "$bad/a.h5" --toml "$bad/a.toml" --no-progress

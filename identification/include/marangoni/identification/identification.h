@@ -29,7 +29,7 @@
 // simulations; central, 2n, for the covariance). The covariance is
 // s^2 (J^T J)^-1 with s^2 = RSS / (m - n) (the noise level estimated from
 // the fit), the intervals are x +- z_{(1+c)/2} se_x in the scaled variables x
-// (the logarithm of gain, drag and radius: log-symmetric); the singular values
+// (the logarithm of gain, drag and radius: log-symmetric), cut to the bounds; the singular values
 // of the Jacobian in scaled parameters (each divided by its typical size, or
 // the logarithm of the multiplicative ones) say which combinations the data
 // determine.

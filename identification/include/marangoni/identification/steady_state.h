@@ -89,7 +89,9 @@ struct SteadyStateSummary {
 // From the experiment's frames in [start, end]: laser and droplet positions
 // fitted by straight lines in time, the motion's direction from the laser's.
 // Not ok (with the reason) for a segment of fewer than 5 frames with a
-// droplet, a laser that is off or not moving, or a droplet behind the laser.
+// droplet, a laser that is off or not moving, a droplet that does not keep
+// pace (its speed along the motion or the distance's drift off by more than
+// 10 % of v_ss), or a droplet behind the laser.
 SteadyStateSummary steady_state_identify(const Experiment& experiment,
                                          const solvers::LiquidProperties& liquid,
                                          const SteadyStateOptions& options);
