@@ -136,18 +136,6 @@ int run_identify(const IdentifyArgs& args, const std::string& command_line) {
   io::TrackedData data;
   std::string error;
   if (!io::read_tracked(args.data, &data, &error)) return bad(error);
-  if (data.source == io::TrackedSource::kSimulation) {
-    // An archive of identify itself has a /timeseries too (the model's own
-    // prediction): it is no experiment.
-    io::Archive a;
-    if (io::read_archive(args.data, &a, &error)) {
-      for (const auto& [name, d] : a.datasets)
-        if (name.rfind("identification/", 0) == 0 || name.rfind("estimation/", 0) == 0)
-          return bad(fmt::format("{}: an archive of marangoni {} (its /timeseries is a model's, not a tracked "
-                                 "experiment); identify reads tracked CSVs and archives of simulate, mpc and gantry run",
-                                 args.data, name.rfind("identification/", 0) == 0 ? "identify" : "estimate"));
-    }
-  }
   const bool sampled = data.source == io::TrackedSource::kSimulation;
   // Every plant step of a simulation: film it at the camera's rate.
   data.file = args.data;

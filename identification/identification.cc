@@ -151,49 +151,48 @@ struct Scaling {
 
 // The Jacobian of the residuals (m) with respect to the scaled variables by
 // central differences, one batch of 2n simulations (one-sided at a bound).
-// With `base` (the residuals at x) given: forward differences, n simulations
-// (backward at an upper bound), for the iterations.
+// The Jacobian of the residuals (m) with respect to the scaled variables:
+// central differences, one batch of 2n simulations (one-sided at a bound),
+// for the covariance; or, with `base` given, forward differences (backward at
+// an upper bound) in one batch of n + 1 that also simulates x itself and
+// puts its residuals into *base, for the iterations.
 bool jacobian(BatchSimulator* simulator, const Experiment& e, Residual kind, const Scaling& s,
               const Eigen::VectorXd& x, const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
-              double h, std::size_t m, Eigen::MatrixXd* J, const std::vector<double>* base = nullptr) {
+              double h, std::size_t m, Eigen::MatrixXd* J, std::vector<double>* base = nullptr) {
   const long n = x.size();
+  const bool central = base == nullptr;
   std::vector<ParameterVector> points;
   std::vector<double> plus(static_cast<std::size_t>(n)), minus(static_cast<std::size_t>(n));
+  bool needs_x = !central;  // x itself: forward differences, or a column at a bound
+  points.push_back(s.to_parameters(x.data()));
   for (long j = 0; j < n; ++j) {
     Eigen::VectorXd xp = x, xm = x;
     xp[j] = std::min(x[j] + h, upper[j]);
     xm[j] = std::max(x[j] - h, lower[j]);
-    if (base != nullptr) {
-      // One new point per column: x + h, or x - h at the upper bound.
-      if (xp[j] > x[j]) {
-        xm[j] = x[j];
-        points.push_back(s.to_parameters(xp.data()));
-      } else {
-        xp[j] = x[j];
-        points.push_back(s.to_parameters(xm.data()));
-      }
-    } else {
-      points.push_back(s.to_parameters(xp.data()));
-      points.push_back(s.to_parameters(xm.data()));
-    }
+    if (!central) (xp[j] > x[j] ? xm[j] : xp[j]) = x[j];  // one new point per column
+    if (xp[j] != x[j]) points.push_back(s.to_parameters(xp.data()));
+    if (xm[j] != x[j]) points.push_back(s.to_parameters(xm.data()));
+    needs_x = needs_x || xp[j] == x[j] || xm[j] == x[j];
     plus[std::size_t(j)] = xp[j];
     minus[std::size_t(j)] = xm[j];
   }
+  const std::span<const ParameterVector> batch(points.data() + (needs_x ? 0 : 1), points.size() - (needs_x ? 0 : 1));
   std::vector<Prediction> predictions;
-  simulator->run(points, &predictions);
+  simulator->run(batch, &predictions);
+  std::vector<double> r0;
+  std::size_t next = 0;
+  if (needs_x) {
+    residuals_of(e, predictions[next++], kind, &r0);
+    if (r0.size() != m) return false;
+    for (double v : r0)
+      if (!std::isfinite(v)) return false;
+    if (base != nullptr) *base = r0;
+  }
   J->resize(long(m), n);
   std::vector<double> rp, rm;
   for (long j = 0; j < n; ++j) {
-    if (base == nullptr) {
-      residuals_of(e, predictions[std::size_t(2 * j)], kind, &rp);
-      residuals_of(e, predictions[std::size_t(2 * j + 1)], kind, &rm);
-    } else if (plus[std::size_t(j)] > x[j]) {
-      residuals_of(e, predictions[std::size_t(j)], kind, &rp);
-      rm = *base;
-    } else {
-      rp = *base;
-      residuals_of(e, predictions[std::size_t(j)], kind, &rm);
-    }
+    if (plus[std::size_t(j)] != x[j]) residuals_of(e, predictions[next++], kind, &rp); else rp = r0;
+    if (minus[std::size_t(j)] != x[j]) residuals_of(e, predictions[next++], kind, &rm); else rm = r0;
     const double step = plus[std::size_t(j)] - minus[std::size_t(j)];
     if (rp.size() != m || rm.size() != m || step <= 0.0) return false;
     for (std::size_t i = 0; i < m; ++i) {
@@ -222,23 +221,24 @@ class ExperimentCost final : public ceres::CostFunction {
                 double** jacobians) const override {
     const long n = long(s_.free.size());
     const Eigen::Map<const Eigen::VectorXd> x(parameters[0], n);
-    const ParameterVector p = s_.to_parameters(x.data());
-    std::vector<Prediction> base;
-    simulator_->run(std::span<const ParameterVector>(&p, 1), &base);
     std::vector<double> r;
-    residuals_of(e_, base[0], kind_, &r);
-    if (r.size() != m_) return false;
-    for (std::size_t i = 0; i < m_; ++i) {
-      if (!std::isfinite(r[i])) return false;
-      residuals[i] = 1e3 * r[i];
-    }
     if (jacobians != nullptr && jacobians[0] != nullptr) {
-      // Forward differences while iterating; the covariance's Jacobian is central.
+      // x and its forward differences in one batch; the covariance's Jacobian is central.
       Eigen::MatrixXd J;
       if (!jacobian(simulator_, e_, kind_, s_, x, lower_, upper_, h_, m_, &J, &r)) return false;
       // Ceres' Jacobian is row-major: jacobians[0][i * n + j].
       Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
           jacobians[0], long(m_), n) = 1e3 * J;
+    } else {
+      const ParameterVector p = s_.to_parameters(x.data());
+      std::vector<Prediction> base;
+      simulator_->run(std::span<const ParameterVector>(&p, 1), &base);
+      residuals_of(e_, base[0], kind_, &r);
+    }
+    if (r.size() != m_) return false;
+    for (std::size_t i = 0; i < m_; ++i) {
+      if (!std::isfinite(r[i])) return false;
+      residuals[i] = 1e3 * r[i];
     }
     return true;
   }
@@ -461,7 +461,7 @@ Prediction simulate(const Experiment& e, const ModelSetup& setup, const Paramete
 }
 
 double identification_cost(const Experiment& e, const Prediction& prediction, Residual residual,
-                           const ParameterVector&, std::vector<double>* residuals) {
+                           std::vector<double>* residuals) {
   std::vector<double> r;
   residuals_of(e, prediction, residual, &r);
   const double c = cost_of(r, e.valid_frames());

@@ -348,6 +348,17 @@ bool write_tracked_csv(const std::string& path, const TrackedData& data, std::st
 bool read_tracked_archive(const std::string& path, TrackedData* data, std::string* error) {
   Archive a;
   if (!read_archive(path, &a, error)) return false;
+  // An archive of identify or estimate has a /timeseries too, but it is a
+  // model's trajectory, not what a camera saw.
+  for (const auto& [name, dataset] : a.datasets) {
+    for (const char* group : {"identification/", "estimation/"}) {
+      if (name.rfind(group, 0) != 0) continue;
+      *error = fmt::format("{}: an archive of marangoni {} (its /timeseries is a model's, not a tracked experiment); "
+                           "tracked data are a CSV or an archive of simulate, mpc or gantry run",
+                           path, group[0] == 'i' ? "identify" : "estimate");
+      return false;
+    }
+  }
   TrackedData d;
   const bool ok = a.datasets.count("hw/camera/t") || a.datasets.count("hw/camera/droplet")
                       ? read_gantry(path, a, &d, error)

@@ -106,6 +106,7 @@ expect 2 "never switched on" "$bin" identify "$bad/last_on.csv" --scenario "$sce
 expect 2 "frame 7 (t = 0.875 s): the laser at (1e+06, 0) mm is outside the domain" "$bin" identify "$bad/far.csv" \
   --scenario "$scenarios/id_exp3.toml" -o "$bad/a.h5"
 expect 2 "an archive of marangoni identify" "$bin" identify "$dir/e1_id.h5" -o "$bad/a.h5"
+expect 2 "an archive of marangoni identify" "$bin" estimate "$dir/e1_id.h5" -o "$bad/a.h5"
 expect 2 "the same file as --output" "$bin" identify "$dir/id_exp1.h5" -o "$bad/same.h5" --toml "$bad/./same.h5"
 expect 2 "--free: empty" "$bin" identify "$dir/id_exp1.h5" --free "" -o "$bad/a.h5"
 expect 2 "not steady" "$bin" identify "$dir/id_steady.h5" --steady 0 1 -o "$bad/a.h5"

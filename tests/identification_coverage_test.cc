@@ -107,7 +107,7 @@ TEST(IdentificationCoverage, IntervalsCoverTheTruthOverNoisyReplicates) {
 Eigen::MatrixXd scaled_jacobian(const id::Experiment& e, const id::ModelSetup& setup, const id::ParameterVector& p,
                                 const id::IdentificationOptions& o) {
   std::vector<double> r0;
-  id::identification_cost(e, id::simulate(e, setup, p), id::Residual::kPosition, p, &r0);
+  id::identification_cost(e, id::simulate(e, setup, p), id::Residual::kPosition, &r0);
   Eigen::MatrixXd J(long(r0.size()), id::kParameterCount);
   for (int k = 0; k < id::kParameterCount; ++k) {
     const double h = 1e-5;
@@ -120,8 +120,8 @@ Eigen::MatrixXd scaled_jacobian(const id::Experiment& e, const id::ModelSetup& s
       minus[k] = p[k] - h * o.scale[k];
     }
     std::vector<double> rp, rm;
-    id::identification_cost(e, id::simulate(e, setup, plus), id::Residual::kPosition, plus, &rp);
-    id::identification_cost(e, id::simulate(e, setup, minus), id::Residual::kPosition, minus, &rm);
+    id::identification_cost(e, id::simulate(e, setup, plus), id::Residual::kPosition, &rp);
+    id::identification_cost(e, id::simulate(e, setup, minus), id::Residual::kPosition, &rm);
     for (std::size_t i = 0; i < r0.size(); ++i) J(long(i), k) = (rp[i] - rm[i]) / (2.0 * h);
   }
   return J;
@@ -159,7 +159,7 @@ TEST(IdentificationCoverage, FiniteElementDataBiasTheWeakestCombination) {
     f.summary = id::identify(e, setup, o);
     const Eigen::MatrixXd J = scaled_jacobian(e, setup, truth, o);
     std::vector<double> r;
-    id::identification_cost(e, id::simulate(e, setup, truth), id::Residual::kPosition, truth, &r);
+    id::identification_cost(e, id::simulate(e, setup, truth), id::Residual::kPosition, &r);
     const Eigen::Map<const Eigen::VectorXd> rt(r.data(), long(r.size()));
     const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
     f.predicted = -svd.solve(rt);

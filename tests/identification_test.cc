@@ -63,13 +63,13 @@ TEST(Identification, CostIsTheMeanSquaredDistanceError) {
   p.droplet = {Vec2(3e-3, 4.5e-3), Vec2(0, 0), Vec2(1e-3, 1e-3)};
   p.distance = {5.5e-3, 1.0, 1.5e-3};
   std::vector<double> r;
-  const double j = id::identification_cost(e, p, id::Residual::kDistance, {}, &r);
+  const double j = id::identification_cost(e, p, id::Residual::kDistance, &r);
   // d̂ = 5 mm and 2 mm: residuals 0.5 mm and -0.5 mm over M + 1 = 2 frames.
   ASSERT_EQ(r.size(), 2u);
   EXPECT_NEAR(r[0], 0.5e-3, 1e-18);
   EXPECT_NEAR(r[1], -0.5e-3, 1e-18);
   EXPECT_NEAR(j, 0.25e-6, 1e-20);
-  const double jp = id::identification_cost(e, p, id::Residual::kPosition, {}, &r);
+  const double jp = id::identification_cost(e, p, id::Residual::kPosition, &r);
   ASSERT_EQ(r.size(), 4u);
   EXPECT_NEAR(jp, (0.25e-6 + 1e-6) / 2.0, 1e-20);
 }

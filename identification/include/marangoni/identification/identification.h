@@ -208,8 +208,7 @@ IdentificationSummary identify(const Experiment& experiment, const ModelSetup& s
 // The cost (3.3) and residuals of one parameter vector (for tests and the
 // validation mode's report).
 double identification_cost(const Experiment& experiment, const Prediction& prediction,
-                           Residual residual, const ParameterVector& p,
-                           std::vector<double>* residuals = nullptr);
+                           Residual residual, std::vector<double>* residuals = nullptr);
 
 // Validation (§3.2.2): the identified {gain, drag, radius} fixed, bias and
 // initial velocity (and, if free, the position) fitted to another
