@@ -3,7 +3,7 @@ set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test puls
   subnormal_test thread_chooser_test
   estimation_test dual_estimation_test pattern_search_test reference_path_test path_library_test tracking_mpc_test spot_motion_test hw_test emulator_test tracker_test
   tracked_data_test simulated_gantry_test simulated_faults_test hw_realtime_test emulator_realtime_test
-  identification_test steady_state_test)
+  identification_test steady_state_test mesh_test)
 # The closed-loop path suite: minutes of CPU, one ctest test per case (run in
 # parallel); too slow under the sanitizers (the models are tested there).
 add_executable(tracking_suite_test tracking_suite_test.cc)

@@ -1,0 +1,32 @@
+// 90 mm Petri dish (radius 45 mm, mm units) with a circular obstacle (pillar)
+// of radius 5 mm centred at (15,0); uniform element size 1.5 mm.
+R = 45;
+Point(1) = {0, 0, 0};
+Point(2) = {R, 0, 0};
+Point(3) = {0, R, 0};
+Point(4) = {-R, 0, 0};
+Point(5) = {0, -R, 0};
+Circle(1) = {2, 1, 3};
+Circle(2) = {3, 1, 4};
+Circle(3) = {4, 1, 5};
+Circle(4) = {5, 1, 2};
+Curve Loop(1) = {1, 2, 3, 4};
+Point(11) = {15, 0, 0};
+Point(12) = {20, 0, 0};
+Point(13) = {15, 5, 0};
+Point(14) = {10, 0, 0};
+Point(15) = {15, -5, 0};
+Circle(11) = {12, 11, 13};
+Circle(12) = {13, 11, 14};
+Circle(13) = {14, 11, 15};
+Circle(14) = {15, 11, 12};
+Curve Loop(2) = {11, 12, 13, 14};
+Plane Surface(1) = {1, 2};
+Mesh.MeshSizeExtendFromBoundary = 0;
+Mesh.MeshSizeFromPoints = 0;
+Mesh.MeshSizeFromCurvature = 0;
+Mesh.MeshSizeMin = 1.5;
+Mesh.MeshSizeMax = 1.5;
+Physical Curve("wall", 1) = {1, 2, 3, 4};
+Physical Curve("obstacle", 3) = {11, 12, 13, 14};
+Physical Surface("dish", 2) = {1};

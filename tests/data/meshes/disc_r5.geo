@@ -1,0 +1,21 @@
+// Disc of radius 5 mm centred at (0,0), uniform element size 0.5 mm (mm units).
+R = 5;
+h = 0.5;
+Point(1) = {0, 0, 0};
+Point(2) = {R, 0, 0};
+Point(3) = {0, R, 0};
+Point(4) = {-R, 0, 0};
+Point(5) = {0, -R, 0};
+Circle(1) = {2, 1, 3};
+Circle(2) = {3, 1, 4};
+Circle(3) = {4, 1, 5};
+Circle(4) = {5, 1, 2};
+Curve Loop(1) = {1, 2, 3, 4};
+Plane Surface(1) = {1};
+Mesh.MeshSizeExtendFromBoundary = 0;
+Mesh.MeshSizeFromPoints = 0;
+Mesh.MeshSizeFromCurvature = 0;
+Mesh.MeshSizeMin = h;
+Mesh.MeshSizeMax = h;
+Physical Curve("wall", 1) = {1, 2, 3, 4};
+Physical Surface("disc", 2) = {1};
