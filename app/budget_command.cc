@@ -88,6 +88,7 @@ int run_budget(const BudgetArgs& args) {
   mpc::SimulationOptions so;
   so.duration = std::min(args.warmup, scenario.duration);
   if (scenario.stop_at_boundary) so.droplet_bounds = scenario.domain;
+  if (scenario.stop_at_boundary) so.droplet_mesh = scenario.mesh;
   const auto warm = mpc::simulate(plant, controller, so);
   if (warm.termination == mpc::SimulationSummary::Termination::kNonFinite) {
     fmt::print(stderr, "marangoni budget: {}: the warm-up failed: {}\n", args.scenario, warm.message);

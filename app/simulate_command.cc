@@ -239,6 +239,7 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
   mpc::SimulationOptions options;
   options.duration = scenario.duration;
   if (scenario.stop_at_boundary) options.droplet_bounds = scenario.domain;
+  if (scenario.stop_at_boundary) options.droplet_mesh = scenario.mesh;
   // The truth's tracking (not the controller's estimate): loud failures, the hold error.
   const bool hold = scenario.mpc.objective == mpc::TrackingObjective::kHold;
   std::optional<mpc::TrackingMonitor> monitor;

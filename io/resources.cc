@@ -99,12 +99,29 @@ ResourceEstimate estimate_resources(const Scenario& s) {
                          (mean_terms + (s.has_mpc ? s.mpc.horizon / s.mpc.step : 0.0));
       break;
     }
+    case ThermalModelType::kModal: {
+      model_key = s.domain_shape == DomainShape::kRectangle ? "thermal.element_size" : "thermal.modes";
+      const double n = double(s.mesh ? s.mesh->node_count() : 1);
+      e.unknowns = n;
+      const double m = s.modes == 0 ? n : double(s.modes);
+      model_bytes = 8.0 * n * m + 8.0 * 40 * n;
+      // A moving laser's load (~600 nodes within 4 r_L) and a probe (~20 mode rows).
+      step_seconds = kModeSeconds * m * 60;
+      mpc_step_seconds = kModeSeconds * m * 22;
+      // The eigensolve: dense O(n^3), or Lanczos O(n (2m)^2) (results/fe.md).
+      setup_seconds = s.modes == 0 ? 2e-9 * n * n * n : 2e-9 * n * 4 * m * m;
+      break;
+    }
     case ThermalModelType::kFe:
     case ThermalModelType::kSpectral: {
       model_key = "thermal.element_size";
       const double nx = mesh_count(extent.x(), s.fe.element_size);
       const double ny = mesh_count(extent.y(), s.fe.element_size);
       e.unknowns = std::max(1.0, nx - 1) * std::max(1.0, ny - 1);
+      if (s.mesh) {
+        model_key = s.domain_shape == DomainShape::kRectangle ? "thermal.element_size" : "domain";
+        e.unknowns = double(s.mesh->node_count());
+      }
       if (s.thermal_model == ThermalModelType::kFe) {
         // Nested-dissection fill of a 2D grid: nnz(L) ~ n log2 n (4x, results/fe.md).
         const double nnz = 4.0 * e.unknowns * std::max(1.0, std::log2(e.unknowns));

@@ -9,6 +9,10 @@
 #include <fstream>
 #include <algorithm>
 #include <map>
+#include <mutex>
+#include <stdexcept>
+#include <tuple>
+#include <cstdlib>
 #include <set>
 #include <optional>
 #include <sstream>
@@ -418,7 +422,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
     p.fail("off", fmt::format("= {} s must be at least one time.step = {} s after program.on = {} s", g.off,
                               s.step, g.on));
   auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
-    if (!s.domain.contains(x)) {
+    if (!in_domain(s, x)) {
       p.fail(key, fmt::format("{} {} m lies outside the domain x in [{}, {}], y in [{}, {}] m",
                               what, fmt_vec(x), s.domain.lower.x(), s.domain.upper.x(),
                               s.domain.lower.y(), s.domain.upper.y()));
@@ -458,7 +462,7 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
       }
       for (std::size_t i = 0; i < g.samples.size(); ++i) {
         const auto& row = g.samples[i];
-        if (!s.domain.contains(row.position)) {
+        if (!in_domain(s, row.position)) {
           p.fail("file", fmt::format("{}: row {} puts the laser at {} m, outside the domain",
                                      csv_path, i + 1, fmt_vec(row.position)));
         }
@@ -506,7 +510,7 @@ void read_path(Section& root, const std::string& file, Scenario& s) {
                               "every 0.05 mm)", length, kMaxSamples * 0.05e-3));
   }
   for (std::size_t i = 0; i < g.points.size(); ++i)
-    if (!s.domain.contains(g.points[i]))
+    if (!in_domain(s, g.points[i]))
       p.fail(g.file.empty() ? "points" : "file",
              fmt::format("point {} {} m lies outside the domain", i + 1, fmt_vec(g.points[i])));
   g.fillet_radius = p.number("fillet_radius", Range{0.0, 100.0}, "m, 0 = sharp corners", 0.0);
@@ -551,7 +555,7 @@ void read_ocp(Section& root, Scenario& s) {
   g.trapezoid = o.choice("scheme", {"trapezoid", "euler"}, "trapezoid") == "trapezoid";
   const Vec2 path_end = s.path.points.back();
   g.target = o.vec2("target", kAny, "m", &path_end);
-  if (!s.domain.contains(g.target))
+  if (!in_domain(s, g.target))
     o.fail("target", fmt::format("{} m lies outside the domain [{}, {}] x [{}, {}] m", fmt_vec(g.target),
                                  s.domain.lower.x(), s.domain.upper.x(), s.domain.lower.y(), s.domain.upper.y()));
   if ((g.target - s.droplet_position).norm() < 1e-6)
@@ -673,7 +677,7 @@ void read_mpc(Section& root, Scenario& s) {
   if (g.objective == mpc::TrackingObjective::kHold) {
     g.hold_point_given = m.has("hold_point");
     g.hold_point = g.hold_point_given ? m.vec2("hold_point", Range{-100.0, 100.0}, "m") : s.path.points.back();
-    if (!s.domain.contains(g.hold_point))
+    if (!in_domain(s, g.hold_point))
       m.fail("hold_point", fmt::format("{} m lies outside the domain", fmt_vec(g.hold_point)));
     g.hold_from = m.number("hold_from", Range{0.0, s.duration}, "s, at most time.duration", 0.5 * s.duration);
   } else {
@@ -735,11 +739,63 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
 
   Section domain = root.table("domain", true);
   const Range coordinate{-100.0, 100.0};
-  const Vec2 dx = domain.vec2("x", coordinate, "m");
-  const Vec2 dy = domain.vec2("y", coordinate, "m");
-  if (!(dx.x() + 1e-6 <= dx.y())) domain.fail("x", "must be [min, max] with min + 1e-6 <= max (m)");
-  if (!(dy.x() + 1e-6 <= dy.y())) domain.fail("y", "must be [min, max] with min + 1e-6 <= max (m)");
-  s.domain = {{dx.x(), dy.x()}, {dx.y(), dy.y()}};
+  {
+    const std::string shape = domain.choice("shape", {"rectangle", "disc", "mesh"}, "rectangle");
+    s.domain_shape = shape == "disc" ? DomainShape::kDisc : shape == "mesh" ? DomainShape::kMesh : DomainShape::kRectangle;
+  }
+  if (s.domain_shape == DomainShape::kRectangle) {
+    for (const char* k : {"centre", "radius", "element_size", "wall_element_size", "fine_radius", "file", "scale"})
+      if (domain.has(k)) domain.fail(k, "applies only with domain.shape = \"disc\" or \"mesh\"");
+    const Vec2 dx = domain.vec2("x", coordinate, "m");
+    const Vec2 dy = domain.vec2("y", coordinate, "m");
+    if (!(dx.x() + 1e-6 <= dx.y())) domain.fail("x", "must be [min, max] with min + 1e-6 <= max (m)");
+    if (!(dy.x() + 1e-6 <= dy.y())) domain.fail("y", "must be [min, max] with min + 1e-6 <= max (m)");
+    s.domain = {{dx.x(), dy.x()}, {dx.y(), dy.y()}};
+  } else {
+    for (const char* k : {"x", "y"})
+      if (domain.has(k)) domain.fail(k, "applies only with domain.shape = \"rectangle\" (the mesh gives the extent)");
+    auto mesh = std::make_shared<solvers::Mesh2D>();
+    std::string mesh_error;
+    if (s.domain_shape == DomainShape::kDisc) {
+      for (const char* k : {"file", "scale"})
+        if (domain.has(k)) domain.fail(k, "applies only with domain.shape = \"mesh\"");
+      s.disc_centre = domain.vec2("centre", coordinate, "m");
+      s.disc_radius = domain.number("radius", Range{1e-5, 1.0}, "m");
+      s.disc_element_size = domain.number("element_size", Range{1e-7, 1.0}, "m");
+      s.disc_wall_element_size = domain.number("wall_element_size", Range{1e-7, 1.0}, "m (default element_size)",
+                                               s.disc_element_size);
+      s.disc_fine_radius = domain.number("fine_radius", Range{0.0, 1.0}, "m (default radius: uniform)", s.disc_radius);
+      if (!(s.disc_radius / std::min(s.disc_element_size, s.disc_wall_element_size) <= 4000))
+        domain.fail("element_size", fmt::format("gives more than 4000 rings across the radius {} m; at least {:.3g} m",
+                                                s.disc_radius, s.disc_radius / 4000));
+      if (!solvers::Mesh2D::Disc(s.disc_centre, s.disc_radius, s.disc_element_size, s.disc_fine_radius,
+                                 s.disc_wall_element_size, mesh.get(), &mesh_error))
+        domain.fail("element_size", mesh_error);
+    } else {
+      for (const char* k : {"centre", "radius", "element_size", "wall_element_size", "fine_radius"})
+        if (domain.has(k)) domain.fail(k, "applies only with domain.shape = \"disc\"");
+      s.mesh_file = domain.string("file");
+      s.mesh_scale = domain.number("scale", Range{1e-9, 1e3, true, false}, "m per mesh unit (Gmsh files in mm: 1e-3)", 1e-3);
+      s.mesh_path = (std::filesystem::path(file).parent_path() / s.mesh_file).string();
+      if (!std::filesystem::is_regular_file(s.mesh_path))
+        domain.fail("file", fmt::format("\"{}\": no such mesh file ({})", s.mesh_file, s.mesh_path));
+      if (!solvers::read_gmsh(s.mesh_path, s.mesh_scale, mesh.get(), &mesh_error))
+        domain.fail("file", mesh_error);
+    }
+    if (mesh->node_count() > 2'000'000)
+      domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
+                  fmt::format("the mesh has {} nodes; at most 2e6", mesh->node_count()));
+    s.domain = mesh->bounding_box();
+    s.mesh = std::move(mesh);
+  }
+  {
+    const std::string wall = domain.choice("wall", {"dirichlet", "robin"}, "dirichlet");
+    s.wall = wall == "robin" ? solvers::WallCondition::kRobin : solvers::WallCondition::kDirichlet;
+    if (s.wall == solvers::WallCondition::kRobin)
+      s.wall_heat_transfer = domain.number("wall_heat_transfer", Range{0.0, 1e6}, "W/(m^2 K), 0 = insulated", 0.0);
+    else if (domain.has("wall_heat_transfer"))
+      domain.fail("wall_heat_transfer", "applies only with domain.wall = \"robin\"");
+  }
   s.stop_at_boundary = domain.boolean("stop_at_boundary", true);
   domain.finish();
 
@@ -762,7 +818,7 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       "drag", Range{1e-15, 1e3},
       s.droplet.drag_law == solvers::DragLaw::kQuadratic ? "kg/m (quadratic)" : "kg/s (linear)");
   s.droplet_position = droplet.vec2("position", kAny, "m");
-  if (!s.domain.contains(s.droplet_position)) {
+  if (!in_domain(s, s.droplet_position)) {
     droplet.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.droplet_position)));
   }
   const Vec2 at_rest = Vec2::Zero();
@@ -808,7 +864,7 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     s.gantry_position_given = gantry.has("position");
     if (s.gantry_position_given) {
       s.gantry_position = gantry.vec2("position", kAny, "m");
-      if (!s.domain.contains(s.gantry_position))
+      if (!in_domain(s, s.gantry_position))
         gantry.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.gantry_position)));
     }
   } else {
@@ -821,7 +877,7 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       gantry.fail("position", "applies only with gantry.dynamics = true or an [mpc] section");
     if (s.gantry_position_given) {
       s.gantry_position = gantry.vec2("position", kAny, "m");
-      if (!s.domain.contains(s.gantry_position))
+      if (!in_domain(s, s.gantry_position))
         gantry.fail("position", fmt::format("{} m lies outside the domain", fmt_vec(s.gantry_position)));
     }
   }
@@ -829,24 +885,45 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
 
   Section thermal = root.table("thermal", false);
   {
-    const std::string model = thermal.choice("model", {"pulse_sum", "fe", "spectral"}, "pulse_sum");
+    const std::string model = thermal.choice("model", {"pulse_sum", "fe", "spectral", "modal"}, "pulse_sum");
     s.thermal_model = model == "fe"         ? ThermalModelType::kFe
                       : model == "spectral" ? ThermalModelType::kSpectral
+                      : model == "modal"    ? ThermalModelType::kModal
                                             : ThermalModelType::kPulseSum;
+    const bool mesh_domain = s.domain_shape != DomainShape::kRectangle;
+    if (mesh_domain && (s.thermal_model == ThermalModelType::kPulseSum || s.thermal_model == ThermalModelType::kSpectral))
+      thermal.fail("model", fmt::format("= \"{}\" needs the rectangle: on a {} domain use \"fe\" or \"modal\"", model,
+                                        s.domain_shape == DomainShape::kDisc ? "disc" : "mesh"));
+    if (s.wall == solvers::WallCondition::kRobin &&
+        (s.thermal_model == ThermalModelType::kPulseSum || s.thermal_model == ThermalModelType::kSpectral))
+      thermal.fail("model", fmt::format("= \"{}\" has no Robin wall (domain.wall = \"robin\"): use \"fe\" or \"modal\"", model));
   }
   if (s.thermal_model == ThermalModelType::kPulseSum) {
     s.quadrature = enum_of(thermal.choice("quadrature", names_of(kQuadratures, "left"), "left"),
                            kQuadratures);
     s.compression_tolerance =
         thermal.number("compression_tolerance", Range{0.0, 0.1}, "relative, 0 = exact", 0.0);
-    for (const char* k : {"element_size", "load", "gradient", "modes", "time_step"})
-      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\" or \"spectral\"");
+    for (const char* k : {"element_size", "load", "gradient", "modes", "time_step", "modal_cache"})
+      if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"fe\", \"spectral\" or \"modal\"");
   } else {
-    s.fe.element_size = thermal.number("element_size", Range{1e-7, 1.0}, "m");
-    solvers::RectMesh probe;
-    std::string mesh_error;
-    if (!solvers::RectMesh::Create(s.domain, s.fe.element_size, &probe, &mesh_error))
-      thermal.fail("element_size", mesh_error);
+    if (s.domain_shape == DomainShape::kRectangle) {
+      s.fe.element_size = thermal.number("element_size", Range{1e-7, 1.0}, "m");
+      solvers::RectMesh probe;
+      std::string mesh_error;
+      if (!solvers::RectMesh::Create(s.domain, s.fe.element_size, &probe, &mesh_error))
+        thermal.fail("element_size", mesh_error);
+      if (s.thermal_model == ThermalModelType::kModal || s.wall == solvers::WallCondition::kRobin) {
+        // The rectangle of Q4 cells as a Mesh2D (the modal basis, the Robin wall).
+        if (!(double(probe.nx() + 1) * double(probe.ny() + 1) <= 2e6))
+          thermal.fail("element_size", "gives more than 2e6 nodes");
+        auto mesh = std::make_shared<solvers::Mesh2D>();
+        if (!solvers::Mesh2D::Rectangle(s.domain, s.fe.element_size, false, mesh.get(), &mesh_error))
+          thermal.fail("element_size", mesh_error);
+        s.mesh = std::move(mesh);
+      }
+    } else if (thermal.has("element_size")) {
+      thermal.fail("element_size", "applies only to the rectangle: the disc's is domain.element_size, a mesh file's its own");
+    }
     s.fe.load = thermal.choice("load", {"quadrature", "partition"}, "quadrature") == "partition"
                     ? solvers::FeLoadRule::kPartition
                     : solvers::FeLoadRule::kQuadrature;
@@ -865,10 +942,34 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
         thermal.fail("modes", "must be two whole numbers [mx, my] (0 = all)");
       s.modes_x = std::size_t(modes.x());
       s.modes_y = std::size_t(modes.y());
+    } else if (s.thermal_model == ThermalModelType::kModal) {
+      s.modal_step = thermal.choice("time_step", {"crank_nicolson", "exponential"}, "crank_nicolson") == "exponential"
+                         ? solvers::ModalStep::kExponential
+                         : solvers::ModalStep::kCrankNicolson;
+      std::size_t unknowns = 0;
+      for (std::size_t i = 0; i < s.mesh->node_count(); ++i)
+        unknowns += s.wall == solvers::WallCondition::kRobin || !s.mesh->on_boundary(i);
+      const long modes = thermal.integer("modes", 0, 1'000'000, 0);
+      if (modes == 0 && unknowns > 4000)
+        thermal.fail("modes", fmt::format("= 0 (all) on a mesh of {} unknowns needs a dense eigensolve of O(n^3); "
+                                          "ask for the lowest few hundred or thousand modes", unknowns));
+      if (modes > 0 && std::size_t(modes) > unknowns)
+        thermal.fail("modes", fmt::format("= {} exceeds the mesh's {} unknowns (0 = all)", modes, unknowns));
+      if (modes > 0 && std::size_t(modes) < unknowns && unknowns > 2500 && std::size_t(2 * modes + 1) > unknowns)
+        thermal.fail("modes", fmt::format("= {} of {} unknowns: at most {} (the Lanczos solver), or 0 for all",
+                                          modes, unknowns, (unknowns - 1) / 2));
+      if (double(modes == 0 ? unknowns : std::size_t(modes)) * double(unknowns) * 8.0 > 8e9)
+        thermal.fail("modes", "the modes would take more than 8 GB");
+      s.modes = std::size_t(modes);
+      s.modal_cache = thermal.boolean("modal_cache", true);
+      s.modal_forecast_load_interpolated =
+          thermal.choice("forecast_load", {"interpolated", "exact"}, "interpolated") == "interpolated";
     } else {
-      for (const char* k : {"modes", "time_step"})
-        if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"spectral\"");
+      for (const char* k : {"modes", "time_step", "modal_cache", "forecast_load"})
+        if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"spectral\" or \"modal\"");
     }
+    if (s.thermal_model != ThermalModelType::kModal && thermal.has("modal_cache"))
+      thermal.fail("modal_cache", "applies only with thermal.model = \"modal\"");
   }
   thermal.finish();
 
@@ -975,7 +1076,13 @@ bool Scenario::operator==(const Scenario& o) const {
          quadrature == o.quadrature && compression_tolerance == o.compression_tolerance &&
          fe.element_size == o.fe.element_size && fe.load == o.fe.load &&
          fe.gradient == o.fe.gradient && modal_step == o.modal_step && modes_x == o.modes_x &&
-         modes_y == o.modes_y &&
+         modes_y == o.modes_y && modes == o.modes && modal_cache == o.modal_cache &&
+         modal_forecast_load_interpolated == o.modal_forecast_load_interpolated &&
+         domain_shape == o.domain_shape && disc_centre == o.disc_centre && disc_radius == o.disc_radius &&
+         disc_element_size == o.disc_element_size && disc_wall_element_size == o.disc_wall_element_size &&
+         disc_fine_radius == o.disc_fine_radius && mesh_scale == o.mesh_scale &&
+         (domain_shape != DomainShape::kMesh || std::filesystem::absolute(mesh_path) == std::filesystem::absolute(o.mesh_path)) &&
+         wall == o.wall && wall_heat_transfer == o.wall_heat_transfer &&
          has_mpc == o.has_mpc && (has_mpc ? mpc == o.mpc && path == o.path : program == o.program) &&
          has_hardware == o.has_hardware && (!has_hardware || hardware == o.hardware) &&
          has_ocp == o.has_ocp && (!has_ocp || ocp == o.ocp) &&
@@ -1139,6 +1246,7 @@ std::vector<std::string> scenario_inputs(const Scenario& s, const std::string& f
   const auto base = std::filesystem::path(file).parent_path();
   if (!s.has_mpc && s.program.type == ProgramType::kCsv) out.push_back((base / s.program.file).string());
   if (s.has_mpc && !s.path.file.empty()) out.push_back((base / s.path.file).string());
+  if (s.domain_shape == DomainShape::kMesh) out.push_back(s.mesh_path);
   return out;
 }
 
@@ -1195,8 +1303,26 @@ std::string to_toml(const Scenario& s) {
   }
   if (s.gantry_position_given) line("position = " + vec(s.gantry_position) + "  # m");
   line("\n[domain]");
-  line("x = " + vec({s.domain.lower.x(), s.domain.upper.x()}) + "  # m");
-  line("y = " + vec({s.domain.lower.y(), s.domain.upper.y()}) + "  # m");
+  if (s.domain_shape == DomainShape::kRectangle) {
+    line("x = " + vec({s.domain.lower.x(), s.domain.upper.x()}) + "  # m");
+    line("y = " + vec({s.domain.lower.y(), s.domain.upper.y()}) + "  # m");
+  } else if (s.domain_shape == DomainShape::kDisc) {
+    line("shape = \"disc\"");
+    line("centre = " + vec(s.disc_centre) + "  # m");
+    line("radius = " + num(s.disc_radius) + "  # m");
+    line("element_size = " + num(s.disc_element_size) + "  # m");
+    line("wall_element_size = " + num(s.disc_wall_element_size) + "  # m");
+    line("fine_radius = " + num(s.disc_fine_radius) + "  # m");
+  } else {
+    line("shape = \"mesh\"");
+    // Absolute: the TOML is read back from an archive, not beside the scenario.
+    line("file = " + str(std::filesystem::absolute(s.mesh_path).lexically_normal().string()));
+    line("scale = " + num(s.mesh_scale) + "  # m per mesh unit");
+  }
+  if (s.wall == solvers::WallCondition::kRobin) {
+    line("wall = \"robin\"");
+    line("wall_heat_transfer = " + num(s.wall_heat_transfer) + "  # W/(m^2 K)");
+  }
   line(std::string("stop_at_boundary = ") + (s.stop_at_boundary ? "true" : "false"));
   line("\n[time]");
   line("duration = " + num(s.duration) + "  # s");
@@ -1207,13 +1333,21 @@ std::string to_toml(const Scenario& s) {
     line("quadrature = " + str(name_of(s.quadrature, kQuadratures)));
     line("compression_tolerance = " + num(s.compression_tolerance) + "  # relative, 0 = exact");
   } else {
-    line(s.thermal_model == ThermalModelType::kFe ? "model = \"fe\"" : "model = \"spectral\"");
-    line("element_size = " + num(s.fe.element_size) + "  # m");
+    line(s.thermal_model == ThermalModelType::kFe      ? "model = \"fe\""
+         : s.thermal_model == ThermalModelType::kModal ? "model = \"modal\""
+                                                        : "model = \"spectral\"");
+    if (s.domain_shape == DomainShape::kRectangle) line("element_size = " + num(s.fe.element_size) + "  # m");
     line(std::string("load = ") + (s.fe.load == solvers::FeLoadRule::kPartition ? "\"partition\"" : "\"quadrature\""));
     line(std::string("gradient = ") + (s.fe.gradient == solvers::FeGradient::kElement ? "\"element\"" : "\"recovered\""));
     if (s.thermal_model == ThermalModelType::kSpectral) {
       line(std::string("time_step = ") + (s.modal_step == solvers::ModalStep::kExponential ? "\"exponential\"" : "\"crank_nicolson\""));
       line(fmt::format("modes = [{}, {}]  # 0 = all", s.modes_x, s.modes_y));
+    }
+    if (s.thermal_model == ThermalModelType::kModal) {
+      line(std::string("time_step = ") + (s.modal_step == solvers::ModalStep::kExponential ? "\"exponential\"" : "\"crank_nicolson\""));
+      line(fmt::format("modes = {}  # 0 = all", s.modes));
+      line(std::string("modal_cache = ") + (s.modal_cache ? "true" : "false"));
+      line(std::string("forecast_load = ") + (s.modal_forecast_load_interpolated ? "\"interpolated\"" : "\"exact\""));
     }
   }
   if (s.has_mpc) {
@@ -1289,7 +1423,73 @@ std::string to_toml(const Scenario& s) {
   return o;
 }
 
+bool in_domain(const Scenario& s, const Vec2& x) {
+  return s.domain.contains(x) && (!s.mesh || s.mesh->contains(x));
+}
+
+std::string modal_cache_dir() {
+  if (const char* d = std::getenv("MARANGONI_CACHE"); d && *d) return d;
+  if (const char* d = std::getenv("XDG_CACHE_HOME"); d && *d) return (std::filesystem::path(d) / "marangoni").string();
+  if (const char* d = std::getenv("HOME"); d && *d) return (std::filesystem::path(d) / ".cache" / "marangoni").string();
+  return "";
+}
+
+namespace {
+
+// One eigensolve per mesh and parameters in a process (the plant's model, the
+// MPC's model plant, `budget`'s copies share it); the disk cache across runs.
+std::shared_ptr<const solvers::ModalBasis> shared_basis(const Scenario& s, const solvers::MeshSpace& space,
+                                                        std::string* error) {
+  static std::mutex mutex;
+  static std::map<std::tuple<const solvers::Mesh2D*, int, double, std::size_t>, std::shared_ptr<const solvers::ModalBasis>> memo;
+  const double ratio = s.wall_heat_transfer / s.liquid.conductivity;
+  const auto key = std::make_tuple(s.mesh.get(), int(s.wall), ratio, s.modes);
+  std::lock_guard lock(mutex);
+  if (auto it = memo.find(key); it != memo.end()) return it->second;
+  solvers::ModalBasisOptions o;
+  o.modes = s.modes;
+  if (s.modal_cache) o.cache_dir = modal_cache_dir();
+  auto basis = solvers::compute_modal_basis(space, ratio, o, nullptr, error);
+  if (basis) memo.emplace(key, basis);
+  return basis;
+}
+
+}  // namespace
+
 std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std::string* warning) {
+  if ((s.thermal_model == ThermalModelType::kFe && s.mesh) || s.thermal_model == ThermalModelType::kModal) {
+    std::string error;
+    if (s.thermal_model == ThermalModelType::kFe) {
+      solvers::MeshFeOptions o;
+      o.load = s.fe.load;
+      o.gradient = s.fe.gradient;
+      o.wall = s.wall;
+      o.wall_heat_transfer = s.wall_heat_transfer;
+      auto fe = solvers::MeshFeThermalModel::Create(s.liquid, s.beam, s.mesh, o, &error);
+      if (!fe) throw std::runtime_error("the FE model on the mesh: " + error);
+      if (warning) *warning = fe->warning();
+      return fe;
+    }
+    solvers::ModalOptions o;
+    o.load = s.fe.load;
+    o.gradient = s.fe.gradient;
+    o.wall = s.wall;
+    o.wall_heat_transfer = s.wall_heat_transfer;
+    o.time_step = s.modal_step;
+    o.truncation_estimate = false;  // tests and `marangoni bench` measure it
+    o.interpolated_forecast_load = s.modal_forecast_load_interpolated;
+    const solvers::MeshSpace space(s.mesh, s.wall);
+    auto basis = shared_basis(s, space, &error);
+    if (!basis) throw std::runtime_error("the modal basis: " + error);
+    auto m = solvers::ModalThermalModel::Create(s.liquid, s.beam, space, std::move(basis), o, &error);
+    if (!m) throw std::runtime_error("the modal model: " + error);
+    // The forecast's load table is setup, like the eigenpairs: built here, not in the first solve.
+    if (o.interpolated_forecast_load && s.has_mpc) m->interpolated_modal_load(s.mesh->nodes()[0]);
+    if (warning && s.beam.radius > 0.0 && s.mesh->max_edge() > s.beam.radius)
+      *warning = "the mesh has edges longer than the beam radius r_L: where the laser crosses them the "
+                 "Gaussian load is under-resolved";
+    return m;
+  }
   if (s.thermal_model == ThermalModelType::kFe) {
     std::string error;
     auto fe = solvers::FeThermalModel::Create(s.liquid, s.beam, s.domain, s.fe, &error);

@@ -156,6 +156,7 @@ bool synthesize_experiment(const Scenario& scenario, const SyntheticOptions& opt
   mpc::SimulationOptions o;
   o.duration = options.duration > 0.0 ? options.duration : scenario.duration;
   if (s.stop_at_boundary) o.droplet_bounds = s.domain;
+  if (s.stop_at_boundary) o.droplet_mesh = s.mesh;
   o.observe = [&record_](const solvers::Plant& p) { record(p.state(), &record_); };
   const mpc::SimulationSummary summary = mpc::simulate(plant, *controller, o);
   if (summary.termination == mpc::SimulationSummary::Termination::kNonFinite) {

@@ -62,6 +62,7 @@ TrackingCaseResult run_tracking_case(const Scenario& base, const mpc::PathCase& 
   mpc::SimulationOptions o;
   o.duration = time_limit;
   o.droplet_bounds = s.domain;
+  o.droplet_mesh = s.mesh;
   o.observe = [&monitor](const solvers::Plant& p) { monitor.update(p.state().time, p.state().droplet.position); };
   o.finished = [&monitor](const solvers::Plant&) { return monitor.reached_end(); };
   const mpc::SimulationSummary sum = mpc::simulate(plant, *loop.controller, o);

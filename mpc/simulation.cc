@@ -58,7 +58,8 @@ SimulationSummary simulate(solvers::Plant& plant, Controller& controller,
                                     bad, "non-finite", plant.state().time, k + 1);
       break;
     }
-    if (options.droplet_bounds && !options.droplet_bounds->contains(plant.state().droplet.position)) {
+    if ((options.droplet_bounds && !options.droplet_bounds->contains(plant.state().droplet.position)) ||
+        (options.droplet_mesh && !options.droplet_mesh->contains(plant.state().droplet.position))) {
       summary.termination = SimulationSummary::Termination::kLeftDomain;
       summary.message = "the droplet left the domain";
       break;

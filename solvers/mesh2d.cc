@@ -523,6 +523,15 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
   SparseLoad load;
   for (int c : near) {
     const Cell& e = cells_[std::size_t(c)];
+    {
+      // Skip a cell whose nearest point is beyond the reach (the square's corners).
+      Vec2 lo = nodes_[std::size_t(e.node[0])], hi = lo;
+      for (int k = 1; k < e.size(); ++k) {
+        lo = lo.cwiseMin(nodes_[std::size_t(e.node[k])]);
+        hi = hi.cwiseMax(nodes_[std::size_t(e.node[k])]);
+      }
+      if ((x.cwiseMax(lo).cwiseMin(hi) - x).squaredNorm() > reach * reach) continue;
+    }
     if (e.size() == 3) {
       const Vec2 &p0 = nodes_[std::size_t(e.node[0])], &p1 = nodes_[std::size_t(e.node[1])], &p2 = nodes_[std::size_t(e.node[2])];
       const double area = 0.5 * cross(p1 - p0, p2 - p0);
@@ -544,7 +553,14 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
       for (int a = 0; a < 4; ++a) load.emplace_back(e.node[a], f[a]);
     }
   }
-  return merged(std::move(load));
+  load = merged(std::move(load));
+  // Loads below 1e-12 of the largest (the Gaussian's tail beyond ~3.7 r_L) are
+  // dropped: they change no field by more than that, and every consumer
+  // (a modal transform, a right-hand side) pays per entry.
+  double peak_load = 0.0;
+  for (const auto& e : load) peak_load = std::max(peak_load, std::abs(e.second));
+  std::erase_if(load, [&](const auto& e) { return std::abs(e.second) < 1e-12 * peak_load; });
+  return load;
 }
 
 SparseLoad Mesh2D::gaussian_load_partition(const Vec2& x, double rl) const {

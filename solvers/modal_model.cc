@@ -267,6 +267,18 @@ std::unique_ptr<ModalThermalModel> ModalThermalModel::Create(const LiquidPropert
   m->a_ = Eigen::VectorXd::Zero(m->basis_->phi.cols());
   Eigen::SparseMatrix<double> kbar;
   space.matrices(options.wall_heat_transfer / liquid.conductivity, &m->mbar_, &kbar);
+  if (options.gradient == FeGradient::kRecovered) {
+    // G Phi with G the recovery operators restricted to the free columns.
+    Eigen::SparseMatrix<double> gx, gy;
+    space.mesh().recovery_operators(&gx, &gy);
+    std::vector<Eigen::Triplet<double>> restrict;
+    for (std::size_t i = 0; i < space.free_count(); ++i) restrict.emplace_back(space.node_of(i), int(i), 1.0);
+    Eigen::SparseMatrix<double> r(Eigen::Index(space.mesh().node_count()), Eigen::Index(space.free_count()));
+    r.setFromTriplets(restrict.begin(), restrict.end());
+    const Eigen::MatrixXd phi = m->basis_->phi;
+    m->gx_phi_ = std::make_shared<const RowMatrix>(RowMatrix(gx * (r * phi)));
+    m->gy_phi_ = std::make_shared<const RowMatrix>(RowMatrix(gy * (r * phi)));
+  }
   if (m->modes() < m->basis_->full_size && options.truncation_estimate) {
     m->mass_factor_ = SparseCholesky::Create(m->mbar_, CholeskyOptions{}, error);
     if (!m->mass_factor_) return nullptr;
@@ -319,6 +331,22 @@ Eigen::VectorXd ModalThermalModel::modal_load(const Vec2& x) const {
   return g;
 }
 
+Eigen::VectorXd ModalThermalModel::interpolated_modal_load(const Vec2& x) const {
+  LoadTable& t = *load_table_;
+  std::call_once(t.once, [&] {
+    const std::size_t n = space_.mesh().node_count();
+    t.rows.resize(Eigen::Index(n), a_.size());
+#pragma omp parallel for schedule(dynamic, 64)
+    for (long i = 0; i < long(n); ++i) t.rows.row(i) = modal_load(space_.mesh().nodes()[std::size_t(i)]).transpose();
+  });
+  CellPoint p;
+  if (!space_.mesh().locate(x, &p)) return modal_load(x);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(a_.size());
+  for (int a = 0; a < p.count; ++a)
+    g += p.shape[std::size_t(a)] * t.rows.row(p.node[std::size_t(a)]).transpose();
+  return g;
+}
+
 double ModalThermalModel::discarded_load_norm(const Vec2& x) const {
   if (!mass_factor_) return 0.0;
   const SparseLoad load = mesh_load(space_, liquid_, beam_, options_.load, x);
@@ -358,15 +386,7 @@ void ModalThermalModel::step(double dt, const Vec2& from, const Vec2& to, double
 }
 
 void ModalThermalModel::probe(const Vec2& x, double* temperature, Vec2* gradient) const {
-  MeshSpace::Stencil s;
-  *temperature = 0.0;
-  *gradient = Vec2::Zero();
-  if (!space_.stencil(x, options_.gradient, &s)) return;
-  for (std::size_t j = 0; j < s.free.size(); ++j) {
-    const double v = basis_->phi.row(s.free[j]).dot(a_);
-    *temperature += s.value[j] * v;
-    *gradient += s.grad[j] * v;
-  }
+  probe_modes(x, a_, temperature, gradient);
 }
 
 double ModalThermalModel::temperature_at(const Vec2& x) const {
@@ -446,7 +466,10 @@ class ModalForecastBatch final : public ForecastBatch {
     loads_.resize(m, k_);
     own_ = Eigen::MatrixXd::Zero(m, k_);
     for (Eigen::Index c = 0; c < k_; ++c) {
-      loads_.col(c) = f.gain_.cwiseProduct(f.model_.modal_load(laser[std::size_t(c)]));
+      const Vec2& x = laser[std::size_t(c)];
+      loads_.col(c) = f.gain_.cwiseProduct(f.model_.options().interpolated_forecast_load
+                                               ? f.model_.interpolated_modal_load(x)
+                                               : f.model_.modal_load(x));
       if (!power_scale.empty()) loads_.col(c) *= power_scale[std::size_t(c)];
     }
   }
@@ -461,18 +484,10 @@ class ModalForecastBatch final : public ForecastBatch {
     probe(droplet, gradient, temperature);
   }
   void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient, std::span<double> temperature) override {
-    const auto& phi = f_.model_.basis().phi;
     for (Eigen::Index c = 0; c < k_; ++c) {
       const auto ci = std::size_t(c);
-      gradient[ci] = Vec2::Zero();
-      temperature[ci] = 0.0;
-      if (!f_.model_.space().stencil(droplet[ci], f_.model_.options().gradient, &s_)) continue;
       a_ = f_.free_.col(done_) + own_.col(c);
-      for (std::size_t j = 0; j < s_.free.size(); ++j) {
-        const double v = phi.row(s_.free[j]).dot(a_);
-        temperature[ci] += s_.value[j] * v;
-        gradient[ci] += s_.grad[j] * v;
-      }
+      f_.model_.probe_modes(droplet[ci], a_, &temperature[ci], &gradient[ci]);
     }
   }
 
@@ -481,7 +496,6 @@ class ModalForecastBatch final : public ForecastBatch {
   Eigen::Index k_;
   Eigen::MatrixXd loads_, own_;  // m x K
   Eigen::VectorXd a_;
-  MeshSpace::Stencil s_;
   int done_ = 0;
 };
 

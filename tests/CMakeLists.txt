@@ -240,3 +240,15 @@ set_tests_properties(hostile_corpus PROPERTIES LABELS "no_sanitize;hostile" TIME
 add_executable(liquid_dual_test liquid_dual_test.cc)
 target_link_libraries(liquid_dual_test PRIVATE marangoni::estimation GTest::gtest GTest::gtest_main marangoni_warnings)
 gtest_discover_tests(liquid_dual_test DISCOVERY_TIMEOUT 60)
+
+# The real dish (issue 17): malformed meshes and points outside the mesh exit 2
+# naming file, line and reason; the open-loop dish preset runs; the §4.5 MPC
+# on the Gmsh dish with the modal FE model follows its path (the eigenpairs
+# cached in the build tree).
+add_test(NAME dish_cli
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_cli.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR})
+add_test(NAME e2e_dish_mpc
+  COMMAND $<TARGET_FILE:marangoni> mpc ${CMAKE_SOURCE_DIR}/scenarios/dish_sec45_mpc.toml
+          -o ${CMAKE_BINARY_DIR}/e2e_dish_mpc.h5 --no-progress)
+set_tests_properties(e2e_dish_mpc PROPERTIES LABELS no_sanitize TIMEOUT 900
+  ENVIRONMENT "MARANGONI_CACHE=${CMAKE_BINARY_DIR}/modal-cache")

@@ -18,6 +18,9 @@
 #include "marangoni/solvers/droplet.h"
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/gantry.h"
+#include "marangoni/solvers/mesh2d.h"
+#include "marangoni/solvers/mesh_fe_model.h"
+#include "marangoni/solvers/modal_model.h"
 #include "marangoni/solvers/pulse_sum_model.h"
 #include "marangoni/solvers/spectral_model.h"
 
@@ -26,7 +29,9 @@ namespace marangoni::io {
 using solvers::Vec2;
 
 enum class ProgramType { kFixed, kLine, kWaypoints, kCsv };
-enum class ThermalModelType { kPulseSum, kFe, kSpectral };
+enum class ThermalModelType { kPulseSum, kFe, kSpectral, kModal };
+// [domain] shape: the rectangle x, y; a disc (in-project mesh); a Gmsh mesh file.
+enum class DomainShape { kRectangle, kDisc, kMesh };
 
 struct ProgramSpec {
   ProgramType type = ProgramType::kFixed;
@@ -190,8 +195,21 @@ struct Scenario {
   bool gantry_position_given = false;
   Vec2 gantry_position = Vec2::Zero();
   double position_gain = 0.0;  // 1/s, 0 = 1/dt
-  solvers::Box domain;
+  solvers::Box domain;           // the rectangle, or the mesh's bounding box
   bool stop_at_boundary = true;  // end the run when the droplet leaves the domain
+  DomainShape domain_shape = DomainShape::kRectangle;
+  Vec2 disc_centre = Vec2::Zero();   // m
+  double disc_radius = 0.0;          // m
+  double disc_element_size = 0.0;    // m, h up to disc_fine_radius
+  double disc_wall_element_size = 0.0;  // m, h at the wall (graded linearly)
+  double disc_fine_radius = 0.0;     // m
+  std::string mesh_file;             // as written (relative to the scenario file)
+  std::string mesh_path;             // resolved
+  double mesh_scale = 1e-3;          // m per mesh unit (Gmsh files in mm)
+  solvers::WallCondition wall = solvers::WallCondition::kDirichlet;
+  double wall_heat_transfer = 0.0;   // h_w, W/(m^2 K), robin
+  // The mesh of a disc or mesh domain (built and validated when loading).
+  std::shared_ptr<const solvers::Mesh2D> mesh;
   double duration = 0.0;  // s
   double step = 0.0;      // s
   ThermalModelType thermal_model = ThermalModelType::kPulseSum;
@@ -200,6 +218,9 @@ struct Scenario {
   solvers::FeOptions fe;               // thermal.model = "fe" or "spectral"
   solvers::ModalStep modal_step = solvers::ModalStep::kCrankNicolson;  // "spectral"
   std::size_t modes_x = 0, modes_y = 0;                                 // "spectral", 0 = all
+  std::size_t modes = 0;       // "modal": the lowest `modes` (0 = all)
+  bool modal_cache = true;     // "modal": keep the eigenpairs on disk (modal_cache_dir())
+  bool modal_forecast_load_interpolated = true;  // "modal": forecast_load = "interpolated" | "exact"
   ProgramSpec program;        // when has_mpc is false
   bool has_mpc = false;       // [mpc] instead of [program]
   MpcSpec mpc;
@@ -235,6 +256,12 @@ std::vector<std::string> scenario_inputs(const Scenario& scenario, const std::st
 
 // The scenario as TOML that parse_scenario reads back to an equal Scenario.
 std::string to_toml(const Scenario& scenario);
+
+// Whether x lies in the scenario's domain (the rectangle, or inside the mesh).
+bool in_domain(const Scenario& s, const Vec2& x);
+// Where "modal" scenarios cache their eigenpairs: $MARANGONI_CACHE, else
+// $XDG_CACHE_HOME/marangoni, else ~/.cache/marangoni.
+std::string modal_cache_dir();
 
 // The objects a scenario describes. make_thermal_model may set *warning
 // (e.g. a mesh coarser than the beam).

@@ -2,10 +2,12 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 
 #include "marangoni/mpc/controller.h"
+#include "marangoni/solvers/mesh2d.h"
 
 namespace marangoni::mpc {
 
@@ -17,6 +19,8 @@ struct SimulationOptions {
   std::function<bool(double)> progress;
   // When set, the run ends once the droplet leaves this box (the dish wall).
   std::optional<solvers::Box> droplet_bounds;
+  // A mesh domain (the dish): the run also ends when the droplet leaves it.
+  std::shared_ptr<const solvers::Mesh2D> droplet_mesh;
   // When set, the run ends once this returns true after a step (e.g. the end
   // of the reference path reached), with `finished_message`.
   std::function<bool(const solvers::Plant&)> finished;

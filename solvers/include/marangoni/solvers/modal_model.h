@@ -27,6 +27,7 @@
 #include <Eigen/Core>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 
 #include "marangoni/solvers/fe_model.h"
@@ -77,6 +78,12 @@ struct ModalOptions {
   double coefficient_cutoff = 0x1p-600;
   // Track the truncation bound E (one Mbar solve per new laser position).
   bool truncation_estimate = true;
+  // The forecast's candidate loads: exact (the quadrature (2.65) transformed,
+  // O(support x modes) per candidate), or interpolated linearly within the
+  // laser's cell from a table of every node's modal load (O(modes), the table
+  // built once per model on first use: n exact transforms). The plant's own
+  // steps always use the exact load.
+  bool interpolated_forecast_load = false;
 };
 
 class ModalThermalModel final : public ThermalModel {
@@ -111,9 +118,17 @@ class ModalThermalModel final : public ThermalModel {
   const ModalBasis& basis() const { return *basis_; }
   const MeshSpace& space() const { return space_; }
   const ModalOptions& options() const { return options_; }
+  // The field and its gradient at x for modal coefficients c (the probe the
+  // forecast makes): the located cell's 3 or 4 nodes, one mode row each for the
+  // value and, recovered, the precomputed rows of G_x Phi and G_y Phi.
+  template <class Coefficients>
+  bool probe_modes(const Vec2& x, const Coefficients& c, double* temperature, Vec2* gradient) const;
   // The accumulated bound E on the Mbar-norm of the truncation error of the
   // state (K m); 0 with all modes.
   double truncation_bound() const { return bound_; }
+  // The interpolated modal load (interpolated_forecast_load); the exact one
+  // outside the mesh or before the table exists.
+  Eigen::VectorXd interpolated_modal_load(const Vec2& x) const;
   // |P_perp g| of the laser's modal load at x per watt (0 with all modes).
   double discarded_load_norm(const Vec2& x) const;
 
@@ -135,6 +150,16 @@ class ModalThermalModel final : public ThermalModel {
   std::shared_ptr<const ModalBasis> basis_;
   std::shared_ptr<SparseCholesky> mass_factor_;  // Mbar, for |P_perp g|
   Eigen::SparseMatrix<double> mbar_;
+  using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  // Recovered nodal gradients of the modes on all nodes (the wall's too).
+  std::shared_ptr<const RowMatrix> gx_phi_, gy_phi_;
+  // Every node's modal load (all nodes x modes), built on first use.
+  // (shared by clones: the MPC's copies build it once).
+  struct LoadTable {
+    std::once_flag once;
+    RowMatrix rows;
+  };
+  std::shared_ptr<LoadTable> load_table_ = std::make_shared<LoadTable>();
   mutable std::map<double, std::shared_ptr<const Factors>> factors_;
   Eigen::VectorXd a_;
   StepClock clock_;
@@ -145,5 +170,27 @@ class ModalThermalModel final : public ThermalModel {
   Vec2 from_position_ = Vec2::Zero();
   bool from_valid_ = false;
 };
+
+template <class Coefficients>
+bool ModalThermalModel::probe_modes(const Vec2& x, const Coefficients& c, double* temperature,
+                                    Vec2* gradient) const {
+  *temperature = 0.0;
+  *gradient = Vec2::Zero();
+  CellPoint p;
+  if (!space_.mesh().locate(x, &p)) return false;
+  const bool recovered = options_.gradient == FeGradient::kRecovered;
+  for (int a = 0; a < p.count; ++a) {
+    const auto ua = std::size_t(a);
+    const int node = p.node[ua], f = space_.free_of(std::size_t(node));
+    if (f >= 0) {
+      const double v = basis_->phi.row(f).dot(c);
+      *temperature += p.shape[ua] * v;
+      if (!recovered) *gradient += p.grad[ua] * v;
+    }
+    if (recovered)
+      *gradient += p.shape[ua] * Vec2(gx_phi_->row(node).dot(c), gy_phi_->row(node).dot(c));
+  }
+  return true;
+}
 
 }  // namespace marangoni::solvers
