@@ -423,6 +423,9 @@ void read_program(Section& root, const std::string& file, Scenario& s) {
                               s.step, g.on));
   auto inside = [&](const std::string& key, const Vec2& x, const std::string& what) {
     if (!in_domain(s, x)) {
+      if (s.domain_shape != DomainShape::kRectangle)
+        p.fail(key, fmt::format("{} {} m lies outside the domain (outside every cell of the {})", what, fmt_vec(x),
+                                s.domain_shape == DomainShape::kDisc ? "disc's mesh" : "mesh " + s.mesh_file));
       p.fail(key, fmt::format("{} {} m lies outside the domain x in [{}, {}], y in [{}, {}] m",
                               what, fmt_vec(x), s.domain.lower.x(), s.domain.upper.x(),
                               s.domain.lower.y(), s.domain.upper.y()));
@@ -765,9 +768,22 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       s.disc_wall_element_size = domain.number("wall_element_size", Range{1e-7, 1.0}, "m (default element_size)",
                                                s.disc_element_size);
       s.disc_fine_radius = domain.number("fine_radius", Range{0.0, 1.0}, "m (default radius: uniform)", s.disc_radius);
-      if (!(s.disc_radius / std::min(s.disc_element_size, s.disc_wall_element_size) <= 4000))
-        domain.fail("element_size", fmt::format("gives more than 4000 rings across the radius {} m; at least {:.3g} m",
-                                                s.disc_radius, s.disc_radius / 4000));
+      for (const char* k : {"element_size", "wall_element_size"}) {
+        const double h = std::string(k) == "element_size" ? s.disc_element_size : s.disc_wall_element_size;
+        if (h > 0.5 * s.disc_radius)
+          domain.fail(k, fmt::format("= {} m is larger than half the radius {} m", h, s.disc_radius));
+      }
+      if (s.disc_fine_radius > s.disc_radius)
+        domain.fail("fine_radius", fmt::format("= {} m exceeds the radius {} m", s.disc_fine_radius, s.disc_radius));
+      // Counted before anything is allocated (a small element size would build GBs first).
+      const double nodes = solvers::Mesh2D::DiscNodeCount(s.disc_radius, s.disc_element_size, s.disc_fine_radius,
+                                                          s.disc_wall_element_size);
+      if (!(nodes <= 2e6)) {
+        const bool wall_key = s.disc_wall_element_size < s.disc_element_size && s.disc_fine_radius < s.disc_radius;
+        domain.fail(wall_key ? "wall_element_size" : "element_size",
+                    std::isfinite(nodes) ? fmt::format("gives a disc of {:.3g} nodes; at most 2e6", nodes)
+                                         : "gives more than 2e4 rings across the radius; at most 2e6 nodes");
+      }
       if (!solvers::Mesh2D::Disc(s.disc_centre, s.disc_radius, s.disc_element_size, s.disc_fine_radius,
                                  s.disc_wall_element_size, mesh.get(), &mesh_error))
         domain.fail("element_size", mesh_error);
@@ -775,13 +791,32 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       for (const char* k : {"centre", "radius", "element_size", "wall_element_size", "fine_radius"})
         if (domain.has(k)) domain.fail(k, "applies only with domain.shape = \"disc\"");
       s.mesh_file = domain.string("file");
+      if (s.mesh_file.find('\0') != std::string::npos) domain.fail("file", "the file name holds a NUL byte");
       s.mesh_scale = domain.number("scale", Range{1e-9, 1e3, true, false}, "m per mesh unit (Gmsh files in mm: 1e-3)", 1e-3);
       s.mesh_path = (std::filesystem::path(file).parent_path() / s.mesh_file).string();
-      if (!std::filesystem::is_regular_file(s.mesh_path))
-        domain.fail("file", fmt::format("\"{}\": no such mesh file ({})", s.mesh_file, s.mesh_path));
+      std::error_code ec;
+      const auto status = std::filesystem::status(s.mesh_path, ec);
+      if (ec || !std::filesystem::exists(status))
+        domain.fail("file", fmt::format("\"{}\": no such mesh file ({}{}{})", s.mesh_file, s.mesh_path,
+                                        ec ? ": " : "", ec ? ec.message() : ""));
+      if (!std::filesystem::is_regular_file(status))
+        domain.fail("file", fmt::format("\"{}\" is not a regular file (a directory, device or pipe): a Gmsh .msh file", s.mesh_file));
       if (!solvers::read_gmsh(s.mesh_path, s.mesh_scale, mesh.get(), &mesh_error))
         domain.fail("file", mesh_error);
+      const solvers::Box b = mesh->bounding_box();
+      if (!(b.lower.cwiseAbs().maxCoeff() <= 100.0 && b.upper.cwiseAbs().maxCoeff() <= 100.0))
+        domain.fail("scale", fmt::format("the mesh spans [{:.3g}, {:.3g}] x [{:.3g}, {:.3g}] m: beyond +-100 m (the scale is "
+                                         "m per mesh unit)", b.lower.x(), b.upper.x(), b.lower.y(), b.upper.y()));
+      if (!((b.upper - b.lower).maxCoeff() >= 1e-6))
+        domain.fail("scale", "the mesh is smaller than 1 um across (the scale is m per mesh unit)");
     }
+    // With a Dirichlet wall every unknown is an interior node.
+    const bool dirichlet = domain.choice("wall", {"dirichlet", "robin"}, "dirichlet") == "dirichlet";
+    std::size_t interior = 0;
+    for (std::size_t i = 0; i < mesh->node_count(); ++i) interior += !mesh->on_boundary(i);
+    if (dirichlet && interior == 0)
+      domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
+                  "the mesh has no interior node: nothing is left free inside a Dirichlet wall");
     if (mesh->node_count() > 2'000'000)
       domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
                   fmt::format("the mesh has {} nodes; at most 2e6", mesh->node_count()));

@@ -5,10 +5,14 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <sstream>
+#include <stdexcept>
 #include <unordered_map>
+#include <unordered_set>
+#include <cctype>
 
 namespace marangoni::solvers {
 namespace {
@@ -95,8 +99,12 @@ bool Mesh2D::Create(std::vector<Vec2> nodes, std::vector<Cell> cells, Mesh2D* me
   };
   if (bad_cell) *bad_cell = -1;
   if (cells.empty()) return fail(-1, "the mesh has no cells (triangles or quadrilaterals)");
-  for (std::size_t i = 0; i < nodes.size(); ++i)
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
     if (!nodes[i].allFinite()) return fail(-1, fmt::format("node {} has a coordinate that is not a finite number", i));
+    // Products of coordinates (areas, Jacobians) must not overflow.
+    if (!(nodes[i].cwiseAbs().maxCoeff() <= 1e100))
+      return fail(-1, fmt::format("node {} has a coordinate beyond 1e100 (m): areas would overflow", i));
+  }
   for (std::size_t c = 0; c < cells.size(); ++c) {
     const Cell& e = cells[c];
     const int n = e.size();
@@ -116,10 +124,16 @@ bool Mesh2D::Create(std::vector<Vec2> nodes, std::vector<Cell> cells, Mesh2D* me
     total += std::abs(area2[c]);
     negative += area2[c] < 0.0;
   }
-  const double mean = total / double(cells.size());
-  for (std::size_t c = 0; c < cells.size(); ++c)
-    if (!(std::abs(area2[c]) > 1e-12 * mean))
+  (void)total;
+  for (std::size_t c = 0; c < cells.size(); ++c) {
+    // Degenerate: the area below 1e-12 of its longest edge squared (scale-free).
+    double longest = 0.0;
+    const Cell& e = cells[c];
+    for (int a = 0; a < e.size(); ++a)
+      longest = std::max(longest, (nodes[std::size_t(e.node[a])] - nodes[std::size_t(e.node[(a + 1) % e.size()])]).squaredNorm());
+    if (!(std::abs(area2[c]) > 1e-12 * longest) || !(longest > 0.0))
       return fail(int(c), "its area is zero (collinear or coincident nodes: a degenerate cell)");
+  }
   const bool flip = 2 * negative > cells.size();
   for (std::size_t c = 0; c < cells.size(); ++c)
     if ((area2[c] < 0.0) != flip)
@@ -163,6 +177,26 @@ bool Mesh2D::Create(std::vector<Vec2> nodes, std::vector<Cell> cells, Mesh2D* me
                                         "(overlapping or duplicated cells)", p, q));
     }
   }
+  // Overlaps that share no edge: the angles of the cells round a node add up
+  // to at most 2 pi (exactly 2 pi inside); a cell's centroid inside another cell.
+  {
+    std::vector<double> angle(used.size(), 0.0);
+    for (const Cell& e : cells)
+      for (int a = 0; a < e.size(); ++a) {
+        const Vec2& p = used[std::size_t(e.node[a])];
+        const Vec2 u = used[std::size_t(e.node[(a + 1) % e.size()])] - p;
+        const Vec2 v = used[std::size_t(e.node[(a + e.size() - 1) % e.size()])] - p;
+        angle[std::size_t(e.node[a])] += std::atan2(std::abs(cross(u, v)), u.dot(v));
+      }
+    for (std::size_t i = 0; i < used.size(); ++i)
+      if (angle[i] > 2 * std::numbers::pi * (1 + 1e-9)) {
+        for (std::size_t c = 0; c < cells.size(); ++c)
+          for (int a = 0; a < cells[c].size(); ++a)
+            if (cells[c].node[a] == int(i))
+              return fail(int(c), fmt::format("cells overlap round node {}: their angles there add up to {:.4g} rad "
+                                              "(more than 2 pi)", i, angle[i]));
+      }
+  }
   Mesh2D m;
   m.nodes_ = std::move(used);
   m.cells_ = std::move(cells);
@@ -179,6 +213,25 @@ bool Mesh2D::Create(std::vector<Vec2> nodes, std::vector<Cell> cells, Mesh2D* me
     m.boundary_node_[std::size_t(key.first)] = m.boundary_node_[std::size_t(key.second)] = 1;
   }
   if (!m.finish(error)) return fail(-1, *error);
+  for (std::size_t c = 0; c < m.cells_.size(); ++c) {
+    const Cell& e = m.cells_[c];
+    Vec2 centroid = Vec2::Zero();
+    for (int a = 0; a < e.size(); ++a) centroid += m.nodes_[std::size_t(e.node[a])];
+    centroid /= double(e.size());
+    const Vec2 f = (centroid - m.box_.lower) / m.bucket_;
+    const std::size_t bi = std::min(m.bnx_ - 1, std::size_t(std::max(0.0, f.x())));
+    const std::size_t bj = std::min(m.bny_ - 1, std::size_t(std::max(0.0, f.y())));
+    for (int other : m.buckets_[bj * m.bnx_ + bi]) {
+      if (other == int(c)) continue;
+      CellPoint p;
+      // Strictly inside: every shape function clearly positive.
+      if (m.locate_in(other, centroid, &p) &&
+          *std::min_element(p.shape.begin(), p.shape.begin() + p.count) > 1e-6)
+        return fail(std::max(int(c), other), fmt::format("it overlaps an earlier cell (the centroid of one lies inside "
+                                                         "the other): cells {} and {} of the mesh", std::min(int(c), other),
+                                                         std::max(int(c), other)));
+    }
+  }
   *mesh = std::move(m);
   return true;
 }
@@ -226,6 +279,35 @@ bool Mesh2D::finish(std::string* error) {
   return true;
 }
 
+namespace {
+
+double disc_size_at(double r, double radius, double h, double fine_radius, double h_wall) {
+  if (r <= fine_radius || fine_radius >= radius) return h;
+  return h + (h_wall - h) * (r - std::max(fine_radius, 0.0)) / (radius - std::max(fine_radius, 0.0));
+}
+
+// Ring radii r_0 = 0 < r_1 < ... < r_K = radius, spacing h(r), then scaled.
+std::vector<double> disc_rings(double radius, double h, double fine_radius, double h_wall) {
+  std::vector<double> ring = {0.0};
+  while (ring.back() < radius) ring.push_back(ring.back() + disc_size_at(ring.back(), radius, h, fine_radius, h_wall));
+  if (ring.size() > 2 && ring.back() - radius > 0.5 * (ring.back() - ring[ring.size() - 2])) ring.pop_back();
+  const double s = radius / ring.back();
+  for (double& r : ring) r *= s;
+  return ring;
+}
+
+}  // namespace
+
+double Mesh2D::DiscNodeCount(double radius, double h, double fine_radius, double h_wall) {
+  if (!(radius > 0.0 && h > 0.0 && h_wall > 0.0) || !std::isfinite(radius) || !std::isfinite(h) ||
+      !std::isfinite(h_wall) || radius / std::min(h, h_wall) > 2e4)
+    return std::numeric_limits<double>::infinity();
+  double n = 1.0;
+  for (double r : disc_rings(radius, h, fine_radius, h_wall))
+    if (r > 0.0) n += std::max(6.0, std::round(2 * std::numbers::pi * r / disc_size_at(r, radius, h, fine_radius, h_wall)));
+  return n;
+}
+
 bool Mesh2D::Disc(const Vec2& centre, double radius, double h, double fine_radius, double h_wall,
                   Mesh2D* mesh, std::string* error) {
   if (!(radius > 0.0 && std::isfinite(radius)) || !(h > 0.0) || !(h_wall > 0.0) ||
@@ -241,16 +323,12 @@ bool Mesh2D::Disc(const Vec2& centre, double radius, double h, double fine_radiu
     *error = "the element size gives more than 2e4 rings";
     return false;
   }
-  auto size_at = [&](double r) {
-    if (r <= fine_radius || fine_radius >= radius) return h;
-    return h + (h_wall - h) * (r - std::max(fine_radius, 0.0)) / (radius - std::max(fine_radius, 0.0));
-  };
-  // Ring radii r_0 = 0 < r_1 < ... < r_K = radius, spacing h(r), then scaled.
-  std::vector<double> ring = {0.0};
-  while (ring.back() < radius) ring.push_back(ring.back() + size_at(ring.back()));
-  if (ring.size() > 2 && ring.back() - radius > 0.5 * (ring.back() - ring[ring.size() - 2])) ring.pop_back();
-  const double s = radius / ring.back();
-  for (double& r : ring) r *= s;
+  if (!(DiscNodeCount(radius, h, fine_radius, h_wall) <= 2e7)) {
+    *error = "the element sizes give more than 2e7 nodes";
+    return false;
+  }
+  const std::vector<double> ring = disc_rings(radius, h, fine_radius, h_wall);
+  auto size_at = [&](double r) { return disc_size_at(r, radius, h, fine_radius, h_wall); };
   std::vector<Vec2> nodes = {centre};
   std::vector<Cell> cells;
   std::vector<int> first = {0}, count = {1};
@@ -629,10 +707,17 @@ namespace {
 class LineReader {
  public:
   LineReader(std::istream& in, std::string file) : in_(in), file_(std::move(file)) {}
+  // Throws (with file and line) on a line no Gmsh file has: a carriage
+  // return inside it (CR-only line endings), a NUL byte, over 1 MB.
   bool next(std::string* line) {
     if (!std::getline(in_, *line)) return false;
     ++number_;
     if (!line->empty() && line->back() == '\r') line->pop_back();
+    if (line->find('\r') != std::string::npos)
+      throw std::runtime_error(here("a carriage return inside a line (CR-only line endings?): save the file "
+                                    "with LF or CRLF line endings"));
+    if (line->find('\0') != std::string::npos) throw std::runtime_error(here("a NUL byte: not a text mesh file"));
+    if (line->size() > (1u << 20)) throw std::runtime_error(here("a line of over 1 MB: not a Gmsh mesh file"));
     return true;
   }
   int number() const { return number_; }
@@ -667,6 +752,13 @@ bool parse_numbers(const std::string& line, std::vector<T>* out) {
   return true;
 }
 
+// At most 40 printable characters of an input line, for a message.
+std::string quoted(const std::string& text) {
+  std::string out;
+  for (char c : text.substr(0, 40)) out += (c >= 32 && c < 127) ? c : '?';
+  return "\"" + out + (text.size() > 40 ? "...\"" : "\"");
+}
+
 const char* element_name(long type) {
   switch (type) {
     case 1: return "2-node line";
@@ -698,7 +790,21 @@ struct RawElement {
 
 }  // namespace
 
+namespace {
+bool read_gmsh_lines(const std::string& path, double scale, Mesh2D* mesh, std::string* error);
+}  // namespace
+
 bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string* error) {
+  try {
+    return read_gmsh_lines(path, scale, mesh, error);
+  } catch (const std::runtime_error& e) {  // LineReader: a line no Gmsh file has
+    *error = e.what();
+    return false;
+  }
+}
+
+namespace {
+bool read_gmsh_lines(const std::string& path, double scale, Mesh2D* mesh, std::string* error) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     *error = fmt::format("{}: cannot open the mesh file", path);
@@ -737,10 +843,17 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
     nodes.emplace_back(x * scale, y * scale);
     return true;
   };
+  std::unordered_set<long> element_tags;
+  std::vector<RawElement> skipped;  // lines and points: their nodes must exist too
   auto add_element = [&](long tag, long type, std::vector<long> ids) {
     const char* name = element_name(type);
     if (!name) return fail(fmt::format("element {} has the unknown element type {}", tag, type));
-    if (type == 1 || type == 8 || type == 15) return true;  // lines and points: the boundary is derived
+    if (tag < 1) return fail(fmt::format("the element tag {} is not >= 1", tag));
+    if (!element_tags.insert(tag).second) return fail(fmt::format("element tag {} appears twice", tag));
+    if (type == 1 || type == 8 || type == 15) {  // lines and points: the boundary is derived
+      skipped.push_back({tag, r.number(), std::move(ids)});
+      return true;
+    }
     if (type != 2 && type != 3)
       return fail(fmt::format("element {} is a {} (type {}): only 3-node triangles (2) and 4-node "
                               "quadrilaterals (3) are supported", tag, name, type));
@@ -749,15 +862,19 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
   };
   while (r.next(&line)) {
     if (line.empty()) continue;
-    if (line[0] != '$') return fail(fmt::format("expected a section header ($Name), found \"{}\"", line.substr(0, 40)));
+    if (line[0] != '$') return fail(fmt::format("expected a section header ($Name), found {}", quoted(line)));
     const std::string section = line.substr(1);
+    if (section.empty() || section.size() > 64 ||
+        !std::all_of(section.begin(), section.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; }))
+      return fail(fmt::format("expected a section header ($Name), found {}", quoted(line)));
     if (section == "MeshFormat") {
       if (!expect_line("the format line \"version file-type data-size\"")) return false;
       if (!parse_numbers(line, &d) || d.size() != 3) return fail("the format line must be \"version file-type data-size\"");
       if (d[1] != 0) return fail("a binary mesh file (file-type 1): save it as ASCII (gmsh -format msh22 or msh41, no -bin)");
       if (d[0] >= 2.0 && d[0] < 3.0) version = 2;
-      else if (d[0] >= 4.0 && d[0] < 5.0) version = 4;
-      else return fail(fmt::format("MSH version {} is not supported: 2.2 or 4.1", d[0]));
+      else if (d[0] == 4.1) version = 4;
+      else return fail(fmt::format("MSH version {} is not supported: 2.2 or 4.1 (gmsh -format msh22 or msh41)", d[0]));
+      if (d[2] != 8) return fail(fmt::format("data-size {} is not supported: 8", d[2]));
       if (!expect_line("$EndMeshFormat")) return false;
       if (line != "$EndMeshFormat") return fail("expected $EndMeshFormat");
     } else if (section == "Nodes") {
@@ -773,11 +890,14 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
           if (!expect_line("a node line \"tag x y z\"")) return false;
           if (line[0] == '$') return fail(fmt::format("the $Nodes section lists {} nodes where its count says {}", k, count));
           if (!parse_numbers(line, &d) || d.size() != 4) return fail("a node line must be \"tag x y z\" (numbers)");
+          if (!(d[0] >= 1 && d[0] <= 9.2e18 && d[0] == std::floor(d[0])))
+            return fail(fmt::format("the node tag {} is not a whole number >= 1", d[0]));
           if (!add_node(long(d[0]), d[1], d[2], d[3])) return false;
         }
       } else {
         if (l.size() != 4 || l[0] < 0 || l[1] < 0) return fail("expected \"numEntityBlocks numNodes minNodeTag maxNodeTag\"");
-        const long blocks = l[0], total = l[1];
+        const long blocks = l[0], total = l[1], min_tag = l[2], max_tag = l[3];
+        const int header_line = r.number();
         for (long b = 0; b < blocks; ++b) {
           if (!expect_line("a node block header")) return false;
           if (!parse_numbers(line, &l) || l.size() != 4 || l[3] < 0)
@@ -788,6 +908,7 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
             if (!expect_line("a node tag")) return false;
             std::vector<long> t;
             if (!parse_numbers(line, &t) || t.size() != 1) return fail("expected one node tag");
+            if (t[0] < 1) return fail(fmt::format("the node tag {} is not >= 1", t[0]));
             tags.push_back(t[0]);
           }
           const std::size_t want = 3 + std::size_t(parametric ? std::max(0L, dim) : 0);
@@ -798,6 +919,15 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
           }
         }
         if (long(nodes.size()) != total) return fail(fmt::format("the $Nodes header says {} nodes, its blocks hold {}", total, nodes.size()));
+        long lo = std::numeric_limits<long>::max(), hi = 0;
+        for (const auto& [tag, index] : node_index) {
+          lo = std::min(lo, tag);
+          hi = std::max(hi, tag);
+        }
+        if (total > 0 && (lo != min_tag || hi != max_tag)) {
+          *error = r.at(header_line, fmt::format("the $Nodes header says tags {}..{}, the nodes have {}..{}", min_tag, max_tag, lo, hi));
+          return false;
+        }
       }
       if (!expect_line("$EndNodes")) return false;
       if (line != "$EndNodes") return fail("expected $EndNodes (more nodes than the count says?)");
@@ -821,8 +951,11 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
           if (!add_element(tag, type, std::vector<long>(l.begin() + 3 + ntags, l.end()))) return false;
         }
       } else {
-        if (l.size() != 4 || l[0] < 0) return fail("expected \"numEntityBlocks numElements minElementTag maxElementTag\"");
-        const long blocks = l[0];
+        if (l.size() != 4 || l[0] < 0 || l[1] < 0)
+          return fail("expected \"numEntityBlocks numElements minElementTag maxElementTag\"");
+        const long blocks = l[0], declared = l[1], min_tag = l[2], max_tag = l[3];
+        const int header_line = r.number();
+        long listed = 0, lo = std::numeric_limits<long>::max(), hi = std::numeric_limits<long>::min();
         for (long b = 0; b < blocks; ++b) {
           if (!expect_line("an element block header")) return false;
           if (!parse_numbers(line, &l) || l.size() != 4 || l[3] < 0)
@@ -834,8 +967,17 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
             if (!expect_line("an element line \"tag nodes...\"")) return false;
             if (!parse_numbers(line, &l) || long(l.size()) != 1 + n)
               return fail(fmt::format("a {} line must be its tag and {} node tags (integers)", element_name(type), n));
+            ++listed;
+            lo = std::min(lo, l[0]);
+            hi = std::max(hi, l[0]);
             if (!add_element(l[0], type, std::vector<long>(l.begin() + 1, l.end()))) return false;
           }
+        }
+        if (listed != declared || (listed > 0 && (lo != min_tag || hi != max_tag))) {
+          *error = r.at(header_line, fmt::format("the $Elements header says {} elements with tags {}..{}; its blocks hold {} "
+                                                 "with tags {}..{}", declared, min_tag, max_tag, listed,
+                                                 listed ? lo : 0, listed ? hi : 0));
+          return false;
         }
       }
       if (!expect_line("$EndElements")) return false;
@@ -859,6 +1001,12 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
   }
   if (version == 0) return fail("no $MeshFormat section: not a Gmsh mesh file");
   if (!have_nodes || !have_elements) return fail(fmt::format("the file has no ${} section", have_nodes ? "Elements" : "Nodes"));
+  for (const RawElement& e : skipped)
+    for (long id : e.nodes)
+      if (node_index.find(id) == node_index.end()) {
+        *error = r.at(e.line, fmt::format("element {} references node {}, which $Nodes does not list", e.tag, id));
+        return false;
+      }
   std::vector<Cell> cells;
   for (const RawElement& e : elements) {
     Cell c;
@@ -887,5 +1035,6 @@ bool read_gmsh(const std::string& path, double scale, Mesh2D* mesh, std::string*
   }
   return true;
 }
+}  // namespace
 
 }  // namespace marangoni::solvers

@@ -19,7 +19,7 @@ namespace marangoni::solvers {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-constexpr char kMagic[8] = {'M', 'G', 'N', 'M', 'O', 'D', 'E', '1'};
+constexpr char kMagic[8] = {'M', 'G', 'N', 'M', 'O', 'D', 'E', '2'};
 
 // FNV-1a over the bytes that define the eigenproblem.
 struct Hash {
@@ -97,6 +97,15 @@ double largest_eigenvalue_bound(const Mesh2D& mesh, WallCondition wall, double r
   return bound;
 }
 
+// FNV-1a over lambda_max, the eigenvalues and the modes: the cache's checksum.
+std::uint64_t payload_sum(const ModalBasis& b) {
+  Hash h;
+  h.add(b.lambda_max);
+  h.add(b.lambda.data(), std::size_t(b.lambda.size()) * 8);
+  h.add(b.phi.data(), std::size_t(b.phi.size()) * 8);
+  return h.h;
+}
+
 bool read_cache(const std::string& file, std::uint64_t key, std::size_t n, std::size_t m, ModalBasis* b) {
   std::ifstream in(file, std::ios::binary);
   if (!in) return false;
@@ -109,10 +118,14 @@ bool read_cache(const std::string& file, std::uint64_t key, std::size_t n, std::
   if (!in || std::memcmp(magic, kMagic, 8) != 0 || k != key || rn != n || rm != m) return false;
   b->lambda.resize(Eigen::Index(m));
   b->phi.resize(Eigen::Index(n), Eigen::Index(m));
+  std::uint64_t sum = 0;
+  in.read(reinterpret_cast<char*>(&sum), 8);
   in.read(reinterpret_cast<char*>(&b->lambda_max), 8);
   in.read(reinterpret_cast<char*>(b->lambda.data()), std::streamsize(m * 8));
   in.read(reinterpret_cast<char*>(b->phi.data()), std::streamsize(n * m * 8));
-  return bool(in) && b->lambda.allFinite() && b->phi.allFinite();
+  // A file corrupted on disk is recomputed, never used.
+  return bool(in) && in.peek() == std::char_traits<char>::eof() && payload_sum(*b) == sum &&
+         b->lambda.allFinite() && b->phi.allFinite();
 }
 
 void write_cache(const std::string& file, std::uint64_t key, const ModalBasis& b) {
@@ -127,6 +140,8 @@ void write_cache(const std::string& file, std::uint64_t key, const ModalBasis& b
     out.write(reinterpret_cast<const char*>(&key), 8);
     out.write(reinterpret_cast<const char*>(&n), 8);
     out.write(reinterpret_cast<const char*>(&m), 8);
+    const std::uint64_t sum = payload_sum(b);
+    out.write(reinterpret_cast<const char*>(&sum), 8);
     out.write(reinterpret_cast<const char*>(&b.lambda_max), 8);
     out.write(reinterpret_cast<const char*>(b.lambda.data()), std::streamsize(m * 8));
     out.write(reinterpret_cast<const char*>(b.phi.data()), std::streamsize(n * m * 8));
@@ -369,19 +384,35 @@ void ModalThermalModel::cut(Eigen::VectorXd& a) const {
 
 void ModalThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
   const Factors& f = factors(dt);
-  if (!from_valid_ || !(from == from_position_)) {
+  // A load is transformed only where its power is not zero (the laser off
+  // costs one multiply per mode); the end load is kept for the next step.
+  const bool estimate = f.bound_gain > 0.0;
+  if (p0 != 0.0 && (!from_valid_ || !(from == from_position_))) {
     g_from_ = modal_load(from);
-    perp_from_ = f.bound_gain > 0.0 ? discarded_load_norm(from) : 0.0;
+    perp_from_ = estimate ? discarded_load_norm(from) : 0.0;
+    from_position_ = from;
+    from_valid_ = true;
   }
-  Eigen::VectorXd g_to = to == from ? g_from_ : modal_load(to);
-  const double perp_to = to == from ? perp_from_ : (f.bound_gain > 0.0 ? discarded_load_norm(to) : 0.0);
-  a_ = f.r.cwiseProduct(a_) + p0 * f.c0.cwiseProduct(g_from_) + p1 * f.c1.cwiseProduct(g_to);
+  const bool same = from_valid_ && to == from_position_;
+  Eigen::VectorXd g_to;
+  double perp_to = 0.0;
+  if (p1 != 0.0) {
+    g_to = same ? g_from_ : modal_load(to);
+    perp_to = same ? perp_from_ : (estimate ? discarded_load_norm(to) : 0.0);
+  }
+  a_ = f.r.cwiseProduct(a_);
+  if (p0 != 0.0) a_ += p0 * f.c0.cwiseProduct(g_from_);
+  if (p1 != 0.0) a_ += p1 * f.c1.cwiseProduct(g_to);
   cut(a_);
-  bound_ = std::max(bound_, f.bound_gain * 0.5 * (std::abs(p0) * perp_from_ + std::abs(p1) * perp_to));
-  g_from_ = std::move(g_to);
-  perp_from_ = perp_to;
-  from_position_ = to;
-  from_valid_ = true;
+  bound_ = std::max(bound_, f.bound_gain * 0.5 * (std::abs(p0) * (p0 != 0.0 ? perp_from_ : 0.0) + std::abs(p1) * perp_to));
+  if (p1 != 0.0) {
+    g_from_ = std::move(g_to);
+    perp_from_ = perp_to;
+    from_position_ = to;
+    from_valid_ = true;
+  } else if (!same) {
+    from_valid_ = false;  // the end load was not formed
+  }
   clock_.advance(dt);
 }
 

@@ -248,7 +248,14 @@ gtest_discover_tests(liquid_dual_test DISCOVERY_TIMEOUT 60)
 add_test(NAME dish_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_cli.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR})
 add_test(NAME e2e_dish_mpc
-  COMMAND $<TARGET_FILE:marangoni> mpc ${CMAKE_SOURCE_DIR}/scenarios/dish_sec45_mpc.toml
+  COMMAND $<TARGET_FILE:marangoni> mpc ${CMAKE_SOURCE_DIR}/scenarios/dish_sec45_modal_mpc.toml
           -o ${CMAKE_BINARY_DIR}/e2e_dish_mpc.h5 --no-progress)
 set_tests_properties(e2e_dish_mpc PROPERTIES LABELS no_sanitize TIMEOUT 900
+  ENVIRONMENT "MARANGONI_CACHE=${CMAKE_BINARY_DIR}/modal-cache")
+# The modal model at the presets' mode counts on the Gmsh dish against CHOLMOD
+# (two Lanczos eigensolves on 14k unknowns, cached beside e2e_dish_mpc's).
+add_executable(dish_test dish_test.cc)
+target_link_libraries(dish_test PRIVATE marangoni::solvers GTest::gtest GTest::gtest_main marangoni_warnings)
+target_compile_definitions(dish_test PRIVATE MARANGONI_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(dish_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS no_sanitize TIMEOUT 900
   ENVIRONMENT "MARANGONI_CACHE=${CMAKE_BINARY_DIR}/modal-cache")

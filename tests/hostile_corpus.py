@@ -85,6 +85,7 @@ BASES = {
     "sec4_5_fe_mpc_gantry": ("mpc", 0.05),
     "sec4_5_spectral_mpc": ("mpc", 0.05),
     "sec4_5_rig": ("mpc", 0.05),
+    "dish_open_loop": ("simulate", 0.05),
 }
 
 # Documented optional numeric keys the shipped files leave out, added (at a
@@ -115,6 +116,9 @@ RANGES = {
     "gantry.max_current": "pos", "gantry.max_speed": "pos", "gantry.position_gain": "nonneg",
     "gantry.position": "coord",
     "domain.x": "coord", "domain.y": "coord",
+    "domain.centre": "coord", "domain.radius": "pos", "domain.element_size": "pos",
+    "domain.wall_element_size": "pos", "domain.fine_radius": "nonneg", "domain.scale": "pos",
+    "domain.wall_heat_transfer": "nonneg",
     "time.duration": "pos", "time.step": "pos",
     "thermal.element_size": "pos", "thermal.compression_tolerance": "nonneg",
     "thermal.modes": "nonneg",

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <numbers>
 #include <random>
 #include <unistd.h>
@@ -568,4 +569,50 @@ TEST(Modal, ForecastEqualsSteppingTheModel) {
       EXPECT_LT((grad[c] - clones[c]->gradient_at(droplet[c])).norm(), 1e-8 * (1 + grad[c].norm())) << k;
     }
   }
+}
+
+// What a hostile tester found (issue 17 review): each a small file written here.
+TEST(Mesh2D, HostileGmshFilesAreRefusedWithTheirLine) {
+  const auto dir = std::filesystem::temp_directory_path() / ("marangoni_mesh_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  // A 2 x 2 mm square of 8 triangles round a centre node 5 (tags 1..9).
+  const std::string head = "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n9\n"
+                           "1 0 0 0\n2 1 0 0\n3 2 0 0\n4 0 1 0\n5 1 1 0\n6 2 1 0\n7 0 2 0\n8 1 2 0\n9 2 2 0\n$EndNodes\n";
+  const std::string cells = "1 2 0 1 2 5\n2 2 0 1 5 4\n3 2 0 2 3 6\n4 2 0 2 6 5\n5 2 0 4 5 8\n6 2 0 4 8 7\n"
+                            "7 2 0 5 6 9\n8 2 0 5 9 8\n";
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir / name, std::ios::binary) << text;
+    return (dir / name).string();
+  };
+  const struct {
+    const char* name;
+    std::string text;
+    const char* expect;
+  } cases[] = {
+      {"good.msh", head + "$Elements\n8\n" + cells + "$EndElements\n", ""},
+      // A triangle over four others, sharing no edge with them.
+      {"overlap.msh", head + "$Elements\n9\n" + cells + "9 2 0 1 3 9\n$EndElements\n", ":26: element 9: it overlaps"},
+      {"cr_only.msh", "$MeshFormat\r2.2 0 8\r$EndMeshFormat\r", ":1: a carriage return"},
+      {"v40.msh", "$MeshFormat\n4 0 8\n$EndMeshFormat\n", ":2: MSH version 4 is not supported"},
+      {"dup_tag.msh", head + "$Elements\n8\n" + cells.substr(0, cells.size() - 12) + "7 2 0 5 9 8\n$EndElements\n",
+       ":25: element tag 7 appears twice"},
+      {"tag0.msh", "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n1\n0 0 0 0\n$EndNodes\n", ":6: the node tag 0"},
+      {"line_ref.msh", head + "$Elements\n9\n" + cells + "9 1 0 1 99\n$EndElements\n", ":26: element 9 references node 99"},
+      {"nul.msh", std::string("$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n1\n1 0\0 0 0\n$EndNodes\n", 62),
+       ":6: a NUL byte"},
+      {"garbage_header.msh", "$Mesh Format with spaces\n", ":1: expected a section header"},
+  };
+  for (const auto& c : cases) {
+    ms::Mesh2D m;
+    std::string error;
+    const bool ok = ms::read_gmsh(write(c.name, c.text), 1e-3, &m, &error);
+    if (std::string(c.expect).empty()) {
+      EXPECT_TRUE(ok) << c.name << ": " << error;
+      EXPECT_EQ(m.cell_count(), 8u);
+    } else {
+      EXPECT_FALSE(ok) << c.name;
+      EXPECT_NE(error.find(std::string(c.name) + c.expect), std::string::npos) << c.name << " -> " << error;
+    }
+  }
+  std::filesystem::remove_all(dir);
 }

@@ -12,7 +12,7 @@ Circle(3) = {4, 1, 5};
 Circle(4) = {5, 1, 2};
 Curve Loop(1) = {1, 2, 3, 4};
 Plane Surface(1) = {1};
-// Fine band: 0.2 mm within 4 mm of the polyline (39.47,-14.36) -> (42,0) -> (39.47,14.36),
+// Fine band: 0.14 mm (edges <= 0.2 mm) within 4 mm of the polyline (39.47,-14.36) -> (42,0) -> (39.47,14.36),
 // growing linearly to 3 mm at 20 mm. The polyline is auxiliary geometry only
 // (not embedded in the surface, not in a physical group, so not saved).
 Point(101) = {39.47, -14.36, 0};
@@ -25,7 +25,7 @@ Field[1].CurvesList = {101, 102};
 Field[1].NumPointsPerCurve = 2000;
 Field[2] = Threshold;
 Field[2].InField = 1;
-Field[2].SizeMin = 0.2;
+Field[2].SizeMin = 0.14;
 Field[2].SizeMax = 3.0;
 Field[2].DistMin = 4;
 Field[2].DistMax = 20;

@@ -64,6 +64,10 @@ class Mesh2D {
   // `wall_element_size` at the wall (both equal: uniform). Triangles.
   static bool Disc(const Vec2& centre, double radius, double element_size, double fine_radius,
                    double wall_element_size, Mesh2D* mesh, std::string* error);
+  // The node count Disc would produce (no allocation beyond the ring radii;
+  // infinity when the sizes are not valid or give more than 2e4 rings).
+  static double DiscNodeCount(double radius, double element_size, double fine_radius,
+                              double wall_element_size);
   // The rectangle as RectMesh lays it out: nx x ny Q4 cells (node j (nx+1) + i),
   // or each cell cut into two triangles along its diagonal.
   static bool Rectangle(const Box& box, double element_size, bool triangles, Mesh2D* mesh,

@@ -116,6 +116,7 @@ class ModalThermalModel final : public ThermalModel {
   const Eigen::VectorXd& coefficients() const { return a_; }
   std::size_t modes() const { return std::size_t(a_.size()); }
   const ModalBasis& basis() const { return *basis_; }
+  const std::shared_ptr<const ModalBasis>& basis_ptr() const { return basis_; }
   const MeshSpace& space() const { return space_; }
   const ModalOptions& options() const { return options_; }
   // The field and its gradient at x for modal coefficients c (the probe the

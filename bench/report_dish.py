@@ -1,0 +1,117 @@
+#!/usr/bin/python3
+"""results/fe.md, section "The real dish (issue 17)": the setup, step and
+forecast costs of bench/bench_dish.cc (Google Benchmark JSON; the setup run
+once, the steps and forecasts as medians of repetitions, all variants in one
+invocation) and what `marangoni mpc` and `marangoni budget` print on the dish
+presets. Replaces the section if present, appends it otherwise.
+
+usage: report_dish.py SETUP_JSON BENCH_JSON ACCURACY_TXT BUDGET_TXT FE_MD LABEL=MPC_TXT...
+"""
+import json
+import platform
+import re
+import subprocess
+import sys
+
+MARK = "## The real dish (issue 17)"
+
+
+def cpu_model():
+    for line in open("/proc/cpuinfo"):
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or "x86_64"
+
+
+def medians(bench):
+    """name -> the median aggregate (or the single run)."""
+    out = {}
+    for b in bench["benchmarks"]:
+        name = b.get("run_name", b["name"])
+        if b.get("run_type") == "aggregate" and b.get("aggregate_name") != "median":
+            continue
+        if b.get("run_type") == "aggregate" or name not in out:
+            out[name] = b
+    return out
+
+
+def grab(text, pattern, default="–"):
+    m = re.search(pattern, text)
+    return m.group(1) if m else default
+
+
+def main():
+    setup = medians(json.load(open(sys.argv[1])))
+    bench = json.load(open(sys.argv[2]))
+    runs = medians(bench)
+    accuracy = open(sys.argv[3]).read()
+    budget = open(sys.argv[4]).read()
+    fe_md = sys.argv[5]
+    mpc_runs = [(a.split("=", 1)[0], open(a.split("=", 1)[1]).read()) for a in sys.argv[6:]]
+    ctx = bench["context"]
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    lines = [MARK, ""]
+    lines.append(
+        f"Machine: {cpu_model()}, {ctx.get('num_cpus')} cores at {ctx.get('mhz_per_cpu')} MHz (shared), {gcc}; "
+        f"date {ctx.get('date')}. Produced by `./run bench-dish` (bench/bench_dish.cc, bench/report_dish.py): the "
+        "setup once, the steps and forecasts as medians of the repetitions, every variant in the same invocation. "
+        "Meshes: Gmsh, the 90 mm dish graded to edges ≤ 0.2 mm within 4 mm of the path (scenarios/meshes/), "
+        "Dirichlet wall, Tab. 3.2 water, r_L = 1.02 mm.")
+    lines += ["", "### Setup (uncached)", "",
+              "| mesh, modes | unknowns | read [ms] | assemble + CHOLMOD factor [ms] | L [MB] | eigenpairs [s] "
+              "(Spectra restarts) | Φ [MB] | gradient rows + load table [s] | model [MB] |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for name, b in sorted(setup.items()):
+        if not name.startswith("BM_DishSetup"):
+            continue
+        lines.append(f"| {b.get('label', name)} | {b['unknowns']:.0f} | {b['read_ms']:.1f} | {b['assemble_factor_ms']:.0f} | "
+                     f"{b['factor_MB']:.1f} | {b['eigen_s']:.1f} ({b['restarts']:.0f}) | {b['modes_MB']:.0f} | "
+                     f"{b['tables_s']:.1f} | {b['model_MB']:.0f} |")
+    lines += ["", "The eigenpairs are cached on disk (keyed by mesh, wall and count): a second run reads them in "
+              "well under a second.", "", "### One plant step (a moving laser: a new load every step)", "",
+              "| mesh, model | step [µs] |", "|---|---|"]
+    for name, b in runs.items():
+        if name.startswith("BM_DishStep"):
+            lines.append(f"| {b.get('label', name)} | {b['real_time']:.1f} |")
+    lines += ["", "### The MPC forecast: per candidate and horizon step (dt_int of Eq. 4.55)", "",
+              "K = 8 candidates, N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun); the free "
+              "trajectory once per forecast.", "",
+              "| mesh, forecast | dt_int [µs] | free part [ms] | vs CHOLMOD |", "|---|---|---|---|"]
+    cholmod = {}
+    for name, b in runs.items():
+        if name.startswith("BM_DishForecast") and "CHOLMOD" in b.get("label", ""):
+            cholmod[b["label"].split(" CHOLMOD")[0]] = b["dt_int_us"]
+    for name, b in runs.items():
+        if not name.startswith("BM_DishForecast"):
+            continue
+        mesh = b["label"].split(" CHOLMOD")[0].split(" modal")[0]
+        ratio = cholmod.get(mesh, float("nan")) / b["dt_int_us"]
+        lines.append(f"| {b['label']} | {b['dt_int_us']:.2f} | {b['free_ms']:.2f} | {ratio:.0f}× faster |"
+                     if "CHOLMOD" not in b["label"] else
+                     f"| {b['label']} | {b['dt_int_us']:.1f} | {b['free_ms']:.2f} | 1× |")
+    lines += ["", "### Closed loop on the dish presets (`marangoni mpc`, eigenpairs cached)", "",
+              "| preset | solves within T_MPC = 30 ms | median / max solve [ms] | dt_int [µs] | wall time (real-time factor) | tracking |",
+              "|---|---|---|---|---|---|"]
+    for label, text in mpc_runs:
+        lines.append(f"| {label} | {grab(text, r'; ([0-9.]+%) within T_MPC')} | "
+                     f"{grab(text, r'median ([0-9.]+) ms')} / {grab(text, r'max ([0-9.]+) ms;')} | "
+                     f"{grab(text, r'dt_int ([0-9.]+) us')} | {grab(text, r'wall time\s+(.+)')} | "
+                     f"{grab(text, r'tracking\s+(.+)')} |")
+    lines += ["", "### Accuracy of the truncated modal model on the dish (tests/dish_test.cc)", "",
+              "The laser along the path at 4 mm/s, 3 mW on for 30 ms of every 90 ms, 3 s; every 0.3 s the modal "
+              "field against CHOLMOD Crank-Nicolson on the same mesh (the full basis equals it to rounding: "
+              "tests/mesh_test.cc), at the droplet 1.5 mm ahead of the laser, and the M-norm of the difference "
+              "against the computed truncation bound:", "", "```",
+              *[l for l in accuracy.splitlines() if " modes (" in l or "interpolated against" in l], "```", ""]
+    lines += ["", "`marangoni budget scenarios/dish_sec45_modal_mpc.toml`:", "", "```",
+              *[l for l in budget.splitlines() if l.startswith("|") or l.startswith("The seed")], "```", ""]
+    text = open(fe_md).read()
+    if MARK in text:
+        text = text[: text.index(MARK)].rstrip() + "\n\n"
+    else:
+        text = text.rstrip() + "\n\n"
+    open(fe_md, "w").write(text + "\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
