@@ -93,10 +93,11 @@ def main():
               "| preset | solves within T_MPC = 30 ms | median / max solve [ms] | dt_int [µs] | wall time (real-time factor) | tracking |",
               "|---|---|---|---|---|---|"]
     for label, text in mpc_runs:
-        lines.append(f"| {label} | {grab(text, r'; ([0-9.]+%) within T_MPC')} | "
-                     f"{grab(text, r'median ([0-9.]+) ms')} / {grab(text, r'max ([0-9.]+) ms;')} | "
-                     f"{grab(text, r'dt_int ([0-9.]+) us')} | {grab(text, r'wall time\s+(.+)')} | "
-                     f"{grab(text, r'tracking\s+(.+)')} |")
+        within = grab(text, r"; ([0-9.]+%) within T_MPC")
+        median, worst = grab(text, r"median ([0-9.]+) ms"), grab(text, r"max ([0-9.]+) ms;")
+        dt_int, wall = grab(text, r"dt_int ([0-9.]+) us"), grab(text, r"wall time\s+(.+)")
+        tracking = grab(text, r"tracking\s+(.+)")
+        lines.append(f"| {label} | {within} | {median} / {worst} | {dt_int} | {wall} | {tracking} |")
     lines += ["", "### Accuracy of the truncated modal model on the dish (tests/dish_test.cc)", "",
               "The laser along the path at 4 mm/s, 3 mW on for 30 ms of every 90 ms, 3 s; every 0.3 s the modal "
               "field against CHOLMOD Crank-Nicolson on the same mesh (the full basis equals it to rounding: "
