@@ -22,6 +22,20 @@
 #include "marangoni/io/csv.h"
 
 namespace marangoni::io {
+
+namespace {
+// The most nodes a disc or mesh domain may have: 2e6, or MARANGONI_MAX_MESH_NODES
+// (the scenario fuzzer lowers it so that each input parses within libFuzzer's
+// 10 s under ASan).
+double max_mesh_nodes() {
+  static const double cap = [] {
+    const char* v = std::getenv("MARANGONI_MAX_MESH_NODES");
+    const double x = v ? std::strtod(v, nullptr) : 0.0;
+    return x >= 10.0 && x <= 2e6 ? x : 2e6;
+  }();
+  return cap;
+}
+}  // namespace
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -778,11 +792,12 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       // Counted before anything is allocated (a small element size would build GBs first).
       const double nodes = solvers::Mesh2D::DiscNodeCount(s.disc_radius, s.disc_element_size, s.disc_fine_radius,
                                                           s.disc_wall_element_size);
-      if (!(nodes <= 2e6)) {
+      if (!(nodes <= max_mesh_nodes())) {
         const bool wall_key = s.disc_wall_element_size < s.disc_element_size && s.disc_fine_radius < s.disc_radius;
         domain.fail(wall_key ? "wall_element_size" : "element_size",
-                    std::isfinite(nodes) ? fmt::format("gives a disc of {:.3g} nodes; at most 2e6", nodes)
-                                         : "gives more than 2e4 rings across the radius; at most 2e6 nodes");
+                    std::isfinite(nodes) ? fmt::format("gives a disc of {:.3g} nodes; at most {:.3g}", nodes, max_mesh_nodes())
+                                         : fmt::format("gives more than 2e4 rings across the radius; at most {:.3g} nodes",
+                                                       max_mesh_nodes()));
       }
       if (!solvers::Mesh2D::Disc(s.disc_centre, s.disc_radius, s.disc_element_size, s.disc_fine_radius,
                                  s.disc_wall_element_size, mesh.get(), &mesh_error))
@@ -817,9 +832,9 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     if (dirichlet && interior == 0)
       domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
                   "the mesh has no interior node: nothing is left free inside a Dirichlet wall");
-    if (mesh->node_count() > 2'000'000)
+    if (double(mesh->node_count()) > max_mesh_nodes())
       domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
-                  fmt::format("the mesh has {} nodes; at most 2e6", mesh->node_count()));
+                  fmt::format("the mesh has {} nodes; at most {:.3g}", mesh->node_count(), max_mesh_nodes()));
     s.domain = mesh->bounding_box();
     s.mesh = std::move(mesh);
   }
@@ -1116,7 +1131,8 @@ bool Scenario::operator==(const Scenario& o) const {
          domain_shape == o.domain_shape && disc_centre == o.disc_centre && disc_radius == o.disc_radius &&
          disc_element_size == o.disc_element_size && disc_wall_element_size == o.disc_wall_element_size &&
          disc_fine_radius == o.disc_fine_radius && mesh_scale == o.mesh_scale &&
-         (domain_shape != DomainShape::kMesh || std::filesystem::absolute(mesh_path) == std::filesystem::absolute(o.mesh_path)) &&
+         (domain_shape != DomainShape::kMesh ||
+          std::filesystem::absolute(mesh_path).lexically_normal() == std::filesystem::absolute(o.mesh_path).lexically_normal()) &&
          wall == o.wall && wall_heat_transfer == o.wall_heat_transfer &&
          has_mpc == o.has_mpc && (has_mpc ? mpc == o.mpc && path == o.path : program == o.program) &&
          has_hardware == o.has_hardware && (!has_hardware || hardware == o.hardware) &&

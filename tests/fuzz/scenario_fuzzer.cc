@@ -57,6 +57,13 @@ bool has_control_character(const marangoni::io::Scenario& s) {
 
 }  // namespace
 
+// Meshes (a disc domain, a Gmsh file) are capped at 2e4 nodes here: a valid
+// 2e6-node disc takes longer than libFuzzer's 10 s per input under ASan.
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  setenv("MARANGONI_MAX_MESH_NODES", "20000", 0);
+  return 0;
+}
+
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace marangoni::io;
   std::string text(reinterpret_cast<const char*>(data), size);
