@@ -85,7 +85,6 @@ BASES = {
     "sec4_5_fe_mpc_gantry": ("mpc", 0.05),
     "sec4_5_spectral_mpc": ("mpc", 0.05),
     "sec4_5_rig": ("mpc", 0.05),
-    "dish_open_loop": ("simulate", 0.05),
 }
 
 # Documented optional numeric keys the shipped files leave out, added (at a
