@@ -825,13 +825,6 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       if (!((b.upper - b.lower).maxCoeff() >= 1e-6))
         domain.fail("scale", "the mesh is smaller than 1 um across (the scale is m per mesh unit)");
     }
-    // With a Dirichlet wall every unknown is an interior node.
-    const bool dirichlet = domain.choice("wall", {"dirichlet", "robin"}, "dirichlet") == "dirichlet";
-    std::size_t interior = 0;
-    for (std::size_t i = 0; i < mesh->node_count(); ++i) interior += !mesh->on_boundary(i);
-    if (dirichlet && interior == 0)
-      domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
-                  "the mesh has no interior node: nothing is left free inside a Dirichlet wall");
     if (double(mesh->node_count()) > max_mesh_nodes())
       domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
                   fmt::format("the mesh has {} nodes; at most {:.3g}", mesh->node_count(), max_mesh_nodes()));
@@ -845,6 +838,14 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       s.wall_heat_transfer = domain.number("wall_heat_transfer", Range{0.0, 1e6}, "W/(m^2 K), 0 = insulated", 0.0);
     else if (domain.has("wall_heat_transfer"))
       domain.fail("wall_heat_transfer", "applies only with domain.wall = \"robin\"");
+    // With a Dirichlet wall every unknown is an interior node.
+    if (s.mesh && s.wall == solvers::WallCondition::kDirichlet) {
+      std::size_t interior = 0;
+      for (std::size_t i = 0; i < s.mesh->node_count(); ++i) interior += !s.mesh->on_boundary(i);
+      if (interior == 0)
+        domain.fail(s.domain_shape == DomainShape::kDisc ? "element_size" : "file",
+                    "the mesh has no interior node: nothing is left free inside a Dirichlet wall");
+    }
   }
   s.stop_at_boundary = domain.boolean("stop_at_boundary", true);
   domain.finish();

@@ -1,5 +1,7 @@
 #include "marangoni/solvers/fe_model.h"
 
+#include "internal/multi_rhs_forecast.h"
+
 #include <Eigen/Core>
 #include <stdexcept>
 
@@ -96,91 +98,14 @@ std::unique_ptr<ThermalModel> FeThermalModel::clone() const {
   return std::unique_ptr<FeThermalModel>(new FeThermalModel(*this));
 }
 
-namespace {
-
-// Linearity (§3.2): a candidate's field = the free response of the current
-// state + the response from rest to its own load. The free trajectory is
-// stepped once per forecast; the K candidates' responses are stepped together,
-// one multi-RHS solve per horizon step.
-class FeForecast final : public Forecast {
- public:
-  FeForecast(const FeThermalModel& model, Horizon horizon)
-      : model_(model), horizon_(std::move(horizon)) {
-    const std::size_t n = model.state().size();
-    free_.assign(std::size_t(horizon_.steps + 1) * n, 0.0);
-    std::copy(model.state().begin(), model.state().end(), free_.begin());
-    const std::vector<double> zero(n, 0.0);
-    for (int k = 1; k <= horizon_.steps; ++k) {
-      std::copy_n(free_.begin() + std::ptrdiff_t(std::size_t(k - 1) * n), n,
-                  free_.begin() + std::ptrdiff_t(std::size_t(k) * n));
-      model.step_columns(horizon_.step, std::span(free_).subspan(std::size_t(k) * n, n), zero, 1);
-    }
-  }
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
-                                       std::span<const double> power_scale) const override;
-  // CHOLMOD's solve reuses one workspace: the K candidates go as one multi-RHS solve.
-  bool concurrent_batches() const override { return false; }
-
-  const FeThermalModel& model_;
-  Horizon horizon_;
-  std::vector<double> free_;  // (steps + 1) x n
-};
-
-class FeForecastBatch final : public ForecastBatch {
- public:
-  FeForecastBatch(const FeForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale)
-      : f_(f), k_(int(laser.size())), n_(f.model_.state().size()),
-        states_(n_ * laser.size(), 0.0), loads_(n_ * laser.size(), 0.0) {
-    for (std::size_t c = 0; c < laser.size(); ++c) {
-      per_watt_.push_back(f.model_.load_at(laser[c]));
-      if (!power_scale.empty())
-        for (auto& entry : per_watt_.back()) entry.second *= power_scale[c];
-    }
-  }
-
-  void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
-               std::span<double> temperature) override {
-    // The candidate responses advance from step `done_` to k (in order).
-    const auto& h = f_.horizon_;
-    for (; done_ < k; ++done_) {
-      const double p0 = done_ < int(h.power.size()) ? h.power[std::size_t(done_)] : 0.0;
-      std::fill(loads_.begin(), loads_.end(), 0.0);
-      for (std::size_t c = 0; c < std::size_t(k_); ++c)
-        for (const auto& [i, v] : per_watt_[c])
-          loads_[c * n_ + std::size_t(i)] = h.step * p0 * v;  // dt/2 (f p0 + f p0): piecewise constant
-      f_.model_.step_columns(h.step, states_, loads_, k_);
-    }
-    probe(droplet, gradient, temperature);
-  }
-
-  void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient,
-             std::span<double> temperature) override {
-    const std::span<const double> free(f_.free_.data() + std::size_t(done_) * n_, n_);
-    for (std::size_t c = 0; c < std::size_t(k_); ++c) {
-      const std::span<const double> own(states_.data() + c * n_, n_);
-      gradient[c] = f_.model_.gradient_of(free, droplet[c]) + f_.model_.gradient_of(own, droplet[c]);
-      temperature[c] = f_.model_.mesh().value_at(free, droplet[c]) + f_.model_.mesh().value_at(own, droplet[c]);
-    }
-  }
-
- private:
-  const FeForecast& f_;
-  int k_;
-  std::size_t n_;
-  std::vector<double> states_, loads_;  // n x K workspace
-  std::vector<SparseLoad> per_watt_;
-  int done_ = 0;
-};
-
-std::unique_ptr<ForecastBatch> FeForecast::begin(std::span<const Vec2> laser,
-                                        std::span<const double> power_scale) const {
-  return std::make_unique<FeForecastBatch>(*this, laser, power_scale);
+void FeThermalModel::probe_pair(std::span<const double> a, std::span<const double> b, const Vec2& x,
+                                ProbeScratch*, double* temperature, Vec2* gradient) const {
+  *gradient = gradient_of(a, x) + gradient_of(b, x);
+  *temperature = mesh_.value_at(a, x) + mesh_.value_at(b, x);
 }
 
-}  // namespace
-
 std::unique_ptr<Forecast> FeThermalModel::forecast(const Horizon& horizon) const {
-  return std::make_unique<FeForecast>(*this, horizon);
+  return std::make_unique<internal::MultiRhsForecast<FeThermalModel>>(*this, horizon);
 }
 
 }  // namespace marangoni::solvers

@@ -117,14 +117,11 @@ bool Mesh2D::Create(std::vector<Vec2> nodes, std::vector<Cell> cells, Mesh2D* me
   }
   // Orientation: the sign most cells have; a cell of the other sign is inverted.
   std::vector<double> area2(cells.size());
-  double total = 0.0;
   std::size_t negative = 0;
   for (std::size_t c = 0; c < cells.size(); ++c) {
     area2[c] = signed_area2(nodes, cells[c]);
-    total += std::abs(area2[c]);
     negative += area2[c] < 0.0;
   }
-  (void)total;
   for (std::size_t c = 0; c < cells.size(); ++c) {
     // Degenerate: the area below 1e-12 of its longest edge squared (scale-free).
     double longest = 0.0;
@@ -253,6 +250,7 @@ bool Mesh2D::finish(std::string* error) {
       max_edge_ = std::max(max_edge_, l);
     }
   }
+  compute_integral_weights();
   // About one cell per bucket on average, at most 4096 x 4096 buckets.
   const Vec2 extent = box_.upper - box_.lower;
   bucket_ = std::max({std::sqrt(area_ / double(cells_.size())), extent.maxCoeff() / 4096.0, 1e-300});
@@ -394,28 +392,6 @@ bool Mesh2D::Rectangle(const Box& box, double element_size, bool triangles, Mesh
   return Create(std::move(nodes), std::move(cells), mesh, error);
 }
 
-double Mesh2D::max_edge_near(const Vec2& x, double radius) const {
-  double m = 0.0;
-  for (const Cell& e : cells_)
-    for (int a = 0; a < e.size(); ++a) {
-      const Vec2& p = nodes_[std::size_t(e.node[a])];
-      if ((p - x).norm() > radius) continue;
-      m = std::max(m, (p - nodes_[std::size_t(e.node[(a + 1) % e.size()])]).norm());
-    }
-  return m;
-}
-
-double Mesh2D::distance_to_boundary(const Vec2& x) const {
-  double d = std::numeric_limits<double>::infinity();
-  for (const auto& edge : boundary_edges_) {
-    const Vec2& a = nodes_[std::size_t(edge[0])];
-    const Vec2 ab = nodes_[std::size_t(edge[1])] - a;
-    const double t = std::clamp((x - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
-    d = std::min(d, (x - a - t * ab).norm());
-  }
-  return d;
-}
-
 void Mesh2D::assemble(Eigen::SparseMatrix<double>* mass, Eigen::SparseMatrix<double>* stiffness,
                       Eigen::SparseMatrix<double>* wall_mass) const {
   Triplets tm, tk, tg;
@@ -471,8 +447,9 @@ void Mesh2D::element_matrices(std::size_t c, Eigen::Matrix4d* me, Eigen::Matrix4
     }
 }
 
-std::vector<double> Mesh2D::integral_weights() const {
-  std::vector<double> w(nodes_.size(), 0.0);
+void Mesh2D::compute_integral_weights() {
+  std::vector<double>& w = weights_;
+  w.assign(nodes_.size(), 0.0);
   for (const Cell& e : cells_) {
     const double a = 0.5 * signed_area2(nodes_, e);
     if (e.size() == 3) {
@@ -486,7 +463,6 @@ std::vector<double> Mesh2D::integral_weights() const {
         }
     }
   }
-  return w;
 }
 
 bool Mesh2D::locate_in(int c, const Vec2& x, CellPoint* p) const {
@@ -647,8 +623,6 @@ SparseLoad Mesh2D::gaussian_load_partition(const Vec2& x, double rl) const {
   const double reach = 4.0 * rl;
   std::vector<int> near;
   cells_near(x, reach, &near);
-  static thread_local std::vector<double> weights;
-  if (weights.size() != nodes_.size()) weights = integral_weights();
   SparseLoad load;
   for (int c : near)
     for (int a = 0; a < cells_[std::size_t(c)].size(); ++a) load.emplace_back(cells_[std::size_t(c)].node[a], 0.0);
@@ -660,7 +634,7 @@ SparseLoad Mesh2D::gaussian_load_partition(const Vec2& x, double rl) const {
   double total = 0.0;
   for (auto& [i, v] : load) {
     const double d2 = (nodes_[std::size_t(i)] - x).squaredNorm();
-    v = d2 > reach * reach ? 0.0 : std::exp(-2.0 * d2 / (rl * rl)) * weights[std::size_t(i)];
+    v = d2 > reach * reach ? 0.0 : std::exp(-2.0 * d2 / (rl * rl)) * weights_[std::size_t(i)];
     total += v;
   }
   if (total > 0.0)

@@ -1,5 +1,7 @@
 #include "marangoni/solvers/mesh_fe_model.h"
 
+#include "internal/multi_rhs_forecast.h"
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <stdexcept>
@@ -19,7 +21,7 @@ MeshSpace::MeshSpace(std::shared_ptr<const Mesh2D> mesh, WallCondition wall)
   mesh_->recovery_operators(&gx, &gy);
   gx_ = gx;
   gy_ = gy;
-  const std::vector<double> all = mesh_->integral_weights();
+  const std::vector<double>& all = mesh_->integral_weights();
   for (int node : node_of_) weights_.push_back(all[std::size_t(node)]);
 }
 
@@ -199,89 +201,21 @@ std::unique_ptr<ThermalModel> MeshFeThermalModel::clone() const {
   return std::unique_ptr<MeshFeThermalModel>(new MeshFeThermalModel(*this));
 }
 
-namespace {
-
-// As FeForecast: the free response once, the K candidates' responses from
-// rest together, one multi-RHS solve per horizon step (the CHOLMOD reference).
-class MeshFeForecast final : public Forecast {
- public:
-  MeshFeForecast(const MeshFeThermalModel& model, Horizon horizon) : model_(model), horizon_(std::move(horizon)) {
-    const std::size_t n = model.state().size();
-    free_.assign(std::size_t(horizon_.steps + 1) * n, 0.0);
-    std::copy(model.state().begin(), model.state().end(), free_.begin());
-    const std::vector<double> zero(n, 0.0);
-    for (int k = 1; k <= horizon_.steps; ++k) {
-      std::copy_n(free_.begin() + std::ptrdiff_t(std::size_t(k - 1) * n), n,
-                  free_.begin() + std::ptrdiff_t(std::size_t(k) * n));
-      model.step_columns(horizon_.step, std::span(free_).subspan(std::size_t(k) * n, n), zero, 1);
-    }
+void MeshFeThermalModel::probe_pair(std::span<const double> a, std::span<const double> b, const Vec2& x,
+                                    ProbeScratch* s, double* temperature, Vec2* gradient) const {
+  *temperature = 0.0;
+  *gradient = Vec2::Zero();
+  if (!space_.stencil(x, options_.gradient, s)) return;
+  for (std::size_t j = 0; j < s->free.size(); ++j) {
+    const auto f = std::size_t(s->free[j]);
+    const double w = a[f] + b[f];
+    *temperature += s->value[j] * w;
+    *gradient += s->grad[j] * w;
   }
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
-                                       std::span<const double> power_scale) const override;
-  bool concurrent_batches() const override { return false; }
-
-  const MeshFeThermalModel& model_;
-  Horizon horizon_;
-  std::vector<double> free_;
-};
-
-class MeshFeForecastBatch final : public ForecastBatch {
- public:
-  MeshFeForecastBatch(const MeshFeForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale)
-      : f_(f), k_(int(laser.size())), n_(f.model_.state().size()), states_(n_ * laser.size(), 0.0),
-        loads_(n_ * laser.size(), 0.0) {
-    for (std::size_t c = 0; c < laser.size(); ++c) {
-      per_watt_.push_back(f.model_.load_at(laser[c]));
-      if (!power_scale.empty())
-        for (auto& entry : per_watt_.back()) entry.second *= power_scale[c];
-    }
-  }
-  void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
-               std::span<double> temperature) override {
-    const auto& h = f_.horizon_;
-    for (; done_ < k; ++done_) {
-      const double p0 = done_ < int(h.power.size()) ? h.power[std::size_t(done_)] : 0.0;
-      std::fill(loads_.begin(), loads_.end(), 0.0);
-      for (std::size_t c = 0; c < std::size_t(k_); ++c)
-        for (const auto& [i, v] : per_watt_[c]) loads_[c * n_ + std::size_t(i)] = h.step * p0 * v;
-      f_.model_.step_columns(h.step, states_, loads_, k_);
-    }
-    probe(droplet, gradient, temperature);
-  }
-  void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient, std::span<double> temperature) override {
-    const double* free = f_.free_.data() + std::size_t(done_) * n_;
-    MeshSpace::Stencil s;
-    for (std::size_t c = 0; c < std::size_t(k_); ++c) {
-      const double* own = states_.data() + c * n_;
-      gradient[c] = Vec2::Zero();
-      temperature[c] = 0.0;
-      if (!f_.model_.space().stencil(droplet[c], f_.model_.options().gradient, &s)) continue;
-      for (std::size_t j = 0; j < s.free.size(); ++j) {
-        const double w = free[s.free[j]] + own[s.free[j]];
-        temperature[c] += s.value[j] * w;
-        gradient[c] += s.grad[j] * w;
-      }
-    }
-  }
-
- private:
-  const MeshFeForecast& f_;
-  int k_;
-  std::size_t n_;
-  std::vector<double> states_, loads_;
-  std::vector<SparseLoad> per_watt_;
-  int done_ = 0;
-};
-
-std::unique_ptr<ForecastBatch> MeshFeForecast::begin(std::span<const Vec2> laser,
-                                                     std::span<const double> power_scale) const {
-  return std::make_unique<MeshFeForecastBatch>(*this, laser, power_scale);
 }
 
-}  // namespace
-
 std::unique_ptr<Forecast> MeshFeThermalModel::forecast(const Horizon& horizon) const {
-  return std::make_unique<MeshFeForecast>(*this, horizon);
+  return std::make_unique<internal::MultiRhsForecast<MeshFeThermalModel>>(*this, horizon);
 }
 
 }  // namespace marangoni::solvers

@@ -44,6 +44,15 @@ std::uint64_t basis_key(const MeshSpace& space, double wall_ratio, std::size_t m
   return h.h;
 }
 
+// ModalOptions::coefficient_cutoff: modes below max(cutoff |a|_max, 2^-960)
+// become zero before they turn subnormal (the state's steps and the forecast's
+// free part alike).
+void cut_decayed(double cutoff, Eigen::VectorXd& a) {
+  if (cutoff <= 0.0) return;
+  const double floor = std::max(cutoff * a.cwiseAbs().maxCoeff(), 0x1p-960);
+  a = (a.array().abs() < floor).select(0.0, a);
+}
+
 // (Kbar_w - sigma Mbar)^-1 x through CHOLMOD: Spectra's shift-invert operator.
 class CholmodShiftInvert {
  public:
@@ -283,16 +292,15 @@ std::unique_ptr<ModalThermalModel> ModalThermalModel::Create(const LiquidPropert
   Eigen::SparseMatrix<double> kbar;
   space.matrices(options.wall_heat_transfer / liquid.conductivity, &m->mbar_, &kbar);
   if (options.gradient == FeGradient::kRecovered) {
-    // G Phi with G the recovery operators restricted to the free columns.
-    Eigen::SparseMatrix<double> gx, gy;
-    space.mesh().recovery_operators(&gx, &gy);
+    // G Phi with G the space's recovery operators restricted to the free columns.
     std::vector<Eigen::Triplet<double>> restrict;
     for (std::size_t i = 0; i < space.free_count(); ++i) restrict.emplace_back(space.node_of(i), int(i), 1.0);
     Eigen::SparseMatrix<double> r(Eigen::Index(space.mesh().node_count()), Eigen::Index(space.free_count()));
     r.setFromTriplets(restrict.begin(), restrict.end());
     const Eigen::MatrixXd phi = m->basis_->phi;
-    m->gx_phi_ = std::make_shared<const RowMatrix>(RowMatrix(gx * (r * phi)));
-    m->gy_phi_ = std::make_shared<const RowMatrix>(RowMatrix(gy * (r * phi)));
+    const Eigen::MatrixXd free_phi = r * phi;
+    m->gx_phi_ = std::make_shared<const RowMatrix>(RowMatrix(space.recovery_x() * free_phi));
+    m->gy_phi_ = std::make_shared<const RowMatrix>(RowMatrix(space.recovery_y() * free_phi));
   }
   if (m->modes() < m->basis_->full_size && options.truncation_estimate) {
     m->mass_factor_ = SparseCholesky::Create(m->mbar_, CholeskyOptions{}, error);
@@ -376,11 +384,7 @@ double ModalThermalModel::discarded_load_norm(const Vec2& x) const {
   return std::sqrt(std::max(0.0, r.dot(mbar_ * r)));
 }
 
-void ModalThermalModel::cut(Eigen::VectorXd& a) const {
-  if (options_.coefficient_cutoff <= 0.0) return;
-  const double floor = std::max(options_.coefficient_cutoff * a.cwiseAbs().maxCoeff(), 0x1p-960);
-  a = (a.array().abs() < floor).select(0.0, a);
-}
+void ModalThermalModel::cut(Eigen::VectorXd& a) const { cut_decayed(options_.coefficient_cutoff, a); }
 
 void ModalThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
   const Factors& f = factors(dt);
@@ -471,10 +475,7 @@ class ModalForecast final : public Forecast {
     free_.col(0) = model.coefficients();
     for (int k = 1; k <= horizon_.steps; ++k) {
       Eigen::VectorXd a = factors_.r.cwiseProduct(free_.col(k - 1));
-      if (model.options().coefficient_cutoff > 0.0) {
-        const double floor = std::max(model.options().coefficient_cutoff * a.cwiseAbs().maxCoeff(), 0x1p-960);
-        a = (a.array().abs() < floor).select(0.0, a);
-      }
+      cut_decayed(model.options().coefficient_cutoff, a);
       free_.col(k) = a;
     }
     gain_ = factors_.c0 + factors_.c1;

@@ -65,6 +65,11 @@ class FeThermalModel final : public ThermalModel {
   // Advances k states (columns of `states`, n x k column-major) by one step
   // of dt with per-column loads (n x k): one multi-RHS solve.
   void step_columns(double dt, std::span<double> states, std::span<const double> loads, int k) const;
+  // The field a + b of two free-node vectors and its gradient at x (the
+  // multi-RHS forecast's probe of free part + candidate).
+  struct ProbeScratch {};
+  void probe_pair(std::span<const double> a, std::span<const double> b, const Vec2& x, ProbeScratch*,
+                  double* temperature, Vec2* gradient) const;
   // The nodal load of the laser at x per watt (beta l_z n(x) or its Gaussian form).
   SparseLoad load_at(const Vec2& x) const;
 

@@ -82,13 +82,9 @@ class Mesh2D {
   const std::vector<std::array<int, 2>>& boundary_edges() const { return boundary_edges_; }
   const Box& bounding_box() const { return box_; }
   double area() const { return area_; }
-  // Edge lengths: the smallest, the largest, and the largest within `radius`
-  // of `x` (m).
+  // Edge lengths: the smallest and the largest (m).
   double min_edge() const { return min_edge_; }
   double max_edge() const { return max_edge_; }
-  double max_edge_near(const Vec2& x, double radius) const;
-  // Distance from x to the boundary (m), exact over the boundary edges.
-  double distance_to_boundary(const Vec2& x) const;
 
   // Assembly on all nodes (index = node): Mbar, Kbar and Gbar as above.
   void assemble(Eigen::SparseMatrix<double>* mass, Eigen::SparseMatrix<double>* stiffness,
@@ -98,7 +94,7 @@ class Mesh2D {
   // The cell each boundary edge belongs to (in the order of boundary_edges()).
   const std::vector<int>& boundary_edge_cells() const { return boundary_edge_cell_; }
   // The integral of every shape function (m^2): integral(w dA) = weights . w.
-  std::vector<double> integral_weights() const;
+  const std::vector<double>& integral_weights() const { return weights_; }
 
   // Locates x: false when it is outside every cell (a tolerance of 1e-9 of
   // the cell size admits points on the boundary).
@@ -128,6 +124,7 @@ class Mesh2D {
 
  private:
   bool finish(std::string* error);
+  void compute_integral_weights();
   bool locate_in(int c, const Vec2& x, CellPoint* p) const;
   std::vector<Vec2> nodes_;
   std::vector<Cell> cells_;
@@ -136,6 +133,7 @@ class Mesh2D {
   std::vector<int> boundary_edge_cell_;
   Box box_;
   double area_ = 0.0, min_edge_ = 0.0, max_edge_ = 0.0;
+  std::vector<double> weights_;  // integral(N_i dA)
   // Bucket grid: cells whose bounding box touches bucket (bx, by).
   double bucket_ = 0.0;
   std::size_t bnx_ = 0, bny_ = 0;

@@ -57,6 +57,10 @@ class MeshSpace {
   // ratio = h_w / k (1/m) for a Robin wall.
   void matrices(double wall_ratio, Eigen::SparseMatrix<double>* mass,
                 Eigen::SparseMatrix<double>* stiffness) const;
+  // The gradient recovery operators (Mesh2D::recovery_operators), all nodes x all nodes.
+  using RowSparse = Eigen::SparseMatrix<double, Eigen::RowMajor>;
+  const RowSparse& recovery_x() const { return gx_; }
+  const RowSparse& recovery_y() const { return gy_; }
   // integral(N_i dA) on the free nodes (m^2).
   const std::vector<double>& integral_weights() const { return weights_; }
 
@@ -102,6 +106,11 @@ class MeshFeThermalModel final : public ThermalModel {
   // of dt/2 (f_k + f_{k+1})): one multi-RHS solve.
   void step_columns(double dt, std::span<double> states, std::span<const double> loads, int k) const;
   SparseLoad load_at(const Vec2& x) const { return mesh_load(space_, liquid_, beam_, options_.load, x); }
+  // The field a + b of two free-node vectors and its gradient at x (the
+  // multi-RHS forecast's probe of free part + candidate).
+  using ProbeScratch = MeshSpace::Stencil;
+  void probe_pair(std::span<const double> a, std::span<const double> b, const Vec2& x, ProbeScratch* scratch,
+                  double* temperature, Vec2* gradient) const;
   const MeshSpace& space() const { return space_; }
   std::span<const double> state() const { return w_; }
   void set_state(std::span<const double> w) { w_.assign(w.begin(), w.end()); }
