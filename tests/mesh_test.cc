@@ -396,6 +396,29 @@ void drive(ms::ThermalModel& m, int steps) {
   }
 }
 
+// The forecast (free part + each candidate's response from rest) against
+// clones of the model stepped with that candidate's laser.
+void expect_forecast_equals_stepping(const ms::ThermalModel& m) {
+  const ms::Horizon h{0.03, 20, std::vector<double>(10, 0.04)};
+  const auto f = m.forecast(h);
+  const std::vector<Vec2> lasers = {Vec2(0.5e-3, 0.2e-3), Vec2(-1.0e-3, 0.8e-3)};
+  const std::vector<double> scale = {1.0, 0.5};
+  auto batch = f->begin(lasers, scale);
+  std::vector<std::unique_ptr<ms::ThermalModel>> clones;
+  for (std::size_t c = 0; c < 2; ++c) clones.push_back(m.clone());
+  std::vector<Vec2> droplet = {Vec2(1.0e-3, 0.0), Vec2(-0.3e-3, -0.9e-3)}, grad(2);
+  std::vector<double> temp(2);
+  for (int k = 1; k <= h.steps; ++k) {
+    batch->at_step(k, droplet, grad, temp);
+    for (std::size_t c = 0; c < 2; ++c) {
+      const double p = k - 1 < 10 ? 0.04 * scale[c] : 0.0;
+      clones[c]->step(h.step, lasers[c], lasers[c], p, p);
+      EXPECT_NEAR(temp[c], clones[c]->temperature_at(droplet[c]), 1e-9 * (1 + std::abs(temp[c]))) << k;
+      EXPECT_LT((grad[c] - clones[c]->gradient_at(droplet[c])).norm(), 1e-8 * (1 + grad[c].norm())) << k;
+    }
+  }
+}
+
 }  // namespace
 
 TEST(Modal, AllModesEqualCholmodCrankNicolsonOnTheDisc) {
@@ -551,24 +574,7 @@ TEST(Modal, ForecastEqualsSteppingTheModel) {
   auto m = ms::ModalThermalModel::Create(kWater, ms::LaserBeam{0.8e-3}, mesh, mo, &error);
   ASSERT_TRUE(m) << error;
   drive(*m, 40);
-  ms::Horizon h{0.03, 20, std::vector<double>(10, 0.04)};
-  const auto f = m->forecast(h);
-  const std::vector<Vec2> lasers = {Vec2(0.5e-3, 0.2e-3), Vec2(-1.0e-3, 0.8e-3)};
-  const std::vector<double> scale = {1.0, 0.5};
-  auto batch = f->begin(lasers, scale);
-  std::vector<std::unique_ptr<ms::ThermalModel>> clones;
-  for (std::size_t c = 0; c < 2; ++c) clones.push_back(m->clone());
-  std::vector<Vec2> droplet = {Vec2(1.0e-3, 0.0), Vec2(-0.3e-3, -0.9e-3)}, grad(2);
-  std::vector<double> temp(2);
-  for (int k = 1; k <= h.steps; ++k) {
-    batch->at_step(k, droplet, grad, temp);
-    for (std::size_t c = 0; c < 2; ++c) {
-      const double p = k - 1 < 10 ? 0.04 * scale[c] : 0.0;
-      clones[c]->step(h.step, lasers[c], lasers[c], p, p);
-      EXPECT_NEAR(temp[c], clones[c]->temperature_at(droplet[c]), 1e-9 * (1 + std::abs(temp[c]))) << k;
-      EXPECT_LT((grad[c] - clones[c]->gradient_at(droplet[c])).norm(), 1e-8 * (1 + grad[c].norm())) << k;
-    }
-  }
+  expect_forecast_equals_stepping(*m);
 }
 
 // What a hostile tester found (issue 17 review): each a small file written here.
@@ -624,22 +630,5 @@ TEST(MeshFe, ForecastEqualsSteppingTheModel) {
   auto m = ms::MeshFeThermalModel::Create(kWater, ms::LaserBeam{0.8e-3}, disc(3e-3, 0.3e-3), {}, &error);
   ASSERT_TRUE(m) << error;
   drive(*m, 40);
-  const ms::Horizon h{0.03, 20, std::vector<double>(10, 0.04)};
-  const auto f = m->forecast(h);
-  const std::vector<Vec2> lasers = {Vec2(0.5e-3, 0.2e-3), Vec2(-1.0e-3, 0.8e-3)};
-  const std::vector<double> scale = {1.0, 0.5};
-  auto batch = f->begin(lasers, scale);
-  std::vector<std::unique_ptr<ms::ThermalModel>> clones;
-  for (std::size_t c = 0; c < 2; ++c) clones.push_back(m->clone());
-  std::vector<Vec2> droplet = {Vec2(1.0e-3, 0.0), Vec2(-0.3e-3, -0.9e-3)}, grad(2);
-  std::vector<double> temp(2);
-  for (int k = 1; k <= h.steps; ++k) {
-    batch->at_step(k, droplet, grad, temp);
-    for (std::size_t c = 0; c < 2; ++c) {
-      const double p = k - 1 < 10 ? 0.04 * scale[c] : 0.0;
-      clones[c]->step(h.step, lasers[c], lasers[c], p, p);
-      EXPECT_NEAR(temp[c], clones[c]->temperature_at(droplet[c]), 1e-9 * (1 + std::abs(temp[c]))) << k;
-      EXPECT_LT((grad[c] - clones[c]->gradient_at(droplet[c])).norm(), 1e-8 * (1 + grad[c].norm())) << k;
-    }
-  }
+  expect_forecast_equals_stepping(*m);
 }
