@@ -108,15 +108,27 @@ int run_budget(const BudgetArgs& args) {
   const int n_max = options.search.max_function_evaluations;
   fmt::print("scenario        {}{}\n", args.scenario, scenario.name.empty() ? "" : " (" + scenario.name + ")");
   fmt::print("thermal model   {}\n", scenario.thermal_model == io::ThermalModelType::kPulseSum ? "pulse sum"
-                                     : scenario.thermal_model == io::ThermalModelType::kFe ? "FE (CHOLMOD)"
-                                                                                            : "FE (spectral)");
+                                     : scenario.thermal_model == io::ThermalModelType::kFe
+                                         ? (scenario.fe_local_forecast ? "FE (CHOLMOD), local forecast" : "FE (CHOLMOD)")
+                                     : scenario.thermal_model == io::ThermalModelType::kModal ? "FE (modal)"
+                                                                                             : "FE (spectral)");
   fmt::print("warm-up         {:.2f} s of closed loop, {} solves: median {:.3f} ms (max {:.3f} ms), "
              "median {:.0f} evaluations (max {:.0f})\n",
              warm.final_time, walls.size(), walls.empty() ? 0.0 : 1e3 * median(walls),
              walls.empty() ? 0.0 : 1e3 * *std::max_element(walls.begin(), walls.end()),
              evals.empty() ? 0.0 : median(evals),
              evals.empty() ? 0.0 : *std::max_element(evals.begin(), evals.end()));
-  fmt::print("threads         {}\n\n", options.threads);
+  fmt::print("threads         {}\n", options.threads);
+  if (const auto* fe = dynamic_cast<const solvers::MeshFeThermalModel*>(&plant.thermal());
+      fe && fe->options().forecast == solvers::MeshFeForecastKind::kLocal) {
+    const solvers::LocalForecastCounters& c = fe->local_counters();
+    fmt::print("local forecast  {} forecasts, {:.2f} heat windows each; {} probes of the free part, {} ({:.2f} %) "
+               "on the CHOLMOD free response (no window's bound trusted them), in {} forecasts\n",
+               c.forecasts.load(), c.forecasts > 0 ? double(c.windows) / double(c.forecasts) : 0.0, c.probes.load(),
+               c.fallbacks.load(), c.probes > 0 ? 100.0 * double(c.fallbacks) / double(c.probes) : 0.0,
+               c.exact_forecasts.load());
+  }
+  fmt::print("\n");
 
   fmt::print("Eq. 4.55: T_MPC >= dt_int N_MPC N_max  (+ one forecast per solve)\n\n");
   fmt::print("| setup | T_MPC [ms] | dt_MPC [ms] | T_horiz [s] | N_MPC | forecast [ms] | dt_int [us] (batch 4 / 32) | N_max that fits | N_max asked | fits |\n");

@@ -145,7 +145,8 @@ BENCHMARK(BM_DishStep)->Args({0, 0})->Args({0, 200})->Args({0, 800})->Args({1, 0
 
 // The MPC forecast: one free trajectory, then batches of K = 8 candidates
 // over N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun).
-// range(1): 0 = CHOLMOD, else modes; range(2): 1 = interpolated load.
+// range(1): 0 = CHOLMOD, -1 = the local forecast (heat window + the beam's
+// closed form), else modes; range(2): 1 = interpolated load.
 // Reported: us per candidate and step (dt_int of Eq. 4.55), the free part
 // apart.
 void BM_DishForecast(benchmark::State& state) {
@@ -155,6 +156,15 @@ void BM_DishForecast(benchmark::State& state) {
   ms::ModalOptions mo;
   const ms::ThermalModel* model = m.fe.get();
   std::unique_ptr<ms::ModalThermalModel> exact;
+  std::unique_ptr<ms::MeshFeThermalModel> local;
+  if (modes < 0) {  // the FE model's local forecast on the same state
+    std::string error;
+    ms::MeshFeOptions lo;
+    lo.forecast = ms::MeshFeForecastKind::kLocal;
+    local = ms::MeshFeThermalModel::Create(kWater, kBeam, m.mesh, lo, &error);
+    local->set_state(m.fe->state());
+    model = local.get();
+  }
   if (modes > 0) {
     model = m.modal.at(modes).get();
     if (!interpolated) {
@@ -169,20 +179,22 @@ void BM_DishForecast(benchmark::State& state) {
   }
   const marangoni::kernels::ScopedDenormalMode ftz(marangoni::kernels::kFlushDenormals);
   constexpr int kCandidates = 8, kSteps = 33;
-  const ms::Horizon h{0.03, kSteps, {kPower}};
+  ms::Horizon h{0.03, kSteps, {kPower}};
+  h.focus = kDishes[dish].droplet;  // where the local forecast builds its window
   std::vector<Vec2> lasers, droplets(kCandidates), grad(kCandidates);
   std::vector<double> temp(kCandidates);
   for (int c = 0; c < kCandidates; ++c) {
     const double a = 6.283185307179586 * c / kCandidates;
     lasers.push_back(kDishes[dish].droplet - Vec2(1.5e-3, 0.0) + 0.5e-3 * Vec2(std::cos(a), std::sin(a)));
   }
-  double free_seconds = 0.0;
+  double free_seconds = 0.0, batch_seconds = 0.0;
   long forecasts = 0;
   for (auto _ : state) {
     const auto t = Clock::now();
     const auto f = model->forecast(h);
     free_seconds += seconds_since(t);
     ++forecasts;
+    const auto tb = Clock::now();
     auto batch = f->begin(lasers);
     for (int k = 1; k <= kSteps; ++k) {
       for (int c = 0; c < kCandidates; ++c) droplets[std::size_t(c)] = kDishes[dish].droplet + Vec2(1e-5 * k, 0.0);
@@ -190,17 +202,22 @@ void BM_DishForecast(benchmark::State& state) {
       batch->probe(droplets, grad, temp);
     }
     benchmark::DoNotOptimize(grad.data());
+    batch_seconds += seconds_since(tb);
   }
   state.counters["free_ms"] = 1e3 * free_seconds / double(forecasts);
+  // The candidates' part alone: what each further candidate of a solve costs.
+  state.counters["candidate_us"] = 1e6 * batch_seconds / double(forecasts) / double(kCandidates * kSteps);
   state.counters["dt_int_us"] = benchmark::Counter(double(kCandidates * kSteps) * 1e-6,
                                                    benchmark::Counter::kIsIterationInvariantRate |
                                                        benchmark::Counter::kInvert);
   state.SetLabel(std::string(kDishes[dish].name) +
-                 (modes == 0 ? " CHOLMOD" : " modal " + std::to_string(modes) + (interpolated ? " interpolated" : " exact")));
+                 (modes == 0  ? " CHOLMOD"
+                  : modes < 0 ? " local"
+                              : " modal " + std::to_string(modes) + (interpolated ? " interpolated" : " exact")));
 }
 BENCHMARK(BM_DishForecast)
-    ->Args({0, 0, 0})->Args({0, 800, 0})->Args({0, 800, 1})->Args({0, 200, 1})
-    ->Args({1, 0, 0})->Args({1, 800, 1})
+    ->Args({0, 0, 0})->Args({0, -1, 0})->Args({0, 800, 0})->Args({0, 800, 1})->Args({0, 200, 1})
+    ->Args({1, 0, 0})->Args({1, -1, 0})->Args({1, 800, 1})
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

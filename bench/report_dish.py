@@ -45,9 +45,14 @@ def main():
     bench = json.load(open(sys.argv[2]))
     runs = medians(bench)
     accuracy = open(sys.argv[3]).read()
-    budget = open(sys.argv[4]).read()
+    local_accuracy = open(sys.argv[4]).read()
     fe_md = sys.argv[5]
-    mpc_runs = [(a.split("=", 1)[0], open(a.split("=", 1)[1]).read()) for a in sys.argv[6:]]
+    # The rest: mpc:LABEL=FILE (a closed loop's summary) or budget:NAME=FILE.
+    mpc_runs, budgets = [], []
+    for a in sys.argv[6:]:
+        kind, rest = a.split(":", 1)
+        label, path = rest.split("=", 1)
+        (mpc_runs if kind == "mpc" else budgets).append((label, open(path).read()))
     ctx = bench["context"]
     gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     lines = [MARK, ""]
@@ -74,9 +79,13 @@ def main():
         if name.startswith("BM_DishStep"):
             lines.append(f"| {b.get('label', name)} | {b['real_time']:.1f} |")
     lines += ["", "### The MPC forecast: per candidate and horizon step (dt_int of Eq. 4.55)", "",
-              "K = 8 candidates, N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun); the free "
-              "trajectory once per forecast.", "",
-              "| mesh, forecast | dt_int [µs] | free part [ms] | vs CHOLMOD |", "|---|---|---|---|"]
+              "K = 8 candidates, N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun). dt_int is the "
+              "whole forecast (its free part, built once per forecast, included) over K N; `candidate` is what "
+              "each further candidate and step costs (the batch alone). `local` is the FE model's local forecast: "
+              "the FE state propagated exactly by an FFT heat window around the droplet, each candidate's own heat "
+              "by the beam's closed form.", "",
+              "| mesh, forecast | dt_int [µs] | candidate [µs] | free part [ms] | dt_int vs CHOLMOD |",
+              "|---|---|---|---|---|"]
     cholmod = {}
     for name, b in runs.items():
         if name.startswith("BM_DishForecast") and "CHOLMOD" in b.get("label", ""):
@@ -84,11 +93,12 @@ def main():
     for name, b in runs.items():
         if not name.startswith("BM_DishForecast"):
             continue
-        mesh = b["label"].split(" CHOLMOD")[0].split(" modal")[0]
+        mesh = b["label"].split(" CHOLMOD")[0].split(" modal")[0].split(" local")[0]
         ratio = cholmod.get(mesh, float("nan")) / b["dt_int_us"]
-        lines.append(f"| {b['label']} | {b['dt_int_us']:.2f} | {b['free_ms']:.2f} | {ratio:.0f}× faster |"
+        cand = b.get("candidate_us", float("nan"))
+        lines.append(f"| {b['label']} | {b['dt_int_us']:.2f} | {cand:.2f} | {b['free_ms']:.2f} | {ratio:.0f}× faster |"
                      if "CHOLMOD" not in b["label"] else
-                     f"| {b['label']} | {b['dt_int_us']:.1f} | {b['free_ms']:.2f} | 1× |")
+                     f"| {b['label']} | {b['dt_int_us']:.1f} | {cand:.1f} | {b['free_ms']:.2f} | 1× |")
     lines += ["", "### Closed loop on the dish presets (`marangoni mpc`, eigenpairs cached)", "",
               "| preset | solves within T_MPC = 30 ms | median / max solve [ms] | dt_int [µs] | wall time (real-time factor) | tracking |",
               "|---|---|---|---|---|---|"]
@@ -104,8 +114,18 @@ def main():
               "tests/mesh_test.cc), at the droplet 1.5 mm ahead of the laser, and the M-norm of the difference "
               "against the computed truncation bound:", "", "```",
               *[l for l in accuracy.splitlines() if " modes (" in l or "interpolated against" in l], "```", ""]
-    lines += ["", "`marangoni budget scenarios/dish_sec45_modal_mpc.toml`:", "", "```",
-              *[l for l in budget.splitlines() if l.startswith("|") or l.startswith("The seed")], "```", ""]
+    lines += ["", "### The local forecast against the CHOLMOD forecast and the exact field (tests/local_forecast_test.cc)",
+              "", "The dish driven 2 s (1.5 s by the wall) by a laser 1.5 mm behind a droplet moving at 2 mm/s; then "
+              "24 random candidates (laser within 2.5 mm, power x0.5-1.5) whose droplets move along random lines, "
+              "33 steps of 30 ms; the worst differences relative to the largest value along the horizon, and "
+              "both forecasts' gradients against the pulse sum (the exact field of the unbounded layer, which "
+              "the wall 40 mm away does not change):", "", "```",
+              *[l for l in local_accuracy.splitlines() if "local vs CHOLMOD" in l or "orders" in l or "between knots" in l],
+              "```", ""]
+    for name, text in budgets:
+        lines += ["", f"`marangoni budget scenarios/{name}.toml`:", "", "```",
+                  *[l for l in text.splitlines() if l.startswith("|") or l.startswith("The seed") or
+                    l.startswith("local forecast") or l.startswith("warm-up")], "```", ""]
     text = open(fe_md).read()
     if MARK in text:
         text = text[: text.index(MARK)].rstrip() + "\n\n"

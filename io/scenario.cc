@@ -1019,6 +1019,23 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       for (const char* k : {"modes", "time_step", "modal_cache", "forecast_load"})
         if (thermal.has(k)) thermal.fail(k, "applies only with thermal.model = \"spectral\" or \"modal\"");
     }
+    // The FE model's forecast on a mesh (MeshFeForecastKind).
+    const bool mesh_fe = s.thermal_model == ThermalModelType::kFe && s.mesh;
+    if (thermal.has("forecast")) {
+      if (!mesh_fe)
+        thermal.fail("forecast", "applies only with thermal.model = \"fe\" on a disc or mesh domain (or a Robin rectangle)");
+      s.fe_local_forecast = thermal.choice("forecast", {"cholmod", "local"}, "cholmod") == "local";
+    }
+    for (const char* k : {"forecast_window", "forecast_spacing", "forecast_tolerance"})
+      if (thermal.has(k) && !s.fe_local_forecast) thermal.fail(k, "applies only with thermal.forecast = \"local\"");
+    if (s.fe_local_forecast) {
+      solvers::HeatWindowOptions& w = s.forecast_window;
+      w.trusted = thermal.number("forecast_window", Range{0.0, 0.05}, "m, half-width of the square the droplet's "
+                                 "forecast may reach", w.trusted);
+      w.spacing = thermal.number("forecast_spacing", Range{1e-6, 1e-2}, "m, the heat window's lattice", w.spacing);
+      w.tolerance = thermal.number("forecast_tolerance", Range{1e-12, 0.1}, "of max |w|, the window's bound",
+                                   w.tolerance);
+    }
     if (s.thermal_model != ThermalModelType::kModal && thermal.has("modal_cache"))
       thermal.fail("modal_cache", "applies only with thermal.model = \"modal\"");
   }
@@ -1029,6 +1046,16 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     if (root.has("program")) root.fail("program", "a scenario has either [program] (open loop) or [mpc] (closed loop), not both");
     read_path(root, file, s);
     read_mpc(root, s);
+    if (s.fe_local_forecast) {
+      // The heat window's lattice: (2 (window + D + taper) / spacing)^2 nodes, D from the bound.
+      const solvers::HeatWindowOptions& w = s.forecast_window;
+      const double d = std::sqrt(4.0 * s.liquid.diffusivity() * s.mpc.horizon * std::log(1.0 / w.tolerance));
+      const double side = 2.0 * (w.trusted + d + w.taper) / w.spacing + 4.0;
+      if (!(side * side <= 4e6))
+        thermal.fail("forecast_spacing", fmt::format("with mpc.horizon = {} s gives a heat window of {:.0f} x {:.0f} "
+                                                     "nodes (at most 2000 x 2000): a coarser spacing, a smaller "
+                                                     "forecast_window or a shorter horizon", s.mpc.horizon, side, side));
+    }
     root.node("program", false);
   } else {
     if (root.has("path")) root.fail("path", "applies only with an [mpc] section");
@@ -1517,6 +1544,8 @@ std::unique_ptr<solvers::ThermalModel> make_thermal_model(const Scenario& s, std
       o.gradient = s.fe.gradient;
       o.wall = s.wall;
       o.wall_heat_transfer = s.wall_heat_transfer;
+      if (s.fe_local_forecast) o.forecast = solvers::MeshFeForecastKind::kLocal;
+      o.window = s.forecast_window;
       auto fe = solvers::MeshFeThermalModel::Create(s.liquid, s.beam, s.mesh, o, &error);
       if (!fe) throw std::runtime_error("the FE model on the mesh: " + error);
       if (warning) *warning = fe->warning();

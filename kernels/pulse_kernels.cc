@@ -1,6 +1,7 @@
 #include "marangoni/kernels/pulse_kernels.h"
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "marangoni/kernels/parallel_for.h"
@@ -35,6 +36,74 @@ FieldSample pulse_sum_naive(const PulseView& pulses, const PulseConstants& c, do
     sum.temperature += f.temperature;
     sum.gradient_x += f.gradient_x;
     sum.gradient_y += f.gradient_y;
+  }
+  return sum;
+}
+
+namespace {
+
+// E1(u_small) - E1(u_large), 0 <= u_small < u_large, with ln_ratio =
+// ln(u_large / u_small) given (finite where u_small = 0 only through it: the
+// caller passes ln(s_old / s_young), which is the limit at r = 0).
+// E1(x) = -gamma - ln x + sum_{n>=1} (-1)^(n+1) x^n / (n n!)  (A&S 5.1.11).
+double e1_difference(double u_small, double u_large, double ln_ratio) {
+  if (u_large < 0.5) {
+    double sum = 0.0, ps = 1.0, pl = 1.0, fact = 1.0;
+    for (int n = 1; n <= 16; ++n) {
+      ps *= u_small;
+      pl *= u_large;
+      fact *= n;
+      const double term = (ps - pl) / (n * fact);
+      sum += (n % 2 == 1) ? term : -term;
+    }
+    return ln_ratio + sum;
+  }
+  // std::expint is Ei; E1(u) = -Ei(-u). Past u = 700, E1 < e^-700: 0 (no subnormals).
+  const double e_small = u_small > 700.0 ? 0.0 : -std::expint(-u_small);
+  const double e_large = u_large > 700.0 ? 0.0 : -std::expint(-u_large);
+  return e_small - e_large;
+}
+
+}  // namespace
+
+FieldSample beam_interval_field(const PulseConstants& c, double power, double age_young, double age_old,
+                                double dx, double dy) {
+  if (!(age_old > age_young) || !(age_young >= 0.0) || power == 0.0) return {};
+  const double s_young = 8.0 * c.diffusivity * age_young + c.beam_radius_squared;  // m^2
+  const double s_old = 8.0 * c.diffusivity * age_old + c.beam_radius_squared;
+  if (!(s_young > 0.0)) return {};
+  const double r2 = dx * dx + dy * dy;
+  const double cc = 2.0 * r2;
+  const double u_young = cc / s_young, u_old = cc / s_old;  // u_old < u_young
+  if (u_old > 700.0) return {};  // below e^-700 of the amplitude (issue 11)
+  const double conductivity = c.diffusivity * c.heat_capacity;       // k = alpha rho c_p
+  const double a = c.absorption * power / (std::numbers::pi * conductivity);  // beta p / (pi k)
+  const double w = 0.25 * a * e1_difference(u_old, u_young, std::log(s_old / s_young));
+  // [e^-u_old - e^-u_young] / c = e^-u_old (1 - e^-(u_young - u_old)) / c and
+  // u_young - u_old = c d, d = 1/s_young - 1/s_old: e^-u_old d (-expm1(-c d) / (c d)).
+  const double d = 1.0 / s_young - 1.0 / s_old;
+  const double cd = cc * d;
+  const double ratio = cd > 1e-300 ? -std::expm1(-cd) / cd : 1.0;
+  const double g = -a * std::exp(-u_old) * d * ratio;
+  return {w, g * dx, g * dy};
+}
+
+FieldSample beam_schedule_field(const PulseConstants& c, std::span<const double> powers, double step,
+                                double elapsed, double dx, double dy) {
+  FieldSample sum;
+  std::size_t j = 0;
+  while (j < powers.size() && double(j) * step < elapsed) {
+    std::size_t end = j + 1;  // [j, end): one interval of equal power
+    while (end < powers.size() && powers[end] == powers[j] && double(end) * step < elapsed) ++end;
+    if (powers[j] != 0.0) {
+      const double age_old = elapsed - double(j) * step;
+      const double age_young = std::max(0.0, elapsed - double(end) * step);
+      const FieldSample f = beam_interval_field(c, powers[j], age_young, age_old, dx, dy);
+      sum.temperature += f.temperature;
+      sum.gradient_x += f.gradient_x;
+      sum.gradient_y += f.gradient_y;
+    }
+    j = end;
   }
   return sum;
 }

@@ -103,6 +103,9 @@ double TrackingPredictor::target() const {
 // take the slow path.
 void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start& start) {
   const kernels::ScopedDenormalMode flush_denormals;
+  for (solvers::Horizon& h : horizons_) h.focus = start.droplet.position;
+  for (solvers::Horizon& h : transit_) h.focus = start.droplet.position;
+  held_.focus = start.droplet.position;
   forecasts_.clear();
   for (std::size_t j = 0; j < horizons_.size(); ++j) {
     const bool transit = j == 0 && !transit_.empty();
@@ -350,6 +353,24 @@ TrackingMpcController::TrackingMpcController(const solvers::Plant& plant, const 
     const Box reach = solvers::reachable_box(plant.gantry_parameters(), solvers::GantryState{},
                                              options_.block_steps() * options_.step);
     block_reach_ = reach.upper.cwiseMax(-reach.lower);
+  }
+  // One forecast now, so that what a model sets up on first use (the CHOLMOD
+  // factor of the forecast's step, FFTW's plans, a window's buffers) is paid
+  // before the first solve and not inside its T_MPC.
+  solvers::Horizon warm;
+  warm.step = options_.step;
+  warm.steps = options_.steps();
+  warm.power.assign(1, options_.power);
+  warm.focus = plant.state().droplet.position;
+  if (warm.step > 0.0 && warm.steps > 0) {
+    const kernels::ScopedDenormalMode flush_denormals;
+    auto forecast = plant.thermal().forecast(warm);
+    const Vec2 at = warm.focus, laser = at + Vec2(1e-3, 0.0);
+    Vec2 gradient;
+    double temperature = 0.0;
+    forecast->begin(std::span<const Vec2>(&laser, 1))->at_step(1, std::span<const Vec2>(&at, 1),
+                                                                  std::span<Vec2>(&gradient, 1),
+                                                                  std::span<double>(&temperature, 1));
   }
 }
 

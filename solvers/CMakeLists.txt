@@ -1,6 +1,6 @@
 add_library(marangoni_solvers gantry.cc droplet.cc pulse_sum_model.cc plant.cc
   fe_mesh.cc fe_model.cc sparse_cholesky_cholmod.cc spectral_model.cc
-  mesh2d.cc mesh_fe_model.cc modal_model.cc)
+  mesh2d.cc mesh_fe_model.cc modal_model.cc heat_window.cc local_forecast.cc)
 find_path(SPECTRA_INCLUDE_DIR Spectra/SymGEigsShiftSolver.h REQUIRED)
 find_library(FFTW3_LIBRARY fftw3 REQUIRED)
 find_path(FFTW3_INCLUDE_DIR fftw3.h REQUIRED)

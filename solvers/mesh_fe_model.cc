@@ -1,5 +1,6 @@
 #include "marangoni/solvers/mesh_fe_model.h"
 
+#include "internal/local_forecast.h"
 #include "internal/multi_rhs_forecast.h"
 
 #include <Eigen/Core>
@@ -215,6 +216,7 @@ void MeshFeThermalModel::probe_pair(std::span<const double> a, std::span<const d
 }
 
 std::unique_ptr<Forecast> MeshFeThermalModel::forecast(const Horizon& horizon) const {
+  if (options_.forecast == MeshFeForecastKind::kLocal) return internal::make_local_forecast(*this, horizon);
   return std::make_unique<internal::MultiRhsForecast<MeshFeThermalModel>>(*this, horizon);
 }
 

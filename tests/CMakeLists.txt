@@ -3,7 +3,7 @@ set(MARANGONI_TESTS kernels_test kernels_simd_test gantry_test droplet_test puls
   subnormal_test thread_chooser_test
   estimation_test dual_estimation_test pattern_search_test reference_path_test path_library_test tracking_mpc_test spot_motion_test hw_test emulator_test tracker_test
   tracked_data_test simulated_gantry_test simulated_faults_test hw_realtime_test emulator_realtime_test
-  identification_test steady_state_test mesh_test)
+  identification_test steady_state_test mesh_test local_forecast_test)
 # The closed-loop path suite: minutes of CPU, one ctest test per case (run in
 # parallel); too slow under the sanitizers (the models are tested there).
 add_executable(tracking_suite_test tracking_suite_test.cc)
@@ -243,15 +243,14 @@ gtest_discover_tests(liquid_dual_test DISCOVERY_TIMEOUT 60)
 
 # The real dish (issue 17): malformed meshes and points outside the mesh exit 2
 # naming file, line and reason; the open-loop dish preset runs; the §4.5 MPC
-# on the Gmsh dish with the modal FE model follows its path (the eigenpairs
-# cached in the build tree).
+# on the Gmsh dish (FE plant, local forecast) follows its paths, around the
+# centre and 3 mm from the wall.
 add_test(NAME dish_cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_cli.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR})
 add_test(NAME e2e_dish_mpc
-  COMMAND $<TARGET_FILE:marangoni> mpc ${CMAKE_SOURCE_DIR}/scenarios/dish_sec45_modal_mpc.toml
-          -o ${CMAKE_BINARY_DIR}/e2e_dish_mpc.h5 --no-progress)
-set_tests_properties(e2e_dish_mpc PROPERTIES LABELS no_sanitize TIMEOUT 900
-  ENVIRONMENT "MARANGONI_CACHE=${CMAKE_BINARY_DIR}/modal-cache")
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_mpc.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}
+          ${CMAKE_BINARY_DIR})
+set_tests_properties(e2e_dish_mpc PROPERTIES TIMEOUT 900)
 # The modal model at the presets' mode counts on the Gmsh dish against CHOLMOD
 # (two Lanczos eigensolves on 14k unknowns, cached beside e2e_dish_mpc's).
 add_executable(dish_test dish_test.cc)

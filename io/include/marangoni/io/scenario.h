@@ -221,6 +221,10 @@ struct Scenario {
   std::size_t modes = 0;       // "modal": the lowest `modes` (0 = all)
   bool modal_cache = true;     // "modal": keep the eigenpairs on disk (modal_cache_dir())
   bool modal_forecast_load_interpolated = true;  // "modal": forecast_load = "interpolated" | "exact"
+  // "fe" on a disc or mesh: forecast = "cholmod" (the multi-RHS reference) |
+  // "local" (the heat window and the beam's closed form; MeshFeForecastKind).
+  bool fe_local_forecast = false;
+  solvers::HeatWindowOptions forecast_window;  // "local"
   ProgramSpec program;        // when has_mpc is false
   bool has_mpc = false;       // [mpc] instead of [program]
   MpcSpec mpc;

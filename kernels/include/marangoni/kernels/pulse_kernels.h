@@ -62,4 +62,26 @@ void pulse_sum_temperature_grid(const PulseView& pulses, const PulseConstants& c
                                 double x0, double dx, std::size_t nx, double y0, double dy,
                                 std::size_t ny, std::span<double> out);
 
+// A beam at rest firing with constant power p (W) over an interval, observed
+// when the interval's youngest heat has age a_young >= 0 and its oldest
+// a_old > a_young (s): the pulse kernel above integrated over the emission
+// time exactly (s = 8 alpha a + r_L^2, ds = 8 alpha da, c = 2 r^2, k = alpha rho c_p):
+//   w    = beta p / (4 pi k) [E1(c / s_old) - E1(c / s_young)]                   (K)
+//   grad = -beta p / (pi k) (x - x_L) [exp(-c / s_old) - exp(-c / s_young)] / c  (K/m)
+// E1 the exponential integral; at r = 0 the bracket of w is ln(s_old / s_young)
+// and that of grad 1/s_young - 1/s_old (both limits are taken continuously:
+// a series for small c/s, expm1 for the exponentials). This is the response
+// the FE model's Crank-Nicolson forecast approximates for a load held over a
+// step ("dt/2 (f p + f p)"), in an unbounded layer (no wall). Needs r_L > 0
+// or a_young > 0 (the point source's temperature is infinite at its spot).
+FieldSample beam_interval_field(const PulseConstants& c, double power, double age_young, double age_old,
+                                double dx, double dy);
+
+// A power schedule: powers[j] (W) over [j h, (j + 1) h) from the schedule's
+// start, nothing after, observed `elapsed` seconds after the start (steps not
+// yet begun do not count; a step under way counts up to now). Consecutive
+// equal powers are one interval.
+FieldSample beam_schedule_field(const PulseConstants& c, std::span<const double> powers, double step,
+                                double elapsed, double dx, double dy);
+
 }  // namespace marangoni::kernels

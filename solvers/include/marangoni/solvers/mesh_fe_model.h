@@ -10,10 +10,12 @@
 // thickness. h_w = 0 is an insulated wall.
 #pragma once
 
+#include <atomic>
 #include <map>
 #include <memory>
 
 #include "marangoni/solvers/fe_model.h"
+#include "marangoni/solvers/heat_window.h"
 #include "marangoni/solvers/mesh2d.h"
 #include "marangoni/solvers/sparse_cholesky.h"
 #include "marangoni/solvers/thermal_model.h"
@@ -72,12 +74,38 @@ class MeshSpace {
   std::vector<double> weights_;
 };
 
+// How the MPC's forecast (ThermalModel::forecast) predicts the field.
+enum class MeshFeForecastKind {
+  // The FE model itself: the free response and every candidate's own
+  // response stepped by Crank-Nicolson, one multi-RHS CHOLMOD solve per step
+  // (internal/multi_rhs_forecast.h). The reference; ~0.6 ms per candidate and
+  // step on the 14k-node dish.
+  kMultiRhs,
+  // Local and exact in time (solvers/local_forecast.cc): the free response is
+  // the FE state near the droplet propagated by the heat equation of the plane
+  // (HeatWindow: FFT on a lattice around the droplet); a candidate's own
+  // response is the beam's closed form (kernels::beam_schedule_field). Both
+  // leave the wall out; where the window's bound does not trust a probe (near
+  // the wall, beyond the window) its free part comes from the CHOLMOD free
+  // response instead, computed once per forecast when first needed.
+  kLocal,
+};
+
 struct MeshFeOptions {
   FeLoadRule load = FeLoadRule::kQuadrature;
   FeGradient gradient = FeGradient::kRecovered;
   WallCondition wall = WallCondition::kDirichlet;
   double wall_heat_transfer = 0.0;  // h_w, W/(m^2 K), Robin only
   CholeskyOptions cholesky;
+  MeshFeForecastKind forecast = MeshFeForecastKind::kMultiRhs;
+  HeatWindowOptions window;  // kLocal
+};
+
+// What the local forecasts of a model (and its clones) did: probes of the free
+// part, and those no window trusted (evaluated on the CHOLMOD free response),
+// with the forecasts that needed that response; the windows built.
+struct LocalForecastCounters {
+  std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0};
 };
 
 // The nodal load per watt of absorbed power of a beam (radius 0: the point
@@ -122,6 +150,12 @@ class MeshFeThermalModel final : public ThermalModel {
   const Eigen::SparseMatrix<double>& stiffness() const { return k_; }
   const CholeskySummary& factor_summary() const { return factor_summary_; }
   const std::string& warning() const { return warning_; }
+  // Factors the Crank-Nicolson matrix of dt now (the forecasts' batches may
+  // then step concurrently without creating it).
+  void prepare_step(double dt) const { stepper(dt); }
+  LocalForecastCounters& local_counters() const { return *local_counters_; }
+  const LiquidProperties& liquid() const { return liquid_; }
+  const LaserBeam& beam() const { return beam_; }
 
  private:
   struct Stepper {
@@ -144,6 +178,7 @@ class MeshFeThermalModel final : public ThermalModel {
   Vec2 load_from_position_ = Vec2::Zero();
   bool load_from_valid_ = false;
   std::string warning_;
+  std::shared_ptr<LocalForecastCounters> local_counters_ = std::make_shared<LocalForecastCounters>();
 };
 
 }  // namespace marangoni::solvers

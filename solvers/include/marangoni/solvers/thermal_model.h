@@ -3,6 +3,7 @@
 // it for a Forecast once per solve and evaluates batches of candidates on it.
 #pragma once
 
+#include <limits>
 #include <memory>
 #include <span>
 #include <vector>
@@ -18,6 +19,10 @@ struct Horizon {
   double step = 0.0;
   int steps = 0;
   std::vector<double> power;
+  // Where the forecast will be probed first (the droplet now), for models
+  // that forecast locally (MeshFeForecastKind::kLocal builds its window
+  // there in forecast()); NaN: at the first probe.
+  Vec2 focus = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
 };
 
 // Workspace for one batch of candidates; at_step must be called with k = 1, 2, ...

@@ -1,0 +1,311 @@
+#include "marangoni/solvers/heat_window.h"
+
+#include <fftw3.h>
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <numbers>
+#include <stdexcept>
+
+namespace marangoni::solvers {
+
+KernelTail heat_kernel_tail(double distance, double alpha, double tau) {
+  if (!(tau > 0.0)) return {0.0, 0.0};
+  const double u = std::max(0.0, distance) / std::sqrt(4.0 * alpha * tau);
+  const double e = std::exp(-u * u);
+  const double g = (2.0 / std::sqrt(alpha * tau)) * (0.5 * u * e + 0.25 * std::sqrt(std::numbers::pi) * std::erfc(u));
+  return {e, g};
+}
+
+namespace {
+
+// FFTW's planner is not thread-safe; plans are made once per size under a
+// lock and executed with the new-array interface (thread-safe) on arrays from
+// fftw_alloc (the alignment the plans were made for).
+struct Plans {
+  fftw_plan forward = nullptr, inverse = nullptr;
+};
+Plans plans_for(int n) {
+  static std::mutex mutex;
+  static std::map<int, Plans> plans;
+  const std::lock_guard lock(mutex);
+  auto it = plans.find(n);
+  if (it != plans.end()) return it->second;
+  const std::size_t real = std::size_t(n) * std::size_t(n), complex = std::size_t(n) * std::size_t(n / 2 + 1);
+  double* r = fftw_alloc_real(real);
+  fftw_complex* c = fftw_alloc_complex(complex);
+  Plans p;
+  p.forward = fftw_plan_dft_r2c_2d(n, n, r, c, FFTW_ESTIMATE);
+  p.inverse = fftw_plan_dft_c2r_2d(n, n, c, r, FFTW_ESTIMATE);
+  fftw_free(r);
+  fftw_free(c);
+  if (!p.forward || !p.inverse) throw std::runtime_error("FFTW: no plan for the heat window");
+  return plans.emplace(n, p).first->second;
+}
+
+// 2^a 3^b 5^c >= n, even.
+int fft_size(int n) {
+  for (int m = std::max(8, n);; ++m) {
+    if (m % 2) continue;
+    int r = m;
+    for (int f : {2, 3, 5})
+      while (r % f == 0) r /= f;
+    if (r == 1) return m;
+  }
+}
+
+double sq(double x) { return x * x; }
+
+// A C-infinity step: 0 at t <= 0, 1 at t >= 1 (psi(t) / (psi(t) + psi(1 - t)), psi = e^(-1/t)).
+double smooth_step(double t) {
+  if (t <= 0.0) return 0.0;
+  if (t >= 1.0) return 1.0;
+  const double a = std::exp(-1.0 / t), b = std::exp(-1.0 / (1.0 - t));
+  return a / (a + b);
+}
+
+// The 6-point Lagrange weights at nodes -2..3 for 0 <= f < 1 (interpolation
+// error O(h^6): the window's fields are band-limited, so a wider stencil
+// costs a few multiplies and buys two orders).
+constexpr int kTaps = 6;
+void lagrange_weights(double f, double w[kTaps]) {
+  for (int a = 0; a < kTaps; ++a) {
+    double num = 1.0, den = 1.0;
+    for (int b = 0; b < kTaps; ++b) {
+      if (b == a) continue;
+      num *= f - double(b - 2);
+      den *= double(a - b);
+    }
+    w[a] = num / den;
+  }
+}
+
+}  // namespace
+
+struct HeatWindow::Fftw {
+  double* real = nullptr;
+  fftw_complex* spectrum = nullptr;  // of the tapered samples
+  fftw_complex* scratch[3] = {nullptr, nullptr, nullptr};  // w, dw/dx, dw/dy
+  std::size_t complex_size = 0;
+  ~Fftw() {
+    fftw_free(real);
+    fftw_free(spectrum);
+    for (fftw_complex* s : scratch) fftw_free(s);
+  }
+};
+
+HeatWindow::HeatWindow() = default;
+HeatWindow::~HeatWindow() = default;
+HeatWindow::HeatWindow(HeatWindow&&) noexcept = default;
+HeatWindow& HeatWindow::operator=(HeatWindow&&) noexcept = default;
+
+Vec2 HeatWindow::node(int i, int j) const {
+  return centre_ + h_ * Vec2(double(i - n_ / 2), double(j - n_ / 2));
+}
+
+double HeatWindow::required_distance(double tau) const {
+  // D^2 = 4 alpha tau ln(1 / tolerance)
+  return tau > 0.0 ? std::sqrt(4.0 * alpha_ * tau * std::log(1.0 / options_.tolerance)) : 0.0;
+}
+
+HeatWindow::Layout HeatWindow::layout(double alpha, double duration, const HeatWindowOptions& options) {
+  Layout l;
+  l.trusted = options.trusted > 0.0 ? options.trusted : std::max(3e-3, 7e-3 * duration);
+  l.inner = l.trusted + std::sqrt(4.0 * alpha * std::max(0.0, duration) * std::log(1.0 / options.tolerance));
+  l.support = int(std::ceil((l.inner + options.taper) / options.spacing));
+  l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
+  l.knots = duration > 0.0 ? std::size_t(std::ceil(duration / options.knot_interval - 1e-9)) + 1 : 1;
+  return l;
+}
+
+void HeatWindow::begin(const Vec2& centre, double alpha, double duration, const HeatWindowOptions& options) {
+  if (!(options.spacing > 0.0) || !(options.trusted >= 0.0) || !(options.taper > 0.0) ||
+      !(options.tolerance > 0.0 && options.tolerance < 1.0) || !(alpha > 0.0) || !(duration >= 0.0) ||
+      !(options.knot_interval > 0.0))
+    throw std::invalid_argument("HeatWindow: spacing, taper, knot_interval, alpha > 0, 0 < tolerance < 1, duration >= 0");
+  options_ = options;
+  alpha_ = alpha;
+  h_ = options.spacing;
+  duration_ = duration;
+  const Layout l = layout(alpha, duration, options);
+  knots_ = l.knots;
+  knot_step_ = knots_ > 1 ? duration / double(knots_ - 1) : 0.0;
+  centre_ = Vec2(std::round(centre.x() / h_) * h_, std::round(centre.y() / h_) * h_);
+  inner_ = l.inner;
+  support_ = l.support;
+  n_ = l.n;
+  const std::size_t nn = std::size_t(n_) * std::size_t(n_);
+  samples_.assign(nn, 0.0);
+  outside_.assign(nn, 0);
+}
+
+void HeatWindow::finish() {
+  const int n = n_;
+  const std::size_t nn = std::size_t(n) * std::size_t(n), nc = std::size_t(n) * std::size_t(n / 2 + 1);
+  max_abs_ = 0.0;
+  outside_count_ = 0;
+  for (std::size_t i = 0; i < nn; ++i) {
+    max_abs_ = std::max(max_abs_, std::abs(samples_[i]));
+    outside_count_ += outside_[i] ? 1 : 0;
+  }
+  // Distance of every inner node to the nearest outside node (the wall), by
+  // brute force over the outside nodes that touch an inside one.
+  wall_distance_.assign(nn, std::numeric_limits<double>::infinity());
+  wall_nodes_.clear();
+  if (outside_count_ > 0) {
+    std::vector<Vec2> front;
+    const int lo = n / 2 - support_, hi = n / 2 + support_;
+    for (int j = lo; j <= hi; ++j)
+      for (int i = lo; i <= hi; ++i) {
+        if (!outside_[std::size_t(j) * std::size_t(n) + std::size_t(i)]) continue;
+        bool touches = false;
+        for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+          const int a = i + di, b = j + dj;
+          if (a >= lo && a <= hi && b >= lo && b <= hi && !outside_[std::size_t(b) * std::size_t(n) + std::size_t(a)])
+            touches = true;
+        }
+        if (touches) {
+          front.push_back(node(i, j));
+          wall_nodes_.push_back(std::size_t(j) * std::size_t(n) + std::size_t(i));
+          for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+            const int a = i + di, b = j + dj;
+            if (a >= lo && a <= hi && b >= lo && b <= hi && !outside_[std::size_t(b) * std::size_t(n) + std::size_t(a)])
+              wall_nodes_.push_back(std::size_t(b) * std::size_t(n) + std::size_t(a));
+          }
+        }
+      }
+    const int in = std::min(int(std::ceil(inner_ / h_)) + 2, n / 2 - 1);
+    for (int j = n / 2 - in; j <= n / 2 + in; ++j)
+      for (int i = n / 2 - in; i <= n / 2 + in; ++i) {
+        const Vec2 x = node(i, j);
+        double d2 = std::numeric_limits<double>::infinity();
+        for (const Vec2& f : front) d2 = std::min(d2, (x - f).squaredNorm());
+        wall_distance_[std::size_t(j) * std::size_t(n) + std::size_t(i)] = std::sqrt(d2);
+      }
+  }
+
+  if (!fftw_) fftw_ = std::make_unique<Fftw>();
+  if (fftw_->complex_size != nc) {
+    fftw_ = std::make_unique<Fftw>();
+    fftw_->real = fftw_alloc_real(nn);
+    fftw_->spectrum = fftw_alloc_complex(nc);
+    for (fftw_complex*& sc : fftw_->scratch) sc = fftw_alloc_complex(nc);
+    fftw_->complex_size = nc;
+  }
+  const Plans plans = plans_for(n);
+  // The taper: 1 within the inner square, to 0 at inner + taper (a product of
+  // C-infinity steps in x and y), so that the periodic lattice sees a smooth field.
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const double dx = std::abs(double(i - n / 2)) * h_, dy = std::abs(double(j - n / 2)) * h_;
+      const double tx = smooth_step((inner_ + options_.taper - dx) / options_.taper);
+      const double ty = smooth_step((inner_ + options_.taper - dy) / options_.taper);
+      const std::size_t at = std::size_t(j) * std::size_t(n) + std::size_t(i);
+      fftw_->real[at] = samples_[at] * tx * ty;
+    }
+  fftw_execute_dft_r2c(plans.forward, fftw_->real, fftw_->spectrum);
+
+  // Per time: multiply by the heat kernel's transform (and i k for the
+  // derivatives), three inverse transforms. FFTW's c2r is unnormalised: 1/n^2.
+  const double dk = 2.0 * std::numbers::pi / (double(n) * h_);
+  const double norm = 1.0 / double(nn);
+  fields_.assign(knots_ * nn * 3, 0.0);
+  wall_max_.assign(knots_, 0.0);
+  auto* spec = reinterpret_cast<std::complex<double>*>(fftw_->spectrum);
+  std::complex<double>* scratch[3];
+  for (int c = 0; c < 3; ++c) scratch[c] = reinterpret_cast<std::complex<double>*>(fftw_->scratch[c]);
+  const int half = n / 2 + 1;
+  std::vector<double> ex(static_cast<std::size_t>(half)), ey(static_cast<std::size_t>(n));
+  for (std::size_t k = 0; k < knots_; ++k) {
+    const double tau = double(k) * knot_step_;
+    // exp(-alpha (kx^2 + ky^2) tau) = exp(-alpha kx^2 tau) exp(-alpha ky^2 tau).
+    for (int i = 0; i < half; ++i) ex[std::size_t(i)] = std::exp(-alpha_ * sq(dk * i) * tau) * norm;
+    for (int j = 0; j < n; ++j) ey[std::size_t(j)] = std::exp(-alpha_ * sq(dk * (j <= n / 2 ? j : j - n)) * tau);
+    for (int j = 0; j < n; ++j) {
+      const double ky = j == n / 2 ? 0.0 : dk * double(j <= n / 2 ? j : j - n);
+      for (int i = 0; i < half; ++i) {
+        const double kx = i == n / 2 ? 0.0 : dk * double(i);  // Nyquist: no derivative of a real field
+        const std::size_t at = std::size_t(j) * std::size_t(half) + std::size_t(i);
+        const std::complex<double> v = spec[at] * (ex[std::size_t(i)] * ey[std::size_t(j)]);
+        scratch[0][at] = v;
+        scratch[1][at] = std::complex<double>(-kx * v.imag(), kx * v.real());  // i kx v
+        scratch[2][at] = std::complex<double>(-ky * v.imag(), ky * v.real());
+      }
+    }
+    double* out = fields_.data() + k * nn * 3;
+    for (int c = 0; c < 3; ++c) {
+      fftw_execute_dft_c2r(plans.inverse, fftw_->scratch[c], fftw_->real);
+      for (std::size_t at = 0; at < nn; ++at) out[at * 3 + std::size_t(c)] = fftw_->real[at];
+    }
+    double m = k > 0 ? wall_max_[k - 1] : 0.0;
+    for (std::size_t at : wall_nodes_) m = std::max(m, std::abs(out[at * 3]));
+    wall_max_[k] = m;
+  }
+}
+
+bool HeatWindow::probe(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
+  if (!(tau >= 0.0 && tau <= duration_ * (1.0 + 1e-12))) return false;
+  const Vec2 r = x - centre_;
+  const double need = required_distance(tau);
+  const double margin = inner_ - std::max(std::abs(r.x()), std::abs(r.y()));
+  if (!(margin >= need)) return false;  // NaN probes are not trusted either
+  const double gx = r.x() / h_ + double(n_ / 2), gy = r.y() / h_ + double(n_ / 2);
+  if (outside_count_ > 0) {
+    // The wall: the nearest node's distance less the node's offset from x.
+    const int ni = int(std::lround(gx)), nj = int(std::lround(gy));
+    const double d = wall_distance_[std::size_t(nj) * std::size_t(n_) + std::size_t(ni)] - h_;
+    if (!(d >= need)) {
+      if (!options_.dirichlet_wall || std::isnan(d)) return false;
+      // Dynkin's bound (above) with M at the knot at or after tau.
+      const std::size_t up = std::min(knots_ - 1, std::size_t(std::ceil(knot_step_ > 0.0 ? tau / knot_step_ - 1e-9 : 0.0)));
+      const double hit = std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * tau)));
+      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return false;
+    }
+  }
+  // Linear in time between the knots around tau (one knot where tau is one).
+  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
+  const std::size_t i = std::min(knots_ - 1, std::size_t(std::floor(u)));
+  const double f = u - double(i);
+  double w0 = 0.0, w1 = 0.0;
+  Vec2 g0, g1;
+  probe_knot(i, gx, gy, &w0, &g0);
+  if (f < 1e-9 || i + 1 >= knots_) {
+    *temperature = w0;
+    *gradient = g0;
+    return true;
+  }
+  probe_knot(i + 1, gx, gy, &w1, &g1);
+  *temperature = (1.0 - f) * w0 + f * w1;
+  *gradient = (1.0 - f) * g0 + f * g1;
+  return true;
+}
+
+void HeatWindow::probe_knot(std::size_t k, double gx, double gy, double* temperature, Vec2* gradient) const {
+  const int i0 = int(std::floor(gx)), j0 = int(std::floor(gy));
+  double wx[kTaps], wy[kTaps];
+  lagrange_weights(gx - double(i0), wx);
+  lagrange_weights(gy - double(j0), wy);
+  const std::size_t nn = std::size_t(n_) * std::size_t(n_);
+  const double* f = fields_.data() + k * nn * 3;
+  double w = 0.0, ddx = 0.0, ddy = 0.0;
+  for (int b = 0; b < kTaps; ++b) {
+    const double* row = f + (std::size_t(j0 - 2 + b) * std::size_t(n_) + std::size_t(i0 - 2)) * 3;
+    double rw = 0.0, rx = 0.0, ry = 0.0;
+    for (int a = 0; a < kTaps; ++a) {
+      rw += wx[a] * row[3 * a];
+      rx += wx[a] * row[3 * a + 1];
+      ry += wx[a] * row[3 * a + 2];
+    }
+    w += wy[b] * rw;
+    ddx += wy[b] * rx;
+    ddy += wy[b] * ry;
+  }
+  *temperature = w;
+  *gradient = Vec2(ddx, ddy);
+}
+
+}  // namespace marangoni::solvers

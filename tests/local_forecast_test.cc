@@ -1,0 +1,479 @@
+// The FE model's local forecast (issue 17 item 4; solvers/local_forecast.cc)
+// and its two parts, each against a number computed without it:
+//   - the beam's closed form in time (kernels::beam_schedule_field) against
+//     Gauss-Legendre quadrature of the pulse kernel over the emission time
+//     (its naive twin) and against the conservation of heat;
+//   - the heat kernel's tail against a radial quadrature;
+//   - the heat window against the closed form of a diffusing Gaussian (a
+//     pulse of age a is the Gaussian of width 8 alpha a + r_L^2 at any later
+//     age), its interpolation order in the lattice spacing, and its refusals
+//     where its bound does not trust a probe;
+//   - the whole forecast on the Gmsh dish against the CHOLMOD multi-RHS
+//     forecast (the reference), away from and near the wall, and both
+//     against the pulse sum (the exact field of the unbounded layer).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <random>
+#include <vector>
+
+#include "marangoni/kernels/pulse_kernels.h"
+#include "marangoni/solvers/heat_window.h"
+#include "marangoni/solvers/mesh2d.h"
+#include "marangoni/solvers/mesh_fe_model.h"
+#include "marangoni/solvers/pulse_sum_model.h"
+
+namespace mk = marangoni::kernels;
+namespace ms = marangoni::solvers;
+using ms::Vec2;
+
+namespace {
+
+const ms::LiquidProperties kWater{997.0, 4186.0, 0.6, 1.4e-3, 70.7};
+const ms::LaserBeam kBeam{1.02e-3};
+
+mk::PulseConstants constants() {
+  mk::PulseConstants c;
+  c.diffusivity = kWater.diffusivity();
+  c.heat_capacity = kWater.heat_capacity();
+  c.absorption = kWater.absorption;
+  c.beam_radius_squared = kBeam.radius * kBeam.radius;
+  return c;
+}
+
+// Gauss-Legendre nodes and weights on [-1, 1] (Newton on P_n).
+void gauss_legendre(int n, std::vector<double>* x, std::vector<double>* w) {
+  x->resize(std::size_t(n));
+  w->resize(std::size_t(n));
+  for (int i = 0; i < n; ++i) {
+    double z = std::cos(std::numbers::pi * (i + 0.75) / (n + 0.5)), dp = 0.0;
+    for (int it = 0; it < 100; ++it) {
+      double p0 = 1.0, p1 = z;
+      for (int k = 2; k <= n; ++k) {
+        const double p2 = ((2 * k - 1) * z * p1 - (k - 1) * p0) / k;
+        p0 = p1;
+        p1 = p2;
+      }
+      dp = n * (z * p1 - p0) / (z * z - 1.0);
+      const double dz = p1 / dp;
+      z -= dz;
+      if (std::abs(dz) < 1e-16) break;
+    }
+    (*x)[std::size_t(i)] = z;
+    (*w)[std::size_t(i)] = 2.0 / ((1.0 - z * z) * dp * dp);
+  }
+}
+
+// The naive twin: the pulse kernel integrated over the emission time by
+// composite Gauss-Legendre (the emission of power p during da is a pulse of
+// energy p da), on geometrically graded panels towards the young end.
+mk::FieldSample quadrature_interval(const mk::PulseConstants& c, double power, double young, double old,
+                                    double dx, double dy) {
+  std::vector<double> x, w;
+  gauss_legendre(24, &x, &w);
+  mk::FieldSample sum;
+  const int panels = 40;
+  // Panel edges a_i = young + (old - young) * q(i / panels), q graded (t^3).
+  auto edge = [&](int i) {
+    const double t = double(i) / panels;
+    return young + (old - young) * t * t * t;
+  };
+  for (int i = 0; i < panels; ++i) {
+    const double a = edge(i), b = edge(i + 1);
+    for (std::size_t q = 0; q < x.size(); ++q) {
+      const double age = 0.5 * (a + b) + 0.5 * (b - a) * x[q];
+      const mk::FieldSample f = mk::pulse_field(c, power * 0.5 * (b - a) * w[q], age, dx, dy);
+      sum.temperature += f.temperature;
+      sum.gradient_x += f.gradient_x;
+      sum.gradient_y += f.gradient_y;
+    }
+  }
+  return sum;
+}
+
+std::shared_ptr<const ms::Mesh2D> read_mesh(const char* name) {
+  auto m = std::make_shared<ms::Mesh2D>();
+  std::string error;
+  EXPECT_TRUE(ms::read_gmsh(std::string(MARANGONI_SOURCE_DIR "/scenarios/meshes/") + name, 1e-3, m.get(), &error))
+      << error;
+  return m;
+}
+
+}  // namespace
+
+TEST(BeamField, ClosedFormInTimeAgainstQuadratureOfThePulseKernel) {
+  const mk::PulseConstants c = constants();
+  const double p = 0.003;
+  double worst_t = 0.0, worst_g = 0.0;
+  for (double r : {0.0, 1e-9, 0.2e-3, 0.7e-3, 1.5e-3, 3e-3, 6e-3}) {
+    for (auto [young, old] : {std::pair{0.0, 0.03}, {0.0, 1.0}, {0.3, 0.33}, {0.97, 1.0}, {0.1, 5.0}}) {
+      const double dx = 0.6 * r, dy = -0.8 * r;
+      const mk::FieldSample e = mk::beam_interval_field(c, p, young, old, dx, dy);
+      const mk::FieldSample q = quadrature_interval(c, p, young, old, dx, dy);
+      const double scale_t = std::abs(q.temperature), scale_g = std::hypot(q.gradient_x, q.gradient_y);
+      if (scale_t > 1e-200) worst_t = std::max(worst_t, std::abs(e.temperature - q.temperature) / scale_t);
+      if (scale_g > 1e-200)
+        worst_g = std::max(worst_g, std::hypot(e.gradient_x - q.gradient_x, e.gradient_y - q.gradient_y) / scale_g);
+      if (r == 0.0) {
+        EXPECT_EQ(e.gradient_x, 0.0);
+      }
+    }
+  }
+  std::printf("closed form vs quadrature: temperature %.2e, gradient %.2e (relative)\n", worst_t, worst_g);
+  EXPECT_LT(worst_t, 1e-10);
+  EXPECT_LT(worst_g, 1e-10);
+}
+
+TEST(BeamField, ConservesTheEmittedHeat) {
+  // rho c_p integral(w dA) = beta p (a_old - a_young) at any age (Lemma 2 with
+  // erratum 1): a radial quadrature of the closed form.
+  const mk::PulseConstants c = constants();
+  const double p = 0.003, young = 0.2, old = 1.4;
+  const double s_old = 8.0 * c.diffusivity * old + c.beam_radius_squared;
+  const double rmax = 12.0 * std::sqrt(s_old);
+  std::vector<double> x, w;
+  gauss_legendre(32, &x, &w);
+  double integral = 0.0;
+  const int panels = 60;
+  for (int i = 0; i < panels; ++i) {
+    const double a = rmax * i / panels, b = rmax * (i + 1) / panels;
+    for (std::size_t q = 0; q < x.size(); ++q) {
+      const double r = 0.5 * (a + b) + 0.5 * (b - a) * x[q];
+      integral += 0.5 * (b - a) * w[q] * 2.0 * std::numbers::pi * r *
+                  mk::beam_interval_field(c, p, young, old, r, 0.0).temperature;
+    }
+  }
+  const double expected = c.absorption * p * (old - young) / c.heat_capacity;
+  EXPECT_NEAR(integral / expected, 1.0, 1e-10);
+}
+
+TEST(BeamField, ScheduleIsTheSumOfItsSteps) {
+  const mk::PulseConstants c = constants();
+  const std::vector<double> powers = {0.003, 0.003, 0.0, 0.002, 0.002, 0.002, 0.001};
+  const double h = 0.03;
+  for (double elapsed : {0.01, 0.03, 0.05, 0.09, 0.2, 0.21, 1.0}) {
+    mk::FieldSample sum;
+    for (std::size_t j = 0; j < powers.size(); ++j) {
+      const double begin = double(j) * h;
+      if (begin >= elapsed) break;
+      const double young = std::max(0.0, elapsed - begin - h), old = elapsed - begin;
+      const mk::FieldSample f = quadrature_interval(c, powers[j], young, old, 0.9e-3, 0.4e-3);
+      sum.temperature += f.temperature;
+      sum.gradient_x += f.gradient_x;
+      sum.gradient_y += f.gradient_y;
+    }
+    const mk::FieldSample s = mk::beam_schedule_field(c, powers, h, elapsed, 0.9e-3, 0.4e-3);
+    EXPECT_NEAR(s.temperature, sum.temperature, 1e-10 * std::abs(sum.temperature)) << elapsed;
+    EXPECT_NEAR(s.gradient_x, sum.gradient_x, 1e-10 * std::abs(sum.gradient_x)) << elapsed;
+    EXPECT_NEAR(s.gradient_y, sum.gradient_y, 1e-10 * std::abs(sum.gradient_y)) << elapsed;
+  }
+  // Nothing before the schedule starts or without power.
+  EXPECT_EQ(mk::beam_schedule_field(c, powers, h, 0.0, 1e-3, 0.0).temperature, 0.0);
+  EXPECT_EQ(mk::beam_schedule_field(c, std::vector<double>{0.0, 0.0}, h, 1.0, 1e-3, 0.0).temperature, 0.0);
+}
+
+TEST(HeatWindow, KernelTailAgainstRadialQuadrature) {
+  const double alpha = kWater.diffusivity(), tau = 0.8;
+  std::vector<double> x, w;
+  gauss_legendre(32, &x, &w);
+  for (double d : {0.0, 0.3e-3, 1e-3, 2.5e-3}) {
+    double mass = 0.0, grad = 0.0;
+    const double rmax = d + 20.0 * std::sqrt(4.0 * alpha * tau);
+    for (int i = 0; i < 80; ++i) {
+      const double a = d + (rmax - d) * i / 80, b = d + (rmax - d) * (i + 1) / 80;
+      for (std::size_t q = 0; q < x.size(); ++q) {
+        const double r = 0.5 * (a + b) + 0.5 * (b - a) * x[q];
+        const double g = std::exp(-r * r / (4 * alpha * tau)) / (4 * std::numbers::pi * alpha * tau);
+        mass += 0.5 * (b - a) * w[q] * 2 * std::numbers::pi * r * g;
+        grad += 0.5 * (b - a) * w[q] * 2 * std::numbers::pi * r * g * r / (2 * alpha * tau);
+      }
+    }
+    const ms::KernelTail t = ms::heat_kernel_tail(d, alpha, tau);
+    EXPECT_NEAR(t.value, mass, 1e-12 + 1e-10 * mass) << d;
+    EXPECT_NEAR(t.gradient, grad, 1e-10 * grad) << d;
+  }
+}
+
+namespace {
+
+// A pulse of energy E at x0 and age a0 (the pulse kernel), a field that the
+// heat equation carries to the same pulse at age a0 + tau.
+struct GaussianField {
+  mk::PulseConstants c = constants();
+  Vec2 x0{0.4e-3, -0.3e-3};
+  double energy = 0.01, age = 0.05;
+  mk::FieldSample at(const Vec2& x, double tau) const {
+    return mk::pulse_field(c, energy, age + tau, x.x() - x0.x(), x.y() - x0.y());
+  }
+};
+
+// Worst relative errors of the window against the closed form over random
+// trusted probes at every time.
+std::pair<double, double> window_errors(double spacing, int* probed) {
+  const GaussianField g;
+  std::vector<double> times;
+  for (int k = 0; k <= 10; ++k) times.push_back(0.1 * k);
+  ms::HeatWindowOptions o;
+  o.spacing = spacing;
+  o.tolerance = 1e-12;
+  o.trusted = 3e-3;
+  o.knot_interval = 0.1;  // the probes at the knots: no time interpolation
+  ms::HeatWindow window;
+  window.build(Vec2(0.1e-3, 0.05e-3), g.c.diffusivity, 1.0, o, [&](const Vec2& x, double* w) {
+    *w = g.at(x, 0.0).temperature;
+    return true;
+  });
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-o.trusted, o.trusted);
+  double et = 0.0, eg = 0.0;
+  *probed = 0;
+  for (std::size_t k = 0; k < times.size(); ++k) {
+    const mk::FieldSample peak = g.at(g.x0, times[k]);
+    const double gscale = 4.0 * peak.temperature / std::sqrt(8.0 * g.c.diffusivity * (g.age + times[k]) +
+                                                             g.c.beam_radius_squared);
+    for (int i = 0; i < 200; ++i) {
+      const Vec2 x = window.centre() + Vec2(u(rng), u(rng));
+      double w = 0.0;
+      Vec2 grad;
+      if (!window.probe(times[k], x, &w, &grad)) continue;
+      ++*probed;
+      const mk::FieldSample e = g.at(x, times[k]);
+      et = std::max(et, std::abs(w - e.temperature) / peak.temperature);
+      eg = std::max(eg, (grad - Vec2(e.gradient_x, e.gradient_y)).norm() / gscale);
+    }
+  }
+  return {et, eg};
+}
+
+}  // namespace
+
+TEST(HeatWindow, PropagatesAGaussianExactlyUpToSixthOrderInterpolation) {
+  int probed = 0;
+  const auto [t1, g1] = window_errors(0.25e-3, &probed);
+  EXPECT_EQ(probed, 11 * 200);  // all trusted: no wall, inside the square
+  const auto [t2, g2] = window_errors(0.125e-3, &probed);
+  std::printf("h = 0.25 mm: temperature %.2e, gradient %.2e of the peak; h = 0.125 mm: %.2e, %.2e; orders %.2f, %.2f\n",
+              t1, g1, t2, g2, std::log2(t1 / t2), std::log2(g1 / g2));
+  EXPECT_LT(t1, 2e-3);
+  EXPECT_LT(g1, 5e-3);
+  EXPECT_GT(std::log2(t1 / t2), 5.5);  // 6-point Lagrange: h^6
+  EXPECT_GT(std::log2(g1 / g2), 5.5);
+}
+
+TEST(HeatWindow, LinearInTimeBetweenKnots) {
+  // Probes between 60 ms knots against the closed form: the sharpest field
+  // the forecast sees (a fresh beam-sized pulse) changes on a ~1 s scale.
+  const GaussianField g;
+  ms::HeatWindowOptions o;
+  o.trusted = 2e-3;
+  o.knot_interval = 0.06;
+  ms::HeatWindow window;
+  window.build(Vec2::Zero(), g.c.diffusivity, 1.0, o, [&](const Vec2& x, double* w) {
+    *w = g.at(x, 0.0).temperature;
+    return true;
+  });
+  EXPECT_EQ(window.knots(), 18u);  // ceil(1 / 0.06) + 1
+  double worst = 0.0;
+  for (double tau : {0.015, 0.045, 0.5, 0.985})
+    for (const Vec2& x : {Vec2(0.0, 0.0), Vec2(1e-3, 0.5e-3), Vec2(-1.5e-3, 1e-3)}) {
+      double w = 0.0;
+      Vec2 grad;
+      ASSERT_TRUE(window.probe(tau, x, &w, &grad));
+      worst = std::max(worst, std::abs(w - g.at(x, tau).temperature) / g.at(g.x0, tau).temperature);
+    }
+  std::printf("between knots: worst |error| %.2e of the peak\n", worst);
+  EXPECT_LT(worst, 2e-3);
+}
+
+TEST(HeatWindow, RefusesProbesItsBoundDoesNotTrust) {
+  const GaussianField g;
+  ms::HeatWindowOptions o;
+  o.trusted = 3e-3;
+  const double alpha = g.c.diffusivity;
+  // A wall: everything at x > 2 mm is outside the domain.
+  ms::HeatWindow window;
+  window.build(Vec2::Zero(), alpha, 1.0, o, [&](const Vec2& x, double* w) {
+    *w = g.at(x, 0.0).temperature;
+    return x.x() <= 2e-3;
+  });
+  EXPECT_GT(window.outside_count(), 0u);
+  double w = 0.0;
+  Vec2 grad;
+  const double d1 = std::sqrt(4 * alpha * 1.0 * std::log(1.0 / o.tolerance));  // D at tau = 1 s
+  // At tau = 0 every point in the square is trusted (nothing has moved yet).
+  EXPECT_TRUE(window.probe(0.0, Vec2(1.9e-3, 0.0), &w, &grad));
+  // At tau = 1 s, a probe D + 2 h from the wall is trusted, one D - h from it is not.
+  EXPECT_TRUE(window.probe(1.0, Vec2(2e-3 - d1 - 2 * o.spacing, 0.0), &w, &grad));
+  EXPECT_FALSE(window.probe(1.0, Vec2(2e-3 - d1 + o.spacing, 0.0), &w, &grad));
+  // Beyond the trusted square at the last time (earlier, D is smaller and
+  // the bound trusts a larger square), and NaN.
+  EXPECT_FALSE(window.probe(1.0, Vec2(-o.trusted - 1e-4, 0.0), &w, &grad));
+  EXPECT_TRUE(window.probe(0.5, Vec2(-o.trusted - 1e-4, 0.0), &w, &grad));
+  EXPECT_FALSE(window.probe(0.5, Vec2(std::nan(""), 0.0), &w, &grad));
+  EXPECT_FALSE(window.probe(1.5, Vec2::Zero(), &w, &grad));  // beyond the duration
+}
+
+TEST(HeatWindow, FieldBeyondTheInnerSquareStaysWithinTheBound) {
+  // Heat outside the inner square (a hot ring) is tapered away; at trusted
+  // probes it must not matter by more than tolerance * max|w| (plus the
+  // interpolation error, measured here on a field that has none to speak of).
+  const mk::PulseConstants c = constants();
+  const double alpha = c.diffusivity;
+  std::vector<double> times = {0.0, 0.25, 0.5, 1.0};
+  ms::HeatWindowOptions o;
+  o.tolerance = 1e-4;
+  o.trusted = 3e-3;
+  o.knot_interval = 0.25;
+  ms::HeatWindow window;
+  const Vec2 hot(8e-3, 0.0);  // far outside the trusted square, inside the taper/lattice
+  auto far_field = [&](const Vec2& x, double tau) {
+    return mk::pulse_field(c, 1.0, 0.5 + tau, x.x() - hot.x(), x.y() - hot.y());
+  };
+  window.build(Vec2::Zero(), alpha, 1.0, o, [&](const Vec2& x, double* w) {
+    *w = far_field(x, 0.0).temperature;
+    return true;
+  });
+  double worst = 0.0;
+  for (std::size_t k = 0; k < times.size(); ++k)
+    for (double y : {-3e-3, 0.0, 3e-3})
+      for (double x : {-3e-3, 0.0, 3e-3}) {
+        double w = 0.0;
+        Vec2 grad;
+        ASSERT_TRUE(window.probe(times[k], Vec2(x, y), &w, &grad));
+        worst = std::max(worst, std::abs(w - far_field(Vec2(x, y), times[k]).temperature) / window.max_abs());
+      }
+  std::printf("far heat: worst |error| %.2e of max|w| (tolerance %.0e)\n", worst, o.tolerance);
+  EXPECT_LT(worst, o.tolerance);
+}
+
+namespace {
+
+// The dish driven along a path for a while, then both forecasts of the same
+// state for random candidates whose droplets move along random straight
+// lines; returns the worst gradient and temperature differences relative to
+// the reference's largest values, and the window's fallbacks.
+struct Comparison {
+  double gradient = 0.0, temperature = 0.0;
+  long probes = 0, fallbacks = 0;
+  // Against the pulse sum (the exact field of the unbounded layer, driven
+  // alike): the gradient errors of the CHOLMOD and of the local forecast.
+  double truth_cholmod = 0.0, truth_local = 0.0;
+};
+
+Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec2& direction, double run,
+                             ms::WallCondition wall = ms::WallCondition::kDirichlet) {
+  std::string error;
+  ms::MeshFeOptions o;
+  o.wall = wall;
+  o.wall_heat_transfer = 50.0;  // W/(m^2 K), Robin only
+  auto reference = ms::MeshFeThermalModel::Create(kWater, kBeam, read_mesh(mesh_name), o, &error);
+  EXPECT_TRUE(reference) << error;
+  o.forecast = ms::MeshFeForecastKind::kLocal;
+  auto local = ms::MeshFeThermalModel::Create(kWater, kBeam, read_mesh(mesh_name), o, &error);
+  EXPECT_TRUE(local) << error;
+  // The laser 1.5 mm behind a droplet moving at 2 mm/s, on for 30 of every 90 ms.
+  const double dt = 0.01;
+  Vec2 laser = start;
+  ms::PulseSumOptions po;
+  po.quadrature = ms::PulseQuadrature::kMidpoint;
+  ms::PulseSumModel truth(kWater, kBeam, po);
+  for (int k = 0; k * dt < run; ++k) {
+    const Vec2 next = start + direction * (2e-3 * (k + 1) * dt);
+    const double p = (k % 9) < 3 ? 0.003 : 0.0;
+    reference->step(dt, laser, next, p, p);
+    truth.step(dt, laser, next, p, p);
+    laser = next;
+  }
+  local->set_state(reference->state());
+  const Vec2 droplet = laser + 1.5e-3 * direction;
+
+  ms::Horizon h;
+  h.step = 0.03;
+  h.steps = 33;
+  h.power = {0.003};
+  auto fr = reference->forecast(h);
+  auto fl = local->forecast(h);
+  auto ft = truth.forecast(h);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const int k_candidates = 24;
+  std::vector<Vec2> lasers, velocity;
+  std::vector<double> scale;
+  for (int c = 0; c < k_candidates; ++c) {
+    lasers.push_back(droplet + 2.5e-3 * Vec2(u(rng), u(rng)));
+    const double a = std::numbers::pi * u(rng);
+    velocity.push_back(2e-3 * (0.5 + 0.5 * u(rng)) * Vec2(std::cos(a), std::sin(a)));
+    scale.push_back(1.0 + 0.5 * u(rng));
+  }
+  auto br = fr->begin(lasers, scale), bl = fl->begin(lasers, scale), bt = ft->begin(lasers, scale);
+  std::vector<Vec2> at(static_cast<std::size_t>(k_candidates)), gr(at.size()), gl(at.size()), gt(at.size());
+  std::vector<double> tr(at.size()), tl(at.size()), tt(at.size());
+  double truth_r = 0.0, truth_l = 0.0;
+  Comparison out;
+  double gmax = 0.0, tmax = 0.0, gerr = 0.0, terr = 0.0;
+  for (int k = 1; k <= h.steps; ++k) {
+    for (std::size_t c = 0; c < at.size(); ++c) at[c] = droplet + velocity[c] * (k * h.step);
+    br->at_step(k, at, gr, tr);
+    bl->at_step(k, at, gl, tl);
+    bt->at_step(k, at, gt, tt);
+    for (std::size_t c = 0; c < at.size(); ++c) {
+      truth_r = std::max(truth_r, (gr[c] - gt[c]).norm());
+      truth_l = std::max(truth_l, (gl[c] - gt[c]).norm());
+      gmax = std::max(gmax, gr[c].norm());
+      tmax = std::max(tmax, std::abs(tr[c]));
+      gerr = std::max(gerr, (gr[c] - gl[c]).norm());
+      terr = std::max(terr, std::abs(tr[c] - tl[c]));
+    }
+  }
+  bl.reset();
+  out.gradient = gerr / gmax;
+  out.truth_cholmod = truth_r / gmax;
+  out.truth_local = truth_l / gmax;
+  out.temperature = terr / tmax;
+  out.probes = local->local_counters().probes;
+  out.fallbacks = local->local_counters().fallbacks;
+  std::printf("%s: local vs CHOLMOD forecast, %d candidates x %d steps: |d grad| %.2f%% of %.3g K/m, |dT| %.2f%% "
+              "of %.3g K; %ld of %ld probes on the CHOLMOD free part; against the pulse sum (no wall): CHOLMOD "
+              "%.2f%%, local %.2f%%\n",
+              mesh_name, k_candidates, h.steps, 100 * out.gradient, gmax, 100 * out.temperature, tmax, out.fallbacks,
+              out.probes, 100 * out.truth_cholmod, 100 * out.truth_local);
+  return out;
+}
+
+}  // namespace
+
+TEST(LocalForecast, AgreesWithTheCholmodForecastOnTheDish) {
+  // The §4.5 path's first leg in dish_sec45 (edges <= 0.2 mm along it).
+  const Comparison c = compare_forecasts("dish_sec45.msh", Vec2(-5e-3, -3.5e-3), Vec2(1.0, 0.0), 2.0);
+  EXPECT_EQ(c.fallbacks, 0);
+  EXPECT_LT(c.gradient, 0.03);
+  EXPECT_LT(c.temperature, 0.03);
+  // 40 mm from the wall the pulse sum is the exact field: the difference is
+  // the FE forecast's own discretisation error (h = 0.2 mm, CN steps of 30
+  // ms); the local forecast, exact in time and spectral in space, is closer.
+  EXPECT_LT(c.truth_local, 0.005);
+  EXPECT_LT(c.truth_local, c.truth_cholmod);
+}
+
+TEST(LocalForecast, NearADirichletWallDynkinsBoundTrustsTheWindow) {
+  // dish_wall's path passes 3 mm from the wall at (42, 0) mm; the laser here
+  // runs towards the wall and the droplet ends 2 mm from it, closer than
+  // the distance D of the window's bound: at a Dirichlet wall the field the
+  // window sees on the wall bounds the error (heat_window.h), and it trusts.
+  const Comparison c = compare_forecasts("dish_wall.msh", Vec2(38.5e-3, 0.0), Vec2(1.0, 0.0), 1.5);
+  EXPECT_EQ(c.fallbacks, 0);
+  EXPECT_LT(c.gradient, 0.03);
+  EXPECT_LT(c.temperature, 0.03);
+}
+
+TEST(LocalForecast, NearARobinWallFallsBackToCholmodAndStillAgrees) {
+  // The same at a Robin wall (the field is not 0 there): the probes within D
+  // of it read the CHOLMOD free response.
+  const Comparison c =
+      compare_forecasts("dish_wall.msh", Vec2(38.5e-3, 0.0), Vec2(1.0, 0.0), 1.5, ms::WallCondition::kRobin);
+  EXPECT_GT(c.fallbacks, 0);
+  EXPECT_LT(c.gradient, 0.03);
+  EXPECT_LT(c.temperature, 0.03);
+}
