@@ -1029,10 +1029,17 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     for (const char* k : {"forecast_window", "forecast_spacing", "forecast_tolerance"})
       if (thermal.has(k) && !s.fe_local_forecast) thermal.fail(k, "applies only with thermal.forecast = \"local\"");
     if (s.fe_local_forecast) {
+      if (s.point_source)
+        thermal.fail("forecast", "= \"local\" needs laser.profile = \"gaussian\": the heat window's lattice cannot "
+                                 "resolve a point source's field (use \"cholmod\")");
       solvers::HeatWindowOptions& w = s.forecast_window;
       w.trusted = thermal.number("forecast_window", Range{0.0, 0.05}, "m, half-width of the square the droplet's "
-                                 "forecast may reach", w.trusted);
+                                 "forecast may reach; 0 = 7 mm per second of mpc.horizon, at least 3 mm", w.trusted);
       w.spacing = thermal.number("forecast_spacing", Range{1e-6, 1e-2}, "m, the heat window's lattice", w.spacing);
+      if (w.spacing > 0.25 * s.beam.radius)
+        thermal.fail("forecast_spacing", fmt::format("= {} m is coarser than r_L / 4 = {} m: the lattice would not "
+                                                     "resolve the beam's field (error ~2 % of its peak at r_L / 2)",
+                                                     w.spacing, 0.25 * s.beam.radius));
       w.tolerance = thermal.number("forecast_tolerance", Range{1e-12, 0.1}, "of max |w|, the window's bound",
                                    w.tolerance);
     }
@@ -1047,14 +1054,19 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
     read_path(root, file, s);
     read_mpc(root, s);
     if (s.fe_local_forecast) {
-      // The heat window's lattice: (2 (window + D + taper) / spacing)^2 nodes, D from the bound.
-      const solvers::HeatWindowOptions& w = s.forecast_window;
-      const double d = std::sqrt(4.0 * s.liquid.diffusivity() * s.mpc.horizon * std::log(1.0 / w.tolerance));
-      const double side = 2.0 * (w.trusted + d + w.taper) / w.spacing + 4.0;
-      if (!(side * side <= 4e6))
-        thermal.fail("forecast_spacing", fmt::format("with mpc.horizon = {} s gives a heat window of {:.0f} x {:.0f} "
-                                                     "nodes (at most 2000 x 2000): a coarser spacing, a smaller "
-                                                     "forecast_window or a shorter horizon", s.mpc.horizon, side, side));
+      // What one forecast's heat windows hold: the lattice's fields at every
+      // knot, times the windows a forecast may build.
+      solvers::HeatWindowOptions w = s.forecast_window;
+      w.feature_length = 0.5 * s.beam.radius;
+      const solvers::HeatWindow::Layout l =
+          solvers::HeatWindow::layout(s.liquid.diffusivity(), s.mpc.horizon, s.mpc.step, w);
+      const double bytes = double(l.bytes()) * double(w.windows);
+      if (!(bytes <= 1e9))
+        thermal.fail("forecast_spacing",
+                     fmt::format("with mpc.horizon = {} s and mpc.step = {} s gives heat windows of {} x {} nodes at "
+                                 "{} knots, {:.1f} GB for the {} windows of a forecast (at most 1 GB): a coarser "
+                                 "forecast_spacing, a smaller forecast_window or a shorter horizon",
+                                 s.mpc.horizon, s.mpc.step, l.n, l.n, l.knots, bytes / 1e9, w.windows));
     }
     root.node("program", false);
   } else {

@@ -71,20 +71,35 @@ FieldSample beam_interval_field(const PulseConstants& c, double power, double ag
   if (!(age_old > age_young) || !(age_young >= 0.0) || power == 0.0) return {};
   const double s_young = 8.0 * c.diffusivity * age_young + c.beam_radius_squared;  // m^2
   const double s_old = 8.0 * c.diffusivity * age_old + c.beam_radius_squared;
-  if (!(s_young > 0.0)) return {};
   const double r2 = dx * dx + dy * dy;
   const double cc = 2.0 * r2;
+  const double conductivity = c.diffusivity * c.heat_capacity;                // k = alpha rho c_p
+  const double a = c.absorption * power / (std::numbers::pi * conductivity);  // beta p / (pi k)
+  if (!(s_young > 0.0)) {
+    // The point source (r_L = 0) observed at its youngest heat (a_young = 0):
+    // u_young = infinity, so E1(u_young) = 0 and exp(-u_young) = 0; infinite
+    // at the spot itself.
+    if (!(cc > 0.0) || !(s_old > 0.0)) return {};
+    const double u = cc / s_old;
+    if (u > 700.0) return {};
+    const double w = 0.25 * a * -std::expint(-u);
+    const double g = -a * std::exp(-u) / cc;
+    return {w, g * dx, g * dy};
+  }
   const double u_young = cc / s_young, u_old = cc / s_old;  // u_old < u_young
   if (u_old > 700.0) return {};  // below e^-700 of the amplitude (issue 11)
-  const double conductivity = c.diffusivity * c.heat_capacity;       // k = alpha rho c_p
-  const double a = c.absorption * power / (std::numbers::pi * conductivity);  // beta p / (pi k)
-  const double w = 0.25 * a * e1_difference(u_old, u_young, std::log(s_old / s_young));
+  // ln(s_old / s_young) and 1/s_young - 1/s_old without cancellation:
+  // s_old - s_young = 8 alpha (a_old - a_young).
+  const double ds = 8.0 * c.diffusivity * (age_old - age_young);
+  const double w = 0.25 * a * e1_difference(u_old, u_young, std::log1p(ds / s_young));
   // [e^-u_old - e^-u_young] / c = e^-u_old (1 - e^-(u_young - u_old)) / c and
   // u_young - u_old = c d, d = 1/s_young - 1/s_old: e^-u_old d (-expm1(-c d) / (c d)).
-  const double d = 1.0 / s_young - 1.0 / s_old;
+  const double d = ds / (s_young * s_old);
   const double cd = cc * d;
   const double ratio = cd > 1e-300 ? -std::expm1(-cd) / cd : 1.0;
   const double g = -a * std::exp(-u_old) * d * ratio;
+  // Subnormal results are dropped (issue 11), as pulse_field does.
+  if (std::abs(w) < 0x1p-1000 && std::abs(g) * std::sqrt(r2) < 0x1p-1000) return {};
   return {w, g * dx, g * dy};
 }
 

@@ -1,5 +1,7 @@
 #include "marangoni/solvers/heat_window.h"
 
+#include "internal/fftw_planner.h"
+
 #include <fftw3.h>
 
 #include <algorithm>
@@ -21,6 +23,13 @@ KernelTail heat_kernel_tail(double distance, double alpha, double tau) {
   return {e, g};
 }
 
+namespace internal {
+std::mutex& fftw_planner_mutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+}  // namespace internal
+
 namespace {
 
 // FFTW's planner is not thread-safe; plans are made once per size under a
@@ -30,9 +39,8 @@ struct Plans {
   fftw_plan forward = nullptr, inverse = nullptr;
 };
 Plans plans_for(int n) {
-  static std::mutex mutex;
   static std::map<int, Plans> plans;
-  const std::lock_guard lock(mutex);
+  const std::lock_guard lock(internal::fftw_planner_mutex());
   auto it = plans.find(n);
   if (it != plans.end()) return it->second;
   const std::size_t real = std::size_t(n) * std::size_t(n), complex = std::size_t(n) * std::size_t(n / 2 + 1);
@@ -107,46 +115,78 @@ Vec2 HeatWindow::node(int i, int j) const {
   return centre_ + h_ * Vec2(double(i - n_ / 2), double(j - n_ / 2));
 }
 
-double HeatWindow::required_distance(double tau) const {
-  // D^2 = 4 alpha tau ln(1 / tolerance)
-  return tau > 0.0 ? std::sqrt(4.0 * alpha_ * tau * std::log(1.0 / options_.tolerance)) : 0.0;
+namespace {
+
+// D^2 = 4 alpha tau ln(1 / tolerance): the value's criterion.
+double value_distance(double alpha, double tau, double tolerance) {
+  return tau > 0.0 ? std::sqrt(4.0 * alpha * tau * std::log(1.0 / tolerance)) : 0.0;
 }
 
-HeatWindow::Layout HeatWindow::layout(double alpha, double duration, const HeatWindowOptions& options) {
+// The smallest D with feature_length * (integral of |grad G| beyond D) <=
+// tolerance (the gradient's criterion), by bisection: the tail falls with D.
+double gradient_distance(double alpha, double tau, double tolerance, double feature_length) {
+  if (!(tau > 0.0)) return 0.0;
+  auto excess = [&](double d) { return feature_length * heat_kernel_tail(d, alpha, tau).gradient > tolerance; };
+  double lo = 0.0, hi = std::sqrt(4.0 * alpha * tau);
+  while (excess(hi)) hi *= 2.0;
+  for (int i = 0; i < 60; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (excess(mid) ? lo : hi) = mid;
+  }
+  return hi;
+}
+
+}  // namespace
+
+HeatWindow::Layout HeatWindow::layout(double alpha, double duration, double step, const HeatWindowOptions& options) {
   Layout l;
   l.trusted = options.trusted > 0.0 ? options.trusted : std::max(3e-3, 7e-3 * duration);
-  l.inner = l.trusted + std::sqrt(4.0 * alpha * std::max(0.0, duration) * std::log(1.0 / options.tolerance));
+  const double tau = std::max(0.0, duration);
+  const double d = std::max(value_distance(alpha, tau, options.tolerance),
+                            gradient_distance(alpha, tau, options.tolerance, options.feature_length));
+  // + the stencil's reach and the node offset (check()).
+  l.inner = l.trusted + d + 4.0 * std::sqrt(2.0) * options.spacing;
   l.support = int(std::ceil((l.inner + options.taper) / options.spacing));
   l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
-  l.knots = duration > 0.0 ? std::size_t(std::ceil(duration / options.knot_interval - 1e-9)) + 1 : 1;
+  // Knots every m-th multiple of step, m the most within knot_interval.
+  const double m = step > 0.0 ? std::max(1.0, std::floor(options.knot_interval / step + 1e-9)) : 0.0;
+  l.knot_step = step > 0.0 ? m * step : options.knot_interval;
+  l.knots = duration > 0.0 ? std::size_t(std::ceil(duration / l.knot_step - 1e-9)) + 1 : 1;
+  if (duration > 0.0 && step <= 0.0) l.knot_step = duration / double(l.knots - 1);
   return l;
 }
 
-void HeatWindow::begin(const Vec2& centre, double alpha, double duration, const HeatWindowOptions& options) {
+void HeatWindow::begin(const Vec2& centre, double alpha, double duration, double step,
+                       const HeatWindowOptions& options) {
   if (!(options.spacing > 0.0) || !(options.trusted >= 0.0) || !(options.taper > 0.0) ||
       !(options.tolerance > 0.0 && options.tolerance < 1.0) || !(alpha > 0.0) || !(duration >= 0.0) ||
-      !(options.knot_interval > 0.0))
-    throw std::invalid_argument("HeatWindow: spacing, taper, knot_interval, alpha > 0, 0 < tolerance < 1, duration >= 0");
+      !(options.knot_interval > 0.0) || !(step >= 0.0) || !(options.feature_length > 0.0) ||
+      !centre.allFinite())
+    throw std::invalid_argument(
+        "HeatWindow: spacing, taper, knot_interval, feature_length, alpha > 0, 0 < tolerance < 1, duration and "
+        "step >= 0, a finite centre");
   options_ = options;
   alpha_ = alpha;
   h_ = options.spacing;
   duration_ = duration;
-  const Layout l = layout(alpha, duration, options);
+  const Layout l = layout(alpha, duration, step, options);
   knots_ = l.knots;
-  knot_step_ = knots_ > 1 ? duration / double(knots_ - 1) : 0.0;
+  knot_step_ = l.knot_step;
   centre_ = Vec2(std::round(centre.x() / h_) * h_, std::round(centre.y() / h_) * h_);
   inner_ = l.inner;
+  trusted_ = l.trusted;
   support_ = l.support;
   n_ = l.n;
   const std::size_t nn = std::size_t(n_) * std::size_t(n_);
   samples_.assign(nn, 0.0);
   outside_.assign(nn, 0);
+  wall_point_.assign(nn, Vec2::Constant(std::numeric_limits<double>::quiet_NaN()));
 }
 
-void HeatWindow::finish() {
+void HeatWindow::finish(double field_max) {
   const int n = n_;
   const std::size_t nn = std::size_t(n) * std::size_t(n), nc = std::size_t(n) * std::size_t(n / 2 + 1);
-  max_abs_ = 0.0;
+  max_abs_ = std::isfinite(field_max) ? std::max(0.0, field_max) : 0.0;
   outside_count_ = 0;
   for (std::size_t i = 0; i < nn; ++i) {
     max_abs_ = std::max(max_abs_, std::abs(samples_[i]));
@@ -156,6 +196,7 @@ void HeatWindow::finish() {
   // brute force over the outside nodes that touch an inside one.
   wall_distance_.assign(nn, std::numeric_limits<double>::infinity());
   wall_nodes_.clear();
+  wall_points_.clear();
   if (outside_count_ > 0) {
     std::vector<Vec2> front;
     const int lo = n / 2 - support_, hi = n / 2 + support_;
@@ -170,6 +211,14 @@ void HeatWindow::finish() {
         }
         if (touches) {
           front.push_back(node(i, j));
+          // The wall's points within the untapered square (farther ones lie
+          // beyond the edge criterion's D of every trusted probe).
+          const Vec2& wp = wall_point_[std::size_t(j) * std::size_t(n) + std::size_t(i)];
+          if (wp.allFinite()) {
+            const Vec2 r = wp - centre_;
+            if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - 3.0 * std::sqrt(2.0) * h_) wall_points_.push_back(wp);
+            continue;
+          }
           wall_nodes_.push_back(std::size_t(j) * std::size_t(n) + std::size_t(i));
           for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
             const int a = i + di, b = j + dj;
@@ -213,7 +262,7 @@ void HeatWindow::finish() {
   // derivatives), three inverse transforms. FFTW's c2r is unnormalised: 1/n^2.
   const double dk = 2.0 * std::numbers::pi / (double(n) * h_);
   const double norm = 1.0 / double(nn);
-  fields_.assign(knots_ * nn * 3, 0.0);
+  fields_.resize(knots_ * nn * 3);  // every entry is written below (a reused window keeps its memory)
   wall_max_.assign(knots_, 0.0);
   auto* spec = reinterpret_cast<std::complex<double>*>(fftw_->spectrum);
   std::complex<double>* scratch[3];
@@ -243,45 +292,75 @@ void HeatWindow::finish() {
     }
     double m = k > 0 ? wall_max_[k - 1] : 0.0;
     for (std::size_t at : wall_nodes_) m = std::max(m, std::abs(out[at * 3]));
+    for (const Vec2& wp : wall_points_) {
+      // The field on the wall itself, interpolated (the stencil stays on the lattice).
+      const Vec2 r = wp - centre_;
+      const double gx = r.x() / h_ + double(n / 2), gy = r.y() / h_ + double(n / 2);
+      if (!(gx >= 3.0 && gy >= 3.0 && gx <= double(n - 4) && gy <= double(n - 4))) continue;
+      double w = 0.0;
+      Vec2 g;
+      probe_knot(k, gx, gy, &w, &g);
+      m = std::max(m, std::abs(w));
+    }
     wall_max_[k] = m;
+  }
+  need_.resize(knots_);
+  for (std::size_t k = 0; k < knots_; ++k) {
+    const double tau = double(k) * knot_step_;
+    need_[k] = std::max(value_distance(alpha_, tau, options_.tolerance),
+                        gradient_distance(alpha_, tau, options_.tolerance, options_.feature_length));
   }
 }
 
-bool HeatWindow::probe(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
-  if (!(tau >= 0.0 && tau <= duration_ * (1.0 + 1e-12))) return false;
+double HeatWindow::required_distance(double tau) const {
+  if (knots_ == 0) return 0.0;
+  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
+  const std::size_t i = std::min(knots_ - 1, std::size_t(std::ceil(std::max(0.0, u) - 1e-9)));
+  return need_[i];
+}
+
+HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
+  if (!(tau >= 0.0 && tau <= duration_ * (1.0 + 1e-12)) || !x.allFinite()) return Trust::kTime;
+  // The knots around tau; the bound's distance of the later one (D grows with tau).
+  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
+  const std::size_t i = std::min(knots_ - 1, std::size_t(std::floor(u + 1e-9)));
+  const double f = std::max(0.0, u - double(i));
+  const bool on_knot = f < 1e-9 || i + 1 >= knots_;
+  const std::size_t up = on_knot ? i : i + 1;
+  const double need = need_[up];
+  // The stencil reads nodes up to 3 sqrt(2) h from x: all of them must be as far.
+  const double reach = 3.0 * std::sqrt(2.0) * h_;
   const Vec2 r = x - centre_;
-  const double need = required_distance(tau);
-  const double margin = inner_ - std::max(std::abs(r.x()), std::abs(r.y()));
-  if (!(margin >= need)) return false;  // NaN probes are not trusted either
+  const double margin = inner_ - std::max(std::abs(r.x()), std::abs(r.y())) - reach;
+  if (!(margin >= need)) return Trust::kEdge;
   const double gx = r.x() / h_ + double(n_ / 2), gy = r.y() / h_ + double(n_ / 2);
   if (outside_count_ > 0) {
-    // The wall: the nearest node's distance less the node's offset from x.
     const int ni = int(std::lround(gx)), nj = int(std::lround(gy));
-    const double d = wall_distance_[std::size_t(nj) * std::size_t(n_) + std::size_t(ni)] - h_;
+    const std::size_t at = std::size_t(nj) * std::size_t(n_) + std::size_t(ni);
+    if (outside_[at]) return Trust::kOutside;
+    // To the wall: the nearest outside node's distance from the probe's node,
+    // less the probe's offset from it, the wall's from the outside nodes (at
+    // most sqrt(2) h) and the stencil's reach.
+    const double d = wall_distance_[at] - (x - node(ni, nj)).norm() - std::sqrt(2.0) * h_ - reach;
     if (!(d >= need)) {
-      if (!options_.dirichlet_wall || std::isnan(d)) return false;
+      if (!options_.dirichlet_wall) return Trust::kWall;
       // Dynkin's bound (above) with M at the knot at or after tau.
-      const std::size_t up = std::min(knots_ - 1, std::size_t(std::ceil(knot_step_ > 0.0 ? tau / knot_step_ - 1e-9 : 0.0)));
-      const double hit = std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * tau)));
-      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return false;
+      const double hit = d > 0.0 && tau > 0.0 ? std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * tau))) : 1.0;
+      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return Trust::kWall;
     }
   }
-  // Linear in time between the knots around tau (one knot where tau is one).
-  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
-  const std::size_t i = std::min(knots_ - 1, std::size_t(std::floor(u)));
-  const double f = u - double(i);
   double w0 = 0.0, w1 = 0.0;
   Vec2 g0, g1;
   probe_knot(i, gx, gy, &w0, &g0);
-  if (f < 1e-9 || i + 1 >= knots_) {
+  if (on_knot) {
     *temperature = w0;
     *gradient = g0;
-    return true;
+    return Trust::kYes;
   }
   probe_knot(i + 1, gx, gy, &w1, &g1);
   *temperature = (1.0 - f) * w0 + f * w1;
   *gradient = (1.0 - f) * g0 + f * g1;
-  return true;
+  return Trust::kYes;
 }
 
 void HeatWindow::probe_knot(std::size_t k, double gx, double gy, double* temperature, Vec2* gradient) const {

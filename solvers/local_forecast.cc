@@ -16,6 +16,10 @@
 #include "internal/local_forecast.h"
 
 #include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <shared_mutex>
@@ -25,9 +29,52 @@
 #include "marangoni/solvers/heat_window.h"
 #include "marangoni/solvers/mesh_fe_model.h"
 
+namespace marangoni::solvers {
+
+// Heat windows of past forecasts, reused so that a forecast's lattice and
+// fields do not fault in fresh pages every solve.
+struct LocalForecastPool {
+  std::mutex mutex;
+  std::vector<std::unique_ptr<HeatWindow>> free;
+  std::unique_ptr<HeatWindow> take() {
+    const std::lock_guard lock(mutex);
+    if (free.empty()) return std::make_unique<HeatWindow>();
+    auto w = std::move(free.back());
+    free.pop_back();
+    return w;
+  }
+  void give(std::unique_ptr<HeatWindow> w) {
+    const std::lock_guard lock(mutex);
+    if (w && free.size() < 32) free.push_back(std::move(w));
+  }
+};
+
+}  // namespace marangoni::solvers
+
 namespace marangoni::solvers::internal {
 
+std::shared_ptr<LocalForecastPool> make_local_pool() { return std::make_shared<LocalForecastPool>(); }
+
 namespace {
+
+// The nearest point of the mesh's boundary to x (brute force over the
+// boundary edges: called only for lasers near the wall).
+Vec2 nearest_boundary_point(const Mesh2D& mesh, const Vec2& x) {
+  double best = std::numeric_limits<double>::infinity();
+  Vec2 point = x;
+  for (const auto& e : mesh.boundary_edges()) {
+    const Vec2 a = mesh.nodes()[std::size_t(e[0])], b = mesh.nodes()[std::size_t(e[1])];
+    const Vec2 ab = b - a;
+    const double t = std::clamp((x - a).dot(ab) / std::max(ab.squaredNorm(), 1e-300), 0.0, 1.0);
+    const Vec2 p = a + t * ab;
+    const double d = (x - p).squaredNorm();
+    if (d < best) {
+      best = d;
+      point = p;
+    }
+  }
+  return point;
+}
 
 class LocalForecast final : public Forecast {
  public:
@@ -40,9 +87,34 @@ class LocalForecast final : public Forecast {
     constants_.beam_radius_squared = model.beam().radius * model.beam().radius;
     for (int k = 0; k <= std::max(0, horizon_.steps); ++k) times_.push_back(double(k) * horizon_.step);
     duration_ = times_.back();
+    for (double w : state_) field_max_ = std::max(field_max_, std::abs(w));
+    options_ = model.options().window;
+    options_.dirichlet_wall = model.options().wall == WallCondition::kDirichlet;
+    if (model.beam().radius > 0.0) options_.feature_length = 0.5 * model.beam().radius;
+    cell_ = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_).trusted;
+    // Images of a laser near the wall (own part): the beam's heat reaches
+    // sqrt(s_max / 2) ln-scaled; beyond image_reach_ from the wall its image
+    // changes the field by less than 1e-6 of the beam's own.
+    const double s_max = 8.0 * constants_.diffusivity * duration_ + constants_.beam_radius_squared;
+    image_reach_ = std::sqrt(0.5 * s_max * std::log(1e6));
+    const MeshFeOptions& mo = model.options();
+    if (mo.wall == WallCondition::kDirichlet) {
+      image_sign_ = -1.0;
+    } else {
+      // Robin: between insulated (+1) and Dirichlet (-1), by the Biot number
+      // at the heat's reach (an approximation; exact at both ends).
+      const double biot = mo.wall_heat_transfer * std::sqrt(s_max) / l.conductivity;
+      image_sign_ = (1.0 - biot) / (1.0 + biot);
+    }
     if (horizon_.steps > 0) model.prepare_step(horizon_.step);
     model.local_counters().forecasts++;
+    first_ = model.local_pool().take();
     if (horizon_.focus.allFinite()) build_window(horizon_.focus);
+  }
+  ~LocalForecast() override {
+    LocalForecastPool& pool = model_.local_pool();
+    pool.give(std::move(first_));
+    for (auto& [cell, w] : more_) pool.give(std::move(w));
   }
   std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
                                        std::span<const double> power_scale) const override;
@@ -53,30 +125,35 @@ class LocalForecast final : public Forecast {
                  Vec2* gradient) const {
     build_window(x);
     const double tau = times_[k];
-    if (first_.probe(tau, x, temperature, gradient)) return true;  // immutable once built: no lock
+    const HeatWindow::Trust trust = first_->check(tau, x, temperature, gradient);  // immutable once built
+    if (trust == HeatWindow::Trust::kYes) return true;
     if (!model_.space().mesh().contains(x)) {
       // Outside the domain every FE field is 0 (MeshSpace::stencil): so is the free part.
       *temperature = 0.0;
       *gradient = Vec2::Zero();
       return true;
     }
-    {
-      const std::shared_lock lock(mutex_);
-      for (const auto& w : more_)
-        if (w->probe(tau, x, temperature, gradient)) return true;
-    }
-    {
-      // A window of its own around x (a candidate's droplet forecast to
-      // leave the first one), while the forecast has fewer than `windows`.
-      const std::unique_lock lock(mutex_);
-      for (const auto& w : more_)
-        if (w->probe(tau, x, temperature, gradient)) return true;
-      if (int(more_.size()) + 1 < model_.options().window.windows) {
-        more_.push_back(std::make_unique<HeatWindow>());
-        fill(*more_.back(), x);
-        model_.local_counters().windows++;
-        if (more_.back()->probe(tau, x, temperature, gradient)) return true;
+    if (trust == HeatWindow::Trust::kEdge && x.allFinite()) {
+      // The window of x's cell (a grid of the trusted half-width, so that
+      // which window answers does not depend on the order of the probes).
+      const std::pair<long, long> cell{std::lround(std::floor(x.x() / cell_)), std::lround(std::floor(x.y() / cell_))};
+      const HeatWindow* window = nullptr;
+      {
+        const std::shared_lock lock(mutex_);
+        if (auto it = more_.find(cell); it != more_.end()) window = it->second.get();
       }
+      if (!window) {
+        const std::unique_lock lock(mutex_);
+        if (auto it = more_.find(cell); it != more_.end()) {
+          window = it->second.get();
+        } else if (int(more_.size()) + 1 < options_.windows) {
+          auto w = model_.local_pool().take();
+          fill(*w, Vec2((double(cell.first) + 0.5) * cell_, (double(cell.second) + 0.5) * cell_));
+          model_.local_counters().windows++;
+          window = more_.emplace(cell, std::move(w)).first->second.get();
+        }
+      }
+      if (window && window->probe(tau, x, temperature, gradient)) return true;
     }
     std::call_once(exact_once_, [&] {
       model_.local_counters().exact_forecasts++;
@@ -99,18 +176,20 @@ class LocalForecast final : public Forecast {
   // The first window, around `centre`, once (the first caller's centre wins).
   void build_window(const Vec2& centre) const {
     std::call_once(window_once_, [&] {
-      fill(first_, centre);
+      fill(*first_, centre);
       model_.local_counters().windows++;
     });
   }
 
-  // Samples the FE state (P1 on the free nodes; 0 outside the mesh) around centre.
+  // Samples the FE state (P1 on the free nodes) around centre. Outside the
+  // mesh: at a Dirichlet wall minus the field at the mirror point across the
+  // nearest wall point (odd reflection: the free-space evolution then keeps
+  // w ~ 0 on the wall, exactly on a straight one), else 0.
   void fill(HeatWindow& window, const Vec2& centre) const {
-    HeatWindowOptions o = model_.options().window;
-    o.dirichlet_wall = model_.options().wall == WallCondition::kDirichlet;
-    window.build(centre, constants_.diffusivity, duration_, o, [&](const Vec2& p, double* w) {
+    const Mesh2D& mesh = model_.space().mesh();
+    auto value = [&](const Vec2& p, double* w) {
       CellPoint cp;
-      if (!model_.space().mesh().locate(p, &cp)) return false;
+      if (!mesh.locate(p, &cp)) return false;
       double v = 0.0;
       for (int a = 0; a < cp.count; ++a) {
         const int f = model_.space().free_of(std::size_t(cp.node[std::size_t(a)]));
@@ -118,7 +197,43 @@ class LocalForecast final : public Forecast {
       }
       *w = v;
       return true;
-    });
+    };
+    // The wall's edges near the window (the lattice's sampled square).
+    const HeatWindow::Layout l = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_);
+    const double half = double(l.support + 1) * options_.spacing;
+    std::vector<std::array<Vec2, 2>> edges;
+    for (const auto& e : mesh.boundary_edges()) {
+      const Vec2 a = mesh.nodes()[std::size_t(e[0])], b = mesh.nodes()[std::size_t(e[1])];
+      const Vec2 lo = a.cwiseMin(b) - centre, hi = a.cwiseMax(b) - centre;
+      if (hi.x() >= -2 * half && lo.x() <= 2 * half && hi.y() >= -2 * half && lo.y() <= 2 * half) edges.push_back({a, b});
+    }
+    const bool dirichlet = model_.options().wall == WallCondition::kDirichlet;
+    window.build(centre, constants_.diffusivity, duration_, horizon_.step, options_, field_max_,
+                 [&](const Vec2& p, double* w, Vec2* wall) {
+                   if (value(p, w)) return true;
+                   *w = 0.0;
+                   double best = std::numeric_limits<double>::infinity();
+                   for (const auto& [a, b] : edges) {
+                     const Vec2 ab = b - a;
+                     const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-300), 0.0, 1.0);
+                     const Vec2 q = a + t * ab;
+                     if ((p - q).squaredNorm() < best) {
+                       best = (p - q).squaredNorm();
+                       *wall = q;
+                     }
+                   }
+                   double mirrored = 0.0;
+                   if (dirichlet && wall->allFinite() && value(2.0 * *wall - p, &mirrored)) *w = -mirrored;
+                   return false;
+                 });
+  }
+
+  // A lower bound on the distance from x to the wall, cheap: the first
+  // window saw no node outside the domain within its sampled square.
+  double wall_distance_at_least(const Vec2& x) const {
+    if (first_->size() == 0 || first_->outside_count() > 0) return 0.0;
+    const Vec2 r = x - first_->centre();
+    return first_->support_half_width() - std::max(std::abs(r.x()), std::abs(r.y()));
   }
 
   const std::vector<double>& zeros() const {
@@ -129,21 +244,43 @@ class LocalForecast final : public Forecast {
   const MeshFeThermalModel& model_;
   Horizon horizon_;
   std::vector<double> state_;  // the FE state at t0 (free nodes)
+  double field_max_ = 0.0;     // max |state|
   kernels::PulseConstants constants_;
+  HeatWindowOptions options_;
   std::vector<double> times_;  // k h, k = 0..steps
-  double duration_ = 0.0;
+  double duration_ = 0.0, cell_ = 0.0, image_reach_ = 0.0, image_sign_ = -1.0;
   mutable std::once_flag window_once_, exact_once_, zero_once_;
-  mutable HeatWindow first_;
-  mutable std::shared_mutex mutex_;                       // guards more_
-  mutable std::vector<std::unique_ptr<HeatWindow>> more_;
+  std::unique_ptr<HeatWindow> first_;  // from the model's pool; built once (window_once_)
+  mutable std::shared_mutex mutex_;  // guards more_
+  mutable std::map<std::pair<long, long>, std::unique_ptr<HeatWindow>> more_;
   mutable std::vector<double> exact_, zero_;
 };
 
 class LocalForecastBatch final : public ForecastBatch {
  public:
   LocalForecastBatch(const LocalForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale)
-      : f_(f), laser_(laser.begin(), laser.end()), scale_(laser.size(), 1.0) {
+      : f_(f), laser_(laser.begin(), laser.end()), scale_(laser.size(), 1.0), image_(laser.size()),
+        image_scale_(laser.size(), 0.0) {
     if (!power_scale.empty()) scale_.assign(power_scale.begin(), power_scale.end());
+    // A laser near the wall: its image across the wall's tangent at the
+    // nearest point (sign -1 at a Dirichlet wall: exact for a straight one).
+    // A laser outside the domain heats only through its beam's tail inside:
+    // none at all from 2 r_L beyond the wall.
+    const Mesh2D& mesh = f_.model_.space().mesh();
+    if (laser_.empty()) return;
+    f_.build_window(laser_.front());
+    for (std::size_t c = 0; c < laser_.size(); ++c) {
+      if (!laser_[c].allFinite() || f_.wall_distance_at_least(laser_[c]) >= f_.image_reach_) continue;
+      const Vec2 p = nearest_boundary_point(mesh, laser_[c]);
+      const double d = (laser_[c] - p).norm();
+      if (!mesh.contains(laser_[c])) {
+        if (d >= 2.0 * f_.model_.beam().radius) scale_[c] = 0.0;
+        continue;
+      }
+      if (d >= f_.image_reach_) continue;
+      image_[c] = 2.0 * p - laser_[c];
+      image_scale_[c] = f_.image_sign_;
+    }
   }
   ~LocalForecastBatch() override {
     f_.model_.local_counters().probes += probes_;
@@ -164,9 +301,19 @@ class LocalForecastBatch final : public ForecastBatch {
       Vec2 g = Vec2::Zero();
       ++probes_;
       if (!f_.free_part(k, droplet[c], &scratch_, &w, &g)) ++fallbacks_;
-      const Vec2 d = droplet[c] - laser_[c];
-      const kernels::FieldSample own =
-          kernels::beam_schedule_field(f_.constants_, f_.horizon_.power, f_.horizon_.step, elapsed, d.x(), d.y());
+      kernels::FieldSample own;
+      if (scale_[c] != 0.0) {
+        const Vec2 d = droplet[c] - laser_[c];
+        own = kernels::beam_schedule_field(f_.constants_, f_.horizon_.power, f_.horizon_.step, elapsed, d.x(), d.y());
+        if (image_scale_[c] != 0.0) {
+          const Vec2 di = droplet[c] - image_[c];
+          const kernels::FieldSample im =
+              kernels::beam_schedule_field(f_.constants_, f_.horizon_.power, f_.horizon_.step, elapsed, di.x(), di.y());
+          own.temperature += image_scale_[c] * im.temperature;
+          own.gradient_x += image_scale_[c] * im.gradient_x;
+          own.gradient_y += image_scale_[c] * im.gradient_y;
+        }
+      }
       temperature[c] = w + scale_[c] * own.temperature;
       gradient[c] = g + scale_[c] * Vec2(own.gradient_x, own.gradient_y);
     }
@@ -176,6 +323,8 @@ class LocalForecastBatch final : public ForecastBatch {
   const LocalForecast& f_;
   std::vector<Vec2> laser_;
   std::vector<double> scale_;
+  std::vector<Vec2> image_;
+  std::vector<double> image_scale_;  // 0: no image
   MeshSpace::Stencil scratch_;
   int k_ = 0;
   long probes_ = 0, fallbacks_ = 0;

@@ -146,6 +146,7 @@ std::unique_ptr<MeshFeThermalModel> MeshFeThermalModel::Create(const LiquidPrope
   if (beam.radius > 0.0 && m->space_.mesh().max_edge() > beam.radius)
     m->warning_ = "the mesh has edges longer than the beam radius r_L: where the laser crosses them "
                   "the Gaussian load is under-resolved";
+  m->local_pool_ = internal::make_local_pool();
   return m;
 }
 
@@ -170,7 +171,10 @@ void MeshFeThermalModel::step(double dt, const Vec2& from, const Vec2& to, doubl
   Eigen::VectorXd rhs = s.b * w;  // (M - dt/2 K) w
   for (const auto& [i, v] : load_from_) rhs[i] += 0.5 * dt * p0 * v;
   for (const auto& [i, v] : load_to) rhs[i] += 0.5 * dt * p1 * v;
-  s.factor->solve(rhs.data(), w_.data(), 1);
+  {
+    const std::lock_guard lock(s.mutex);
+    s.factor->solve(rhs.data(), w_.data(), 1);
+  }
   load_from_ = std::move(load_to);
   load_from_position_ = to;
   load_from_valid_ = true;
@@ -184,6 +188,7 @@ void MeshFeThermalModel::step_columns(double dt, std::span<double> states, std::
   Eigen::Map<Eigen::MatrixXd> x(states.data(), n, k);
   const Eigen::Map<const Eigen::MatrixXd> f(loads.data(), n, k);
   const Eigen::MatrixXd rhs = s.b * x + f;
+  const std::lock_guard lock(s.mutex);
   s.factor->solve(rhs.data(), states.data(), k);
 }
 

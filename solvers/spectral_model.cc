@@ -2,6 +2,10 @@
 
 #include <fftw3.h>
 
+#include <mutex>
+
+#include "internal/fftw_planner.h"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -351,10 +355,17 @@ std::vector<double> SpectralThermalModel::nodal_field() const {
       const double sy = std::sin(std::numbers::pi * double(q + 1) / double(ny));
       in[q * (nx - 1) + p] = 0.25 * (phi_x_[p * (nx - 1)] / sx) * (phi_y_[q * (ny - 1)] / sy) * a_[q * px_ + p];
     }
-  fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), in.data(), out.data(), FFTW_RODFT00,
-                                    FFTW_RODFT00, FFTW_ESTIMATE);
+  fftw_plan plan;
+  {
+    const std::lock_guard lock(internal::fftw_planner_mutex());
+    plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), in.data(), out.data(), FFTW_RODFT00, FFTW_RODFT00,
+                            FFTW_ESTIMATE);
+  }
   fftw_execute(plan);
-  fftw_destroy_plan(plan);
+  {
+    const std::lock_guard lock(internal::fftw_planner_mutex());
+    fftw_destroy_plan(plan);
+  }
   return out;
 }
 
@@ -363,10 +374,17 @@ void SpectralThermalModel::set_nodal_state(std::span<const double> w) {
   std::vector<double> mw(w.size()), out(w.size());
   mesh_.apply(1.0, 0.0, w, mw);  // Mbar w
   // a_pq = sum_ij phi_p(i) phi_q(j) (Mbar w)_ij = norm_p norm_q (1/4) RODFT00_2d(Mbar w)_pq.
-  fftw_plan plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), mw.data(), out.data(), FFTW_RODFT00,
-                                    FFTW_RODFT00, FFTW_ESTIMATE);
+  fftw_plan plan;
+  {
+    const std::lock_guard lock(internal::fftw_planner_mutex());
+    plan = fftw_plan_r2r_2d(int(ny - 1), int(nx - 1), mw.data(), out.data(), FFTW_RODFT00, FFTW_RODFT00,
+                            FFTW_ESTIMATE);
+  }
   fftw_execute(plan);
-  fftw_destroy_plan(plan);
+  {
+    const std::lock_guard lock(internal::fftw_planner_mutex());
+    fftw_destroy_plan(plan);
+  }
   for (std::size_t q = 0; q < py_; ++q)
     for (std::size_t p = 0; p < px_; ++p) {
       const double sx = std::sin(std::numbers::pi * double(p + 1) / double(nx));

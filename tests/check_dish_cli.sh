@@ -56,5 +56,34 @@ T = h["snapshots/temperature"][:]
 assert np.all(np.isfinite(T)) and T.max() > 0.5, f"dish snapshot peak {T.max()}"
 print(f"dish_open_loop: peak snapshot rise {T.max():.3f} K at 0.5 s")
 PY
+# The FE model's local forecast: its keys refused where they do not apply or
+# would not resolve the beam or would take absurd memory (marangoni mpc).
+cp "$SRC"/scenarios/meshes/dish_sec45.msh "$WORK/meshes/"
+expect2mpc() {  # name, scenario, pattern...
+  local name=$1 scen=$2; shift 2
+  "$BIN" mpc "$scen" -o "$WORK/out.h5" --no-progress >"$WORK/log" 2>&1
+  local rc=$?
+  if [ $rc -ne 2 ]; then echo "FAIL $name: exit $rc, wanted 2"; cat "$WORK/log"; fail=1; fi
+  for p in "$@"; do
+    grep -qF -- "$p" "$WORK/log" || { echo "FAIL $name: no \"$p\" in:"; cat "$WORK/log"; fail=1; }
+  done
+  [ -e "$WORK/out.h5" ] && { echo "FAIL $name: an archive was written"; fail=1; rm -f "$WORK/out.h5"; }
+  return 0
+}
+local_case() {  # sed expression applied to dish_sec45_mpc.toml
+  sed -e "$1" "$SRC/scenarios/dish_sec45_mpc.toml"
+}
+local_case 's/^profile = "gaussian"/profile = "point"/; /^radius = 1.02e-3/d' > "$WORK/l_point.toml"
+expect2mpc local_point "$WORK/l_point.toml" "thermal.forecast" "laser.profile = \"gaussian\""
+local_case 's/^forecast = "local".*/forecast = "local"\nforecast_spacing = 0.5e-3/' > "$WORK/l_coarse.toml"
+expect2mpc local_coarse "$WORK/l_coarse.toml" "thermal.forecast_spacing" "r_L / 4"
+local_case 's/^horizon = 1.0 .*/horizon = 30.0/' > "$WORK/l_long.toml"
+expect2mpc local_long_horizon "$WORK/l_long.toml" "thermal.forecast_spacing" "GB" "shorter horizon"
+local_case 's/^forecast = "local".*/forecast = "cholmod"\nforecast_window = 5e-3/' > "$WORK/l_window.toml"
+expect2mpc local_window_without_local "$WORK/l_window.toml" "thermal.forecast_window" "forecast = \"local\""
+local_case 's/^forecast = "local".*/forecast = "exact"/' > "$WORK/l_bad.toml"
+expect2mpc local_bad_choice "$WORK/l_bad.toml" "thermal.forecast" "cholmod" "local"
+sed -e 's/^\[thermal\]/[thermal]\nforecast = "local"/' "$SRC/scenarios/sec4_5_spectral_mpc.toml" > "$WORK/l_rect.toml"
+expect2mpc local_on_the_rectangle "$WORK/l_rect.toml" "thermal.forecast" "disc or mesh"
 [ $fail -eq 0 ] && echo "dish CLI checks passed"
 exit $fail

@@ -126,6 +126,22 @@ TEST(BeamField, ClosedFormInTimeAgainstQuadratureOfThePulseKernel) {
   EXPECT_LT(worst_g, 1e-10);
 }
 
+TEST(BeamField, PointSourceAgainstQuadrature) {
+  // r_L = 0 observed at its youngest heat (a_young = 0): finite off the spot.
+  mk::PulseConstants c = constants();
+  c.beam_radius_squared = 0.0;
+  for (double r : {0.3e-3, 1e-3, 2.5e-3})
+    for (double old : {0.03, 1.0}) {
+      const mk::FieldSample e = mk::beam_interval_field(c, 0.003, 0.0, old, r, 0.0);
+      const mk::FieldSample q = quadrature_interval(c, 0.003, 0.0, old, r, 0.0);
+      EXPECT_GT(e.temperature, 0.0);
+      if (q.temperature < 1e-30) continue;  // 2.5 mm after 30 ms: ~1e-162 K, beyond the quadrature's resolution
+      EXPECT_NEAR(e.temperature, q.temperature, 1e-9 * q.temperature) << r << " " << old;
+      EXPECT_NEAR(e.gradient_x, q.gradient_x, 1e-9 * std::abs(q.gradient_x)) << r << " " << old;
+    }
+  EXPECT_EQ(mk::beam_interval_field(c, 0.003, 0.0, 1.0, 0.0, 0.0).temperature, 0.0);  // the spot itself
+}
+
 TEST(BeamField, ConservesTheEmittedHeat) {
   // rho c_p integral(w dA) = beta p (a_old - a_young) at any age (Lemma 2 with
   // erratum 1): a radial quadrature of the closed form.
@@ -221,7 +237,7 @@ std::pair<double, double> window_errors(double spacing, int* probed) {
   o.trusted = 3e-3;
   o.knot_interval = 0.1;  // the probes at the knots: no time interpolation
   ms::HeatWindow window;
-  window.build(Vec2(0.1e-3, 0.05e-3), g.c.diffusivity, 1.0, o, [&](const Vec2& x, double* w) {
+  window.build(Vec2(0.1e-3, 0.05e-3), g.c.diffusivity, 1.0, 0.1, o, 0.0, [&](const Vec2& x, double* w, Vec2*) {
     *w = g.at(x, 0.0).temperature;
     return true;
   });
@@ -270,11 +286,11 @@ TEST(HeatWindow, LinearInTimeBetweenKnots) {
   o.trusted = 2e-3;
   o.knot_interval = 0.06;
   ms::HeatWindow window;
-  window.build(Vec2::Zero(), g.c.diffusivity, 1.0, o, [&](const Vec2& x, double* w) {
+  window.build(Vec2::Zero(), g.c.diffusivity, 1.0, 0.0, o, 0.0, [&](const Vec2& x, double* w, Vec2*) {
     *w = g.at(x, 0.0).temperature;
     return true;
   });
-  EXPECT_EQ(window.knots(), 18u);  // ceil(1 / 0.06) + 1
+  EXPECT_EQ(window.knots(), 18u);  // ceil(1 / 0.06) + 1, no step given
   double worst = 0.0;
   for (double tau : {0.015, 0.045, 0.5, 0.985})
     for (const Vec2& x : {Vec2(0.0, 0.0), Vec2(1e-3, 0.5e-3), Vec2(-1.5e-3, 1e-3)}) {
@@ -294,25 +310,27 @@ TEST(HeatWindow, RefusesProbesItsBoundDoesNotTrust) {
   const double alpha = g.c.diffusivity;
   // A wall: everything at x > 2 mm is outside the domain.
   ms::HeatWindow window;
-  window.build(Vec2::Zero(), alpha, 1.0, o, [&](const Vec2& x, double* w) {
-    *w = g.at(x, 0.0).temperature;
+  window.build(Vec2::Zero(), alpha, 1.0, 0.5, o, 0.0, [&](const Vec2& x, double* w, Vec2*) {
+    *w = x.x() <= 2e-3 ? g.at(x, 0.0).temperature : 0.0;  // zero beyond the wall
     return x.x() <= 2e-3;
   });
   EXPECT_GT(window.outside_count(), 0u);
   double w = 0.0;
   Vec2 grad;
-  const double d1 = std::sqrt(4 * alpha * 1.0 * std::log(1.0 / o.tolerance));  // D at tau = 1 s
-  // At tau = 0 every point in the square is trusted (nothing has moved yet).
-  EXPECT_TRUE(window.probe(0.0, Vec2(1.9e-3, 0.0), &w, &grad));
-  // At tau = 1 s, a probe D + 2 h from the wall is trusted, one D - h from it is not.
-  EXPECT_TRUE(window.probe(1.0, Vec2(2e-3 - d1 - 2 * o.spacing, 0.0), &w, &grad));
-  EXPECT_FALSE(window.probe(1.0, Vec2(2e-3 - d1 + o.spacing, 0.0), &w, &grad));
+  const double d1 = window.required_distance(1.0);  // D at tau = 1 s
+  EXPECT_GE(d1, std::sqrt(4 * alpha * 1.0 * std::log(1.0 / o.tolerance)));  // at least the value's D
+  // At tau = 0 nothing has moved: trusted up to the stencil's reach from the wall.
+  EXPECT_TRUE(window.probe(0.0, Vec2(2e-3 - 6 * o.spacing, 0.0), &w, &grad));
+  // At tau = 1 s, a probe D + 7 h from the wall is trusted, one D - h from it is not (not Dirichlet).
+  EXPECT_TRUE(window.probe(1.0, Vec2(2e-3 - d1 - 7 * o.spacing, 0.0), &w, &grad));
+  EXPECT_EQ(window.check(1.0, Vec2(2e-3 - d1 + o.spacing, 0.0), &w, &grad), ms::HeatWindow::Trust::kWall);
+  EXPECT_EQ(window.check(0.0, Vec2(2.6e-3, 0.0), &w, &grad), ms::HeatWindow::Trust::kOutside);
   // Beyond the trusted square at the last time (earlier, D is smaller and
-  // the bound trusts a larger square), and NaN.
-  EXPECT_FALSE(window.probe(1.0, Vec2(-o.trusted - 1e-4, 0.0), &w, &grad));
-  EXPECT_TRUE(window.probe(0.5, Vec2(-o.trusted - 1e-4, 0.0), &w, &grad));
-  EXPECT_FALSE(window.probe(0.5, Vec2(std::nan(""), 0.0), &w, &grad));
-  EXPECT_FALSE(window.probe(1.5, Vec2::Zero(), &w, &grad));  // beyond the duration
+  // the bound trusts a larger square), and NaN, and past the duration.
+  EXPECT_EQ(window.check(1.0, Vec2(-o.trusted - 0.5e-3, 0.0), &w, &grad), ms::HeatWindow::Trust::kEdge);
+  EXPECT_TRUE(window.probe(0.5, Vec2(-o.trusted - 0.5e-3, 0.0), &w, &grad));
+  EXPECT_EQ(window.check(0.5, Vec2(std::nan(""), 0.0), &w, &grad), ms::HeatWindow::Trust::kTime);
+  EXPECT_EQ(window.check(1.5, Vec2::Zero(), &w, &grad), ms::HeatWindow::Trust::kTime);
 }
 
 TEST(HeatWindow, FieldBeyondTheInnerSquareStaysWithinTheBound) {
@@ -331,7 +349,7 @@ TEST(HeatWindow, FieldBeyondTheInnerSquareStaysWithinTheBound) {
   auto far_field = [&](const Vec2& x, double tau) {
     return mk::pulse_field(c, 1.0, 0.5 + tau, x.x() - hot.x(), x.y() - hot.y());
   };
-  window.build(Vec2::Zero(), alpha, 1.0, o, [&](const Vec2& x, double* w) {
+  window.build(Vec2::Zero(), alpha, 1.0, 0.25, o, 0.0, [&](const Vec2& x, double* w, Vec2*) {
     *w = far_field(x, 0.0).temperature;
     return true;
   });
@@ -356,14 +374,15 @@ namespace {
 // the reference's largest values, and the window's fallbacks.
 struct Comparison {
   double gradient = 0.0, temperature = 0.0;
-  long probes = 0, fallbacks = 0;
+  long probes = 0, fallbacks = 0, windows = 0;
+  bool order_independent = true;  // the same values with the candidates reversed
   // Against the pulse sum (the exact field of the unbounded layer, driven
   // alike): the gradient errors of the CHOLMOD and of the local forecast.
   double truth_cholmod = 0.0, truth_local = 0.0;
 };
 
 Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec2& direction, double run,
-                             ms::WallCondition wall = ms::WallCondition::kDirichlet) {
+                             ms::WallCondition wall = ms::WallCondition::kDirichlet, double speed = 2e-3) {
   std::string error;
   ms::MeshFeOptions o;
   o.wall = wall;
@@ -404,7 +423,7 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
   for (int c = 0; c < k_candidates; ++c) {
     lasers.push_back(droplet + 2.5e-3 * Vec2(u(rng), u(rng)));
     const double a = std::numbers::pi * u(rng);
-    velocity.push_back(2e-3 * (0.5 + 0.5 * u(rng)) * Vec2(std::cos(a), std::sin(a)));
+    velocity.push_back(speed * (0.5 + 0.5 * u(rng)) * Vec2(std::cos(a), std::sin(a)));
     scale.push_back(1.0 + 0.5 * u(rng));
   }
   auto br = fr->begin(lasers, scale), bl = fl->begin(lasers, scale), bt = ft->begin(lasers, scale);
@@ -428,6 +447,26 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
     }
   }
   bl.reset();
+  // The same forecast, the candidates in reverse order: identical values
+  // (which window answers a probe does not depend on the order).
+  {
+    std::vector<Vec2> rl(lasers.rbegin(), lasers.rend());
+    std::vector<double> rs(scale.rbegin(), scale.rend());
+    auto first = fl->begin(lasers, scale), reversed = fl->begin(rl, rs);
+    std::vector<Vec2> ra(at.size()), g1(at.size()), g2(at.size());
+    std::vector<double> t1(at.size()), t2(at.size());
+    for (int k = 1; k <= h.steps; ++k) {
+      for (std::size_t c = 0; c < at.size(); ++c) {
+        at[c] = droplet + velocity[c] * (k * h.step);
+        ra[at.size() - 1 - c] = at[c];
+      }
+      reversed->at_step(k, ra, g2, t2);
+      first->at_step(k, at, g1, t1);
+      for (std::size_t c = 0; c < at.size(); ++c)
+        if (!(g1[c] == g2[at.size() - 1 - c]) || t1[c] != t2[at.size() - 1 - c]) out.order_independent = false;
+    }
+  }
+  out.windows = local->local_counters().windows;
   out.gradient = gerr / gmax;
   out.truth_cholmod = truth_r / gmax;
   out.truth_local = truth_l / gmax;
@@ -435,10 +474,10 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
   out.probes = local->local_counters().probes;
   out.fallbacks = local->local_counters().fallbacks;
   std::printf("%s: local vs CHOLMOD forecast, %d candidates x %d steps: |d grad| %.2f%% of %.3g K/m, |dT| %.2f%% "
-              "of %.3g K; %ld of %ld probes on the CHOLMOD free part; against the pulse sum (no wall): CHOLMOD "
-              "%.2f%%, local %.2f%%\n",
+              "of %.3g K; %ld of %ld probes on the CHOLMOD free part, %ld windows; against the pulse sum (no "
+              "wall): CHOLMOD %.2f%%, local %.2f%%\n",
               mesh_name, k_candidates, h.steps, 100 * out.gradient, gmax, 100 * out.temperature, tmax, out.fallbacks,
-              out.probes, 100 * out.truth_cholmod, 100 * out.truth_local);
+              out.probes, out.windows, 100 * out.truth_cholmod, 100 * out.truth_local);
   return out;
 }
 
@@ -448,12 +487,25 @@ TEST(LocalForecast, AgreesWithTheCholmodForecastOnTheDish) {
   // The §4.5 path's first leg in dish_sec45 (edges <= 0.2 mm along it).
   const Comparison c = compare_forecasts("dish_sec45.msh", Vec2(-5e-3, -3.5e-3), Vec2(1.0, 0.0), 2.0);
   EXPECT_EQ(c.fallbacks, 0);
+  EXPECT_TRUE(c.order_independent);
   EXPECT_LT(c.gradient, 0.03);
   EXPECT_LT(c.temperature, 0.03);
   // 40 mm from the wall the pulse sum is the exact field: the difference is
   // the FE forecast's own discretisation error (h = 0.2 mm, CN steps of 30
   // ms); the local forecast, exact in time and spectral in space, is closer.
   EXPECT_LT(c.truth_local, 0.005);
+  EXPECT_LT(c.truth_local, c.truth_cholmod);
+}
+
+TEST(LocalForecast, DropletsForecastToRunFarGetWindowsOfTheirOwn) {
+  // Candidates whose droplets move at up to 12 mm/s leave the first window
+  // (7 mm) within the horizon: windows on the cell grid answer them.
+  const Comparison c = compare_forecasts("dish_sec45.msh", Vec2(-5e-3, -3.5e-3), Vec2(1.0, 0.0), 2.0,
+                                         ms::WallCondition::kDirichlet, 12e-3);
+  EXPECT_GT(c.windows, 1);
+  EXPECT_EQ(c.fallbacks, 0);
+  EXPECT_TRUE(c.order_independent);
+  EXPECT_LT(c.gradient, 0.03);
   EXPECT_LT(c.truth_local, c.truth_cholmod);
 }
 

@@ -8,10 +8,12 @@
 
 namespace marangoni::solvers {
 class MeshFeThermalModel;
+struct LocalForecastPool;
 }
 
 namespace marangoni::solvers::internal {
 
 std::unique_ptr<Forecast> make_local_forecast(const MeshFeThermalModel& model, const Horizon& horizon);
+std::shared_ptr<LocalForecastPool> make_local_pool();
 
 }  // namespace marangoni::solvers::internal

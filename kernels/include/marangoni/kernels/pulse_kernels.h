@@ -72,8 +72,8 @@ void pulse_sum_temperature_grid(const PulseView& pulses, const PulseConstants& c
 // and that of grad 1/s_young - 1/s_old (both limits are taken continuously:
 // a series for small c/s, expm1 for the exponentials). This is the response
 // the FE model's Crank-Nicolson forecast approximates for a load held over a
-// step ("dt/2 (f p + f p)"), in an unbounded layer (no wall). Needs r_L > 0
-// or a_young > 0 (the point source's temperature is infinite at its spot).
+// step ("dt/2 (f p + f p)"), in an unbounded layer (no wall). The point source
+// (r_L = 0) observed at its youngest heat (a_young = 0) is 0 at its spot (where it is infinite).
 FieldSample beam_interval_field(const PulseConstants& c, double power, double age_young, double age_old,
                                 double dx, double dy);
 

@@ -6,9 +6,9 @@
 //   w^(kx, ky; tau) = w^(kx, ky; 0) exp(-alpha (kx^2 + ky^2) tau)
 // and three inverse FFTs (w, dw/dx, dw/dy on the lattice). Between lattice
 // nodes the three fields are interpolated by 6 x 6-point Lagrange
-// polynomials (order h^6), between knots linearly in time (knots at most
-// knot_interval apart; the field changes on the time scale sigma^2 / alpha
-// ~ 1 s of a beam-sized feature, so 60 ms knots err by ~2e-4 of its peak).
+// polynomials (order h^6). The knots are every m-th multiple of the caller's
+// step (the horizon's), m the most that fits in knot_interval (default: every
+// step, so a forecast's probes fall on knots); between knots linearly in time.
 //
 // What it leaves out, and the bound used to decide where it is trusted: the
 // field beyond the inner square (half-width `inner`, where the taper starts),
@@ -32,8 +32,19 @@
 // distance to it (the reflection principle per axis):
 //   |e| <= M(tau) P(s < tau) <= M(tau) min(1, 4 erfc(d / sqrt(8 alpha tau))).
 // Such a probe is trusted when that is below tolerance * max|w|.
+//
+// max|w| is the caller's bound on the whole field (field_max; the window's
+// own samples when larger). The gradient has a tail of its own: a probe is
+// also trusted only where max|w| * (integral of |grad G| beyond D) <=
+// tolerance * max|w| / feature_length (the steepest gradient a field of
+// that size has at the scale of the beam, r_L / 2). The distances are
+// conservative: the probe's offset from its lattice node, the wall's from the
+// outside nodes (sqrt(2) h) and the interpolation stencil's reach (3 sqrt(2) h)
+// are subtracted.
 #pragma once
 
+#include <cmath>
+#include <limits>
 #include <memory>
 #include <span>
 #include <vector>
@@ -58,13 +69,15 @@ struct HeatWindowOptions {
   // in the seed's 1 s horizon).
   double trusted = 0.0;
   double taper = 1.5e-3;       // width of the smooth taper to zero, m
-  double tolerance = 1e-3;     // of max|w| (above)
+  double tolerance = 2e-3;     // of max|w| (above): twice the interpolation error (~1e-3 at 0.25 mm)
   double knot_interval = 0.06; // s, the longest time between propagated fields
   bool dirichlet_wall = false; // outside the domain the field is 0 (the wall is Dirichlet)
-  // The local forecast's windows per forecast: the first around the droplet,
-  // the others built around probes that leave it (a candidate's droplet
-  // forecast to run far); beyond them the CHOLMOD free response.
-  int windows = 6;
+  double feature_length = 0.5e-3;  // m, the gradient criterion's scale (r_L / 2)
+  // The local forecast's windows per forecast at most: the first around the
+  // droplet, the others on a grid of cells of the trusted half-width, built
+  // for probes that leave the first (a candidate's droplet forecast to run
+  // far); beyond them the CHOLMOD free response.
+  int windows = 16;
 };
 
 class HeatWindow {
@@ -74,51 +87,71 @@ class HeatWindow {
   HeatWindow(HeatWindow&&) noexcept;
   HeatWindow& operator=(HeatWindow&&) noexcept;
 
-  // Samples `field` (returns the temperature rise at a point and whether the
-  // point is inside the domain; outside counts as 0) around `centre` (snapped
+  // Samples `field` around `centre` (snapped
   // to the lattice of spacing h through the origin) for probes at times
-  // tau in [0, duration] (s), and propagates to the knots. The inner
-  // square's half-width is trusted + D(duration) so that every probe in the
-  // trusted square is trusted at every time (away from walls).
+  // tau in [0, duration] (s) that are multiples of `step` (s; 0: any), and
+  // propagates to the knots. field(x, &w, &wall) returns whether x is inside
+  // the domain and sets w, the temperature rise there; outside, w is what the
+  // wall extends the field by (0; or, at a Dirichlet wall, minus the field at
+  // the mirror point across it, which keeps w = 0 on a straight wall as the
+  // heat equation runs) and *wall the nearest point of the wall (where the
+  // Dirichlet bound's M is measured; NaN: M from the nodes beside the wall).
+  // field_max: a bound on |w| everywhere (0: the
+  // samples'). The inner square's half-width is trusted + D(duration) so that
+  // every probe in the trusted square is trusted at every time (away from walls).
   template <class Field>
-  void build(const Vec2& centre, double alpha, double duration, const HeatWindowOptions& options, Field&& field);
+  void build(const Vec2& centre, double alpha, double duration, double step, const HeatWindowOptions& options,
+             double field_max, Field&& field);
 
-  // The propagated field at time tau and x: false when x is not trusted
-  // (closer than D(tau) to the inner square's edge, which at the last time
-  // is the trusted square's, or to a point outside the domain) or tau is
-  // not in [0, duration]; then *temperature and *gradient are untouched.
-  bool probe(double tau, const Vec2& x, double* temperature, Vec2* gradient) const;
+  // Why a probe is or is not trusted.
+  enum class Trust {
+    kYes,
+    kEdge,     // too close to the inner square's edge (the taper, the periodic images)
+    kWall,     // too close to a point outside the domain (the bound does not hold)
+    kOutside,  // at a lattice node outside the domain
+    kTime,     // tau not in [0, duration], or x not finite
+  };
+  // The propagated field at time tau and x when trusted (above); otherwise
+  // *temperature and *gradient are untouched.
+  Trust check(double tau, const Vec2& x, double* temperature, Vec2* gradient) const;
+  bool probe(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
+    return check(tau, x, temperature, gradient) == Trust::kYes;
+  }
 
   // Lattice and knots for given options (what build allocates).
   struct Layout {
     int n = 0, support = 0;
-    double trusted = 0.0, inner = 0.0;
+    double trusted = 0.0, inner = 0.0, knot_step = 0.0;
     std::size_t knots = 0;
     std::size_t bytes() const { return knots * std::size_t(n) * std::size_t(n) * 3 * sizeof(double); }
   };
-  static Layout layout(double alpha, double duration, const HeatWindowOptions& options);
+  static Layout layout(double alpha, double duration, double step, const HeatWindowOptions& options);
 
   int size() const { return n_; }              // lattice nodes per side
   double spacing() const { return h_; }
   const Vec2& centre() const { return centre_; }
   double inner() const { return inner_; }      // half-width where the taper begins
   std::size_t knots() const { return knots_; }
-  double max_abs() const { return max_abs_; }  // max|w| sampled
+  double max_abs() const { return max_abs_; }  // max|w|: field_max or the samples'
+  double trusted() const { return trusted_; }  // half-width trusted at the last time
+  // The bound's distance D at tau (the later knot's; the larger of the
+  // value's and the gradient's criterion).
+  double required_distance(double tau) const;
+  double support_half_width() const { return double(support_) * h_; }  // of the sampled square
   std::size_t outside_count() const { return outside_count_; }
 
   // The lattice node (i, j) (i along x), for tests.
   Vec2 node(int i, int j) const;
 
  private:
-  void begin(const Vec2& centre, double alpha, double duration, const HeatWindowOptions& options);
-  void finish();  // taper, wall distances, FFT, propagation
-  double required_distance(double tau) const;
+  void begin(const Vec2& centre, double alpha, double duration, double step, const HeatWindowOptions& options);
+  void finish(double field_max);  // taper, wall distances, FFT, propagation, the bound's distances
   void probe_knot(std::size_t knot, double gx, double gy, double* temperature, Vec2* gradient) const;
 
   struct Fftw;
   std::unique_ptr<Fftw> fftw_;
   HeatWindowOptions options_;
-  double alpha_ = 0.0, h_ = 0.0, inner_ = 0.0, max_abs_ = 0.0, duration_ = 0.0, knot_step_ = 0.0;
+  double alpha_ = 0.0, h_ = 0.0, inner_ = 0.0, trusted_ = 0.0, max_abs_ = 0.0, duration_ = 0.0, knot_step_ = 0.0;
   int n_ = 0, support_ = 0;  // lattice size; sampled nodes within support_ of the centre
   Vec2 centre_ = Vec2::Zero();
   std::size_t knots_ = 0;              // at i * knot_step_, i = 0..knots_-1
@@ -128,24 +161,29 @@ class HeatWindow {
   std::size_t outside_count_ = 0;
   std::vector<double> fields_;         // knots x n x n x 3 (w, dw/dx, dw/dy)
   std::vector<std::size_t> wall_nodes_;  // outside nodes touching inside ones, and those inside ones
+  std::vector<Vec2> wall_point_;         // n x n: outside nodes' nearest wall point (NaN: not given)
+  std::vector<Vec2> wall_points_;        // the front nodes' wall points, where M is measured
   std::vector<double> wall_max_;       // per knot: max |w| on wall_nodes_ up to that knot
+  std::vector<double> need_;           // per knot: D, the larger of the value's and the gradient's
 };
 
 template <class Field>
-void HeatWindow::build(const Vec2& centre, double alpha, double duration, const HeatWindowOptions& options,
-                       Field&& field) {
-  begin(centre, alpha, duration, options);
+void HeatWindow::build(const Vec2& centre, double alpha, double duration, double step,
+                       const HeatWindowOptions& options, double field_max, Field&& field) {
+  begin(centre, alpha, duration, step, options);
   // Only where the taper is not zero; the rest of the lattice stays 0.
   const int lo = n_ / 2 - support_, hi = n_ / 2 + support_;
   for (int j = lo; j <= hi; ++j)
     for (int i = lo; i <= hi; ++i) {
       double w = 0.0;
-      const bool inside = field(node(i, j), &w);
+      Vec2 wall = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+      const bool inside = field(node(i, j), &w, &wall);
       const auto at = std::size_t(j) * std::size_t(n_) + std::size_t(i);
-      samples_[at] = inside ? w : 0.0;
+      samples_[at] = std::isfinite(w) ? w : 0.0;
       outside_[at] = inside ? 0 : 1;
+      if (!inside) wall_point_[at] = wall;
     }
-  finish();
+  finish(field_max);
 }
 
 }  // namespace marangoni::solvers

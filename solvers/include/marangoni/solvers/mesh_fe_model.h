@@ -13,6 +13,7 @@
 #include <atomic>
 #include <map>
 #include <memory>
+#include <mutex>
 
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/heat_window.h"
@@ -104,6 +105,8 @@ struct MeshFeOptions {
 // What the local forecasts of a model (and its clones) did: probes of the free
 // part, and those no window trusted (evaluated on the CHOLMOD free response),
 // with the forecasts that needed that response; the windows built.
+struct LocalForecastPool;  // heat windows kept for the next forecasts (solvers/local_forecast.cc)
+
 struct LocalForecastCounters {
   std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0};
 };
@@ -154,6 +157,7 @@ class MeshFeThermalModel final : public ThermalModel {
   // then step concurrently without creating it).
   void prepare_step(double dt) const { stepper(dt); }
   LocalForecastCounters& local_counters() const { return *local_counters_; }
+  LocalForecastPool& local_pool() const { return *local_pool_; }
   const LiquidProperties& liquid() const { return liquid_; }
   const LaserBeam& beam() const { return beam_; }
 
@@ -161,6 +165,9 @@ class MeshFeThermalModel final : public ThermalModel {
   struct Stepper {
     std::shared_ptr<SparseCholesky> factor;
     Eigen::SparseMatrix<double> b;  // M - dt/2 K
+    // CHOLMOD's solve reuses the factor's workspace: one solve at a time, also
+    // across clones (they share steppers) and concurrent forecasts.
+    mutable std::mutex mutex;
   };
   MeshFeThermalModel() = default;
   const Stepper& stepper(double dt) const;
@@ -179,6 +186,7 @@ class MeshFeThermalModel final : public ThermalModel {
   bool load_from_valid_ = false;
   std::string warning_;
   std::shared_ptr<LocalForecastCounters> local_counters_ = std::make_shared<LocalForecastCounters>();
+  std::shared_ptr<LocalForecastPool> local_pool_;  // shared by clones
 };
 
 }  // namespace marangoni::solvers
