@@ -1060,7 +1060,7 @@ void read(const toml::table& doc, const std::string& file, Scenario& s) {
       w.feature_length = 0.5 * s.beam.radius;
       const solvers::HeatWindow::Layout l =
           solvers::HeatWindow::layout(s.liquid.diffusivity(), s.mpc.horizon, s.mpc.step, w);
-      const double bytes = double(l.bytes()) * double(w.windows);
+      const double bytes = l.bytes() * double(w.windows);
       if (!(bytes <= 1e9))
         thermal.fail("forecast_spacing",
                      fmt::format("with mpc.horizon = {} s and mpc.step = {} s gives heat windows of {} x {} nodes at "

@@ -146,12 +146,13 @@ HeatWindow::Layout HeatWindow::layout(double alpha, double duration, double step
                             gradient_distance(alpha, tau, options.tolerance, options.feature_length));
   // + the stencil's reach and the node offset (check()).
   l.inner = l.trusted + d + 4.0 * std::sqrt(2.0) * options.spacing;
-  l.support = int(std::ceil((l.inner + options.taper) / options.spacing));
+  // (Capped at 2^20 nodes a side: beyond it the caller refuses on bytes_estimate.)
+  l.support = int(std::min(std::ceil((l.inner + options.taper) / options.spacing), double(1 << 19)));
   l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
   // Knots every m-th multiple of step, m the most within knot_interval.
   const double m = step > 0.0 ? std::max(1.0, std::floor(options.knot_interval / step + 1e-9)) : 0.0;
   l.knot_step = step > 0.0 ? m * step : options.knot_interval;
-  l.knots = duration > 0.0 ? std::size_t(std::ceil(duration / l.knot_step - 1e-9)) + 1 : 1;
+  l.knots = duration > 0.0 ? std::size_t(std::min(std::ceil(duration / l.knot_step - 1e-9), 1e9)) + 1 : 1;
   if (duration > 0.0 && step <= 0.0) l.knot_step = duration / double(l.knots - 1);
   return l;
 }

@@ -1,18 +1,20 @@
 // The FE model's local forecast (MeshFeForecastKind::kLocal). By linearity
 // (§3.2) a candidate's field at horizon step k is the free response of the
 // current FE state plus the response from rest to its own load:
-//   free part: the FE state sampled on a lattice around the droplet and
-//     propagated exactly by the heat equation of the plane (HeatWindow), built
-//     once per forecast at the first probe (centred there); a probe the
-//     window does not trust (its bound: near the wall or the window's edge)
-//     reads the CHOLMOD free response instead (the multi-RHS forecast's free
-//     trajectory, stepped once per forecast when first needed);
+//   free part: the FE state sampled on a lattice around the droplet (oddly
+//     reflected across a Dirichlet wall) and propagated exactly by the heat
+//     equation of the plane (HeatWindow), built once per forecast (at
+//     Horizon::focus, or at the first probe); a probe beyond its edge goes
+//     to the window of its cell on a grid (built on first use); a probe no
+//     window trusts (near a Robin wall, or past the windows' cap) reads the
+//     CHOLMOD free response, stepped once per forecast when first needed;
 //   own part: the beam's closed form for the horizon's piecewise-constant
-//     power (kernels::beam_schedule_field), exact in time, with no wall.
-// Over the seed's 1 s horizon heat spreads sqrt(4 alpha T) = 0.76 mm, so
-// the wall 3 mm away changes neither part by more than the window's bound
-// exp(-D^2 / (4 alpha T)) ~ 1e-7; tests/dish_test.cc compares the whole
-// forecast with the CHOLMOD one on the dish.
+//     power (kernels::beam_schedule_field), exact in time, with the image of a
+//     laser near the wall across the wall's tangent.
+// Over the seed's 1 s horizon heat spreads sqrt(4 alpha T) = 0.76 mm; the
+// windows' bounds (heat_window.h) say where that leaves the omitted field
+// below the tolerance. tests/local_forecast_test.cc compares the whole
+// forecast with the CHOLMOD one on the dish and both with the pulse sum.
 #include "internal/local_forecast.h"
 
 #include <algorithm>

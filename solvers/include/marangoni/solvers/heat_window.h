@@ -123,7 +123,8 @@ class HeatWindow {
     int n = 0, support = 0;
     double trusted = 0.0, inner = 0.0, knot_step = 0.0;
     std::size_t knots = 0;
-    std::size_t bytes() const { return knots * std::size_t(n) * std::size_t(n) * 3 * sizeof(double); }
+    // The fields' memory (double: no overflow for absurd layouts).
+    double bytes() const { return double(knots) * double(n) * double(n) * 3.0 * double(sizeof(double)); }
   };
   static Layout layout(double alpha, double duration, double step, const HeatWindowOptions& options);
 
