@@ -84,21 +84,24 @@ def main():
               "each further candidate and step costs (the batch alone). `local` is the FE model's local forecast: "
               "the FE state propagated exactly by an FFT heat window around the droplet, each candidate's own heat "
               "by the beam's closed form.", "",
-              "| mesh, forecast | dt_int [µs] | candidate [µs] | free part [ms] | dt_int vs CHOLMOD |",
-              "|---|---|---|---|---|"]
-    cholmod = {}
+              "| mesh, forecast | dt_int [µs] | candidate [µs] | free part [ms] | dt_int vs CHOLMOD | candidate vs CHOLMOD |",
+              "|---|---|---|---|---|---|"]
+    cholmod, cholmod_cand = {}, {}
     for name, b in runs.items():
         if name.startswith("BM_DishForecast") and "CHOLMOD" in b.get("label", ""):
             cholmod[b["label"].split(" CHOLMOD")[0]] = b["dt_int_us"]
+            cholmod_cand[b["label"].split(" CHOLMOD")[0]] = b.get("candidate_us", float("nan"))
     for name, b in runs.items():
         if not name.startswith("BM_DishForecast"):
             continue
         mesh = b["label"].split(" CHOLMOD")[0].split(" modal")[0].split(" local")[0]
         ratio = cholmod.get(mesh, float("nan")) / b["dt_int_us"]
         cand = b.get("candidate_us", float("nan"))
-        lines.append(f"| {b['label']} | {b['dt_int_us']:.2f} | {cand:.2f} | {b['free_ms']:.2f} | {ratio:.0f}× faster |"
+        cratio = cholmod_cand.get(mesh, float("nan")) / cand
+        lines.append(f"| {b['label']} | {b['dt_int_us']:.2f} | {cand:.2f} | {b['free_ms']:.2f} | {ratio:.0f}× faster | "
+                     f"{cratio:.0f}× faster |"
                      if "CHOLMOD" not in b["label"] else
-                     f"| {b['label']} | {b['dt_int_us']:.1f} | {cand:.1f} | {b['free_ms']:.2f} | 1× |")
+                     f"| {b['label']} | {b['dt_int_us']:.1f} | {cand:.1f} | {b['free_ms']:.2f} | 1× | 1× |")
     lines += ["", "### Closed loop on the dish presets (`marangoni mpc`, eigenpairs cached)", "",
               "| preset | solves within T_MPC = 30 ms | median / max solve [ms] | dt_int [µs] | wall time (real-time factor) | tracking |",
               "|---|---|---|---|---|---|"]

@@ -9,9 +9,9 @@ SRC=$2
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 fail=0
-expect2() {  # name, scenario, pattern...
+expect2() {  # name, scenario, pattern... ($CMD: the subcommand, default simulate)
   local name=$1 scen=$2; shift 2
-  "$BIN" simulate "$scen" -o "$WORK/out.h5" >"$WORK/log" 2>&1
+  "$BIN" "${CMD:-simulate}" "$scen" -o "$WORK/out.h5" --no-progress >"$WORK/log" 2>&1
   local rc=$?
   if [ $rc -ne 2 ]; then echo "FAIL $name: exit $rc, wanted 2"; cat "$WORK/log"; fail=1; fi
   for p in "$@"; do
@@ -59,17 +59,7 @@ PY
 # The FE model's local forecast: its keys refused where they do not apply or
 # would not resolve the beam or would take absurd memory (marangoni mpc).
 cp "$SRC"/scenarios/meshes/dish_sec45.msh "$WORK/meshes/"
-expect2mpc() {  # name, scenario, pattern...
-  local name=$1 scen=$2; shift 2
-  "$BIN" mpc "$scen" -o "$WORK/out.h5" --no-progress >"$WORK/log" 2>&1
-  local rc=$?
-  if [ $rc -ne 2 ]; then echo "FAIL $name: exit $rc, wanted 2"; cat "$WORK/log"; fail=1; fi
-  for p in "$@"; do
-    grep -qF -- "$p" "$WORK/log" || { echo "FAIL $name: no \"$p\" in:"; cat "$WORK/log"; fail=1; }
-  done
-  [ -e "$WORK/out.h5" ] && { echo "FAIL $name: an archive was written"; fail=1; rm -f "$WORK/out.h5"; }
-  return 0
-}
+expect2mpc() { CMD=mpc expect2 "$@"; }
 local_case() {  # sed expression applied to dish_sec45_mpc.toml
   sed -e "$1" "$SRC/scenarios/dish_sec45_mpc.toml"
 }
