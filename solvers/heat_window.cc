@@ -38,9 +38,25 @@ namespace {
 struct Plans {
   fftw_plan forward = nullptr, inverse = nullptr;
 };
+// The plans of every size used, destroyed at exit (LeakSanitizer counts
+// live plans as leaks).
+struct PlanCache {
+  std::map<int, Plans> plans;
+  ~PlanCache() {
+    const std::lock_guard lock(internal::fftw_planner_mutex());
+    for (auto& [n, p] : plans) {
+      fftw_destroy_plan(p.forward);
+      fftw_destroy_plan(p.inverse);
+    }
+  }
+};
+
 Plans plans_for(int n) {
-  static std::map<int, Plans> plans;
-  const std::lock_guard lock(internal::fftw_planner_mutex());
+  // The mutex outlives the cache: both are function statics, the mutex made first.
+  std::mutex& mutex = internal::fftw_planner_mutex();
+  static PlanCache cache;
+  const std::lock_guard lock(mutex);
+  auto& plans = cache.plans;
   auto it = plans.find(n);
   if (it != plans.end()) return it->second;
   const std::size_t real = std::size_t(n) * std::size_t(n), complex = std::size_t(n) * std::size_t(n / 2 + 1);
