@@ -121,12 +121,7 @@ int run_budget(const BudgetArgs& args) {
   fmt::print("threads         {}\n", options.threads);
   if (const auto* fe = dynamic_cast<const solvers::MeshFeThermalModel*>(&plant.thermal());
       fe && fe->options().forecast == solvers::MeshFeForecastKind::kLocal) {
-    const solvers::LocalForecastCounters& c = fe->local_counters();
-    fmt::print("local forecast  {} forecasts, {:.2f} heat windows each; {} probes of the free part, {} ({:.2f} %) "
-               "on the CHOLMOD free response (no window's bound trusted them), in {} forecasts\n",
-               c.forecasts.load(), c.forecasts > 0 ? double(c.windows) / double(c.forecasts) : 0.0, c.probes.load(),
-               c.fallbacks.load(), c.probes > 0 ? 100.0 * double(c.fallbacks) / double(c.probes) : 0.0,
-               c.exact_forecasts.load());
+    fmt::print("local forecast  {}\n", fe->local_counters().summary());
   }
   fmt::print("\n");
 

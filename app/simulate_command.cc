@@ -395,12 +395,7 @@ int run_simulate(const SimulateArgs& args, const std::string& command_line) {
                  mpc_stats.median_evaluations, mpc_stats.max_evaluations, 1e6 * mpc_stats.median_step_cost);
       if (const auto* fe = dynamic_cast<const solvers::MeshFeThermalModel*>(&plant.thermal());
           fe && fe->options().forecast == solvers::MeshFeForecastKind::kLocal) {
-        const solvers::LocalForecastCounters& c = fe->local_counters();
-        fmt::print("local forecast  {:.2f} heat windows per forecast; {:.3f}% of {} probes on the CHOLMOD free "
-                   "response, in {} of {} forecasts\n",
-                   c.forecasts > 0 ? double(c.windows) / double(c.forecasts) : 0.0,
-                   c.probes > 0 ? 100.0 * double(c.fallbacks) / double(c.probes) : 0.0, c.probes.load(),
-                   c.exact_forecasts.load(), c.forecasts.load());
+        fmt::print("local forecast  {}\n", fe->local_counters().summary());
       }
     }
     if (summary.termination == mpc::SimulationSummary::Termination::kFinished)

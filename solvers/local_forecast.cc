@@ -17,6 +17,8 @@
 // forecast with the CHOLMOD one on the dish and both with the pulse sum.
 #include "internal/local_forecast.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -25,6 +27,7 @@
 #include <memory>
 #include <mutex>
 #include <shared_mutex>
+#include <span>
 #include <vector>
 
 #include "marangoni/kernels/pulse_kernels.h"
@@ -53,29 +56,52 @@ struct LocalForecastPool {
 
 }  // namespace marangoni::solvers
 
+namespace marangoni::solvers {
+
+std::string LocalForecastCounters::summary() const {
+  const long f = forecasts, p = probes, b = fallbacks;
+  return fmt::format("{} forecasts, {:.2f} heat windows each; {:.3f} % of {} probes of the free part on the CHOLMOD "
+                     "free response (no window's bound trusted them), in {} forecasts",
+                     f, f > 0 ? double(windows) / double(f) : 0.0, p > 0 ? 100.0 * double(b) / double(p) : 0.0, p,
+                     exact_forecasts.load());
+}
+
+}  // namespace marangoni::solvers
+
 namespace marangoni::solvers::internal {
 
 std::shared_ptr<LocalForecastPool> make_local_pool() { return std::make_shared<LocalForecastPool>(); }
 
 namespace {
 
-// The nearest point of the mesh's boundary to x (brute force over the
-// boundary edges: called only for lasers near the wall).
-Vec2 nearest_boundary_point(const Mesh2D& mesh, const Vec2& x) {
+using Segment = std::array<Vec2, 2>;
+
+// The nearest point to x on any of the segments (x itself when there are none).
+Vec2 nearest_point(std::span<const Segment> segments, const Vec2& x) {
   double best = std::numeric_limits<double>::infinity();
-  Vec2 point = x;
-  for (const auto& e : mesh.boundary_edges()) {
-    const Vec2 a = mesh.nodes()[std::size_t(e[0])], b = mesh.nodes()[std::size_t(e[1])];
+  Vec2 point = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+  for (const auto& [a, b] : segments) {
     const Vec2 ab = b - a;
     const double t = std::clamp((x - a).dot(ab) / std::max(ab.squaredNorm(), 1e-300), 0.0, 1.0);
-    const Vec2 p = a + t * ab;
-    const double d = (x - p).squaredNorm();
-    if (d < best) {
-      best = d;
-      point = p;
+    const Vec2 q = a + t * ab;
+    if ((x - q).squaredNorm() < best) {
+      best = (x - q).squaredNorm();
+      point = q;
     }
   }
   return point;
+}
+
+// The mesh's wall as segments, those within `half` (in each axis) of centre,
+// or all (half = infinity).
+std::vector<Segment> wall_segments(const Mesh2D& mesh, const Vec2& centre, double half) {
+  std::vector<Segment> out;
+  for (const auto& e : mesh.boundary_edges()) {
+    const Vec2 a = mesh.nodes()[std::size_t(e[0])], b = mesh.nodes()[std::size_t(e[1])];
+    const Vec2 lo = a.cwiseMin(b) - centre, hi = a.cwiseMax(b) - centre;
+    if (hi.x() >= -half && lo.x() <= half && hi.y() >= -half && lo.y() <= half) out.push_back({a, b});
+  }
+  return out;
 }
 
 class LocalForecast final : public Forecast {
@@ -93,7 +119,8 @@ class LocalForecast final : public Forecast {
     options_ = model.options().window;
     options_.dirichlet_wall = model.options().wall == WallCondition::kDirichlet;
     if (model.beam().radius > 0.0) options_.feature_length = 0.5 * model.beam().radius;
-    cell_ = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_).trusted;
+    layout_ = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_);
+    cell_ = layout_.trusted;
     // Images of a laser near the wall (own part): the beam's heat reaches
     // sqrt(s_max / 2) ln-scaled; beyond image_reach_ from the wall its image
     // changes the field by less than 1e-6 of the beam's own.
@@ -200,30 +227,15 @@ class LocalForecast final : public Forecast {
       *w = v;
       return true;
     };
-    // The wall's edges near the window (the lattice's sampled square).
-    const HeatWindow::Layout l = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_);
-    const double half = double(l.support + 1) * options_.spacing;
-    std::vector<std::array<Vec2, 2>> edges;
-    for (const auto& e : mesh.boundary_edges()) {
-      const Vec2 a = mesh.nodes()[std::size_t(e[0])], b = mesh.nodes()[std::size_t(e[1])];
-      const Vec2 lo = a.cwiseMin(b) - centre, hi = a.cwiseMax(b) - centre;
-      if (hi.x() >= -2 * half && lo.x() <= 2 * half && hi.y() >= -2 * half && lo.y() <= 2 * half) edges.push_back({a, b});
-    }
+    // The wall's edges near the window (twice the lattice's sampled square).
+    const std::vector<Segment> edges =
+        wall_segments(mesh, centre, 2.0 * double(layout_.support + 1) * options_.spacing);
     const bool dirichlet = model_.options().wall == WallCondition::kDirichlet;
     window.build(centre, constants_.diffusivity, duration_, horizon_.step, options_, field_max_,
                  [&](const Vec2& p, double* w, Vec2* wall) {
                    if (value(p, w)) return true;
                    *w = 0.0;
-                   double best = std::numeric_limits<double>::infinity();
-                   for (const auto& [a, b] : edges) {
-                     const Vec2 ab = b - a;
-                     const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-300), 0.0, 1.0);
-                     const Vec2 q = a + t * ab;
-                     if ((p - q).squaredNorm() < best) {
-                       best = (p - q).squaredNorm();
-                       *wall = q;
-                     }
-                   }
+                   *wall = nearest_point(edges, p);
                    double mirrored = 0.0;
                    if (dirichlet && wall->allFinite() && value(2.0 * *wall - p, &mirrored)) *w = -mirrored;
                    return false;
@@ -238,6 +250,14 @@ class LocalForecast final : public Forecast {
     return first_->support_half_width() - std::max(std::abs(r.x()), std::abs(r.y()));
   }
 
+  // The whole wall as segments (the images of lasers near it), once.
+  std::span<const Segment> all_walls() const {
+    std::call_once(walls_once_, [&] {
+      walls_ = wall_segments(model_.space().mesh(), Vec2::Zero(), std::numeric_limits<double>::infinity());
+    });
+    return walls_;
+  }
+
   const std::vector<double>& zeros() const {
     std::call_once(zero_once_, [&] { zero_.assign(state_.size(), 0.0); });
     return zero_;
@@ -250,8 +270,10 @@ class LocalForecast final : public Forecast {
   kernels::PulseConstants constants_;
   HeatWindowOptions options_;
   std::vector<double> times_;  // k h, k = 0..steps
+  HeatWindow::Layout layout_;  // every window's (the options and horizon fix it)
   double duration_ = 0.0, cell_ = 0.0, image_reach_ = 0.0, image_sign_ = -1.0;
-  mutable std::once_flag window_once_, exact_once_, zero_once_;
+  mutable std::once_flag window_once_, exact_once_, zero_once_, walls_once_;
+  mutable std::vector<Segment> walls_;
   std::unique_ptr<HeatWindow> first_;  // from the model's pool; built once (window_once_)
   mutable std::shared_mutex mutex_;  // guards more_
   mutable std::map<std::pair<long, long>, std::unique_ptr<HeatWindow>> more_;
@@ -273,7 +295,8 @@ class LocalForecastBatch final : public ForecastBatch {
     f_.build_window(laser_.front());
     for (std::size_t c = 0; c < laser_.size(); ++c) {
       if (!laser_[c].allFinite() || f_.wall_distance_at_least(laser_[c]) >= f_.image_reach_) continue;
-      const Vec2 p = nearest_boundary_point(mesh, laser_[c]);
+      const Vec2 p = nearest_point(f_.all_walls(), laser_[c]);
+      if (!p.allFinite()) continue;  // a mesh without a wall
       const double d = (laser_[c] - p).norm();
       if (!mesh.contains(laser_[c])) {
         if (d >= 2.0 * f_.model_.beam().radius) scale_[c] = 0.0;

@@ -14,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <string>
 
 #include "marangoni/solvers/fe_model.h"
 #include "marangoni/solvers/heat_window.h"
@@ -109,6 +110,7 @@ struct LocalForecastPool;  // heat windows kept for the next forecasts (solvers/
 
 struct LocalForecastCounters {
   std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0};
+  std::string summary() const;  // one line for the CLI
 };
 
 // The nodal load per watt of absorbed power of a beam (radius 0: the point
