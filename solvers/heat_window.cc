@@ -1,6 +1,7 @@
 #include "marangoni/solvers/heat_window.h"
 
 #include "internal/fftw_planner.h"
+#include "marangoni/kernels/distance_transform.h"
 
 #include <fftw3.h>
 
@@ -10,6 +11,7 @@
 #include <limits>
 #include <map>
 #include <mutex>
+#include <new>
 #include <numbers>
 #include <stdexcept>
 
@@ -115,10 +117,16 @@ struct HeatWindow::Fftw {
   fftw_complex* spectrum = nullptr;  // of the tapered samples
   fftw_complex* scratch[3] = {nullptr, nullptr, nullptr};  // w, dw/dx, dw/dy
   std::size_t complex_size = 0;
+  // The propagated fields, planar: (knot k, component c) at fields + (3 k + c) * slice,
+  // written by the inverse transforms in place (slices 64-byte aligned as
+  // fftw_alloc's arrays, which the plans were made for).
+  double* fields = nullptr;
+  std::size_t fields_size = 0;
   ~Fftw() {
     fftw_free(real);
     fftw_free(spectrum);
     for (fftw_complex* s : scratch) fftw_free(s);
+    fftw_free(fields);
   }
 };
 
@@ -200,22 +208,52 @@ void HeatWindow::begin(const Vec2& centre, double alpha, double duration, double
   wall_point_.assign(nn, Vec2::Constant(std::numeric_limits<double>::quiet_NaN()));
 }
 
+void HeatWindow::allocate(int n, std::size_t knots) {
+  const std::size_t nn = std::size_t(n) * std::size_t(n), nc = std::size_t(n) * std::size_t(n / 2 + 1);
+  if (!fftw_ || fftw_->complex_size != nc) {
+    fftw_ = std::make_unique<Fftw>();
+    fftw_->real = fftw_alloc_real(nn);
+    fftw_->spectrum = fftw_alloc_complex(nc);
+    for (fftw_complex*& sc : fftw_->scratch) sc = fftw_alloc_complex(nc);
+    fftw_->complex_size = nc;
+  }
+  slice_ = (nn + 7) / 8 * 8;
+  if (fftw_->fields_size < knots * 3 * slice_) {  // (a reused window keeps its memory)
+    fftw_free(fftw_->fields);
+    fftw_->fields = nullptr;
+    fftw_->fields_size = 0;
+    fftw_->fields = fftw_alloc_real(knots * 3 * slice_);
+    if (fftw_->fields) fftw_->fields_size = knots * 3 * slice_;
+  }
+  if (!fftw_->real || !fftw_->spectrum || !fftw_->scratch[0] || !fftw_->scratch[1] || !fftw_->scratch[2] ||
+      !fftw_->fields)
+    throw std::bad_alloc();
+}
+
+void HeatWindow::reserve(const Layout& layout) {
+  allocate(layout.n, layout.knots);
+  // Touch every page now: a fresh page faults in on first write, ~10 ms for
+  // a window's 5 MB on a virtual machine (measured), inside a solve otherwise.
+  std::fill_n(fftw_->fields, fftw_->fields_size, 0.0);
+  std::fill_n(fftw_->real, std::size_t(layout.n) * std::size_t(layout.n), 0.0);
+}
+
 void HeatWindow::finish(double field_max) {
   const int n = n_;
-  const std::size_t nn = std::size_t(n) * std::size_t(n), nc = std::size_t(n) * std::size_t(n / 2 + 1);
+  const std::size_t nn = std::size_t(n) * std::size_t(n);
   max_abs_ = std::isfinite(field_max) ? std::max(0.0, field_max) : 0.0;
   outside_count_ = 0;
   for (std::size_t i = 0; i < nn; ++i) {
     max_abs_ = std::max(max_abs_, std::abs(samples_[i]));
     outside_count_ += outside_[i] ? 1 : 0;
   }
-  // Distance of every inner node to the nearest outside node (the wall), by
-  // brute force over the outside nodes that touch an inside one.
+  // Distance of every node to the nearest outside node that touches an
+  // inside one (the wall's front), by the exact distance transform.
   wall_distance_.assign(nn, std::numeric_limits<double>::infinity());
   wall_nodes_.clear();
   wall_points_.clear();
   if (outside_count_ > 0) {
-    std::vector<Vec2> front;
+    std::vector<char> front(nn, 0);
     const int lo = n / 2 - support_, hi = n / 2 + support_;
     for (int j = lo; j <= hi; ++j)
       for (int i = lo; i <= hi; ++i) {
@@ -227,7 +265,7 @@ void HeatWindow::finish(double field_max) {
             touches = true;
         }
         if (touches) {
-          front.push_back(node(i, j));
+          front[std::size_t(j) * std::size_t(n) + std::size_t(i)] = 1;
           // The wall's points within the untapered square (farther ones lie
           // beyond the edge criterion's D of every trusted probe).
           const Vec2& wp = wall_point_[std::size_t(j) * std::size_t(n) + std::size_t(i)];
@@ -244,34 +282,21 @@ void HeatWindow::finish(double field_max) {
           }
         }
       }
-    const int in = std::min(int(std::ceil(inner_ / h_)) + 2, n / 2 - 1);
-    for (int j = n / 2 - in; j <= n / 2 + in; ++j)
-      for (int i = n / 2 - in; i <= n / 2 + in; ++i) {
-        const Vec2 x = node(i, j);
-        double d2 = std::numeric_limits<double>::infinity();
-        for (const Vec2& f : front) d2 = std::min(d2, (x - f).squaredNorm());
-        wall_distance_[std::size_t(j) * std::size_t(n) + std::size_t(i)] = std::sqrt(d2);
-      }
+    kernels::squared_distance_transform(front, n, n, wall_distance_);
+    for (double& d : wall_distance_) d = std::sqrt(d) * h_;  // (inf stays inf: no front)
   }
 
-  if (!fftw_) fftw_ = std::make_unique<Fftw>();
-  if (fftw_->complex_size != nc) {
-    fftw_ = std::make_unique<Fftw>();
-    fftw_->real = fftw_alloc_real(nn);
-    fftw_->spectrum = fftw_alloc_complex(nc);
-    for (fftw_complex*& sc : fftw_->scratch) sc = fftw_alloc_complex(nc);
-    fftw_->complex_size = nc;
-  }
+  allocate(n, knots_);
   const Plans plans = plans_for(n);
   // The taper: 1 within the inner square, to 0 at inner + taper (a product of
   // C-infinity steps in x and y), so that the periodic lattice sees a smooth field.
+  std::vector<double> taper(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i)
+    taper[std::size_t(i)] = smooth_step((inner_ + options_.taper - std::abs(double(i - n / 2)) * h_) / options_.taper);
   for (int j = 0; j < n; ++j)
     for (int i = 0; i < n; ++i) {
-      const double dx = std::abs(double(i - n / 2)) * h_, dy = std::abs(double(j - n / 2)) * h_;
-      const double tx = smooth_step((inner_ + options_.taper - dx) / options_.taper);
-      const double ty = smooth_step((inner_ + options_.taper - dy) / options_.taper);
       const std::size_t at = std::size_t(j) * std::size_t(n) + std::size_t(i);
-      fftw_->real[at] = samples_[at] * tx * ty;
+      fftw_->real[at] = samples_[at] * taper[std::size_t(i)] * taper[std::size_t(j)];
     }
   fftw_execute_dft_r2c(plans.forward, fftw_->real, fftw_->spectrum);
 
@@ -279,7 +304,6 @@ void HeatWindow::finish(double field_max) {
   // derivatives), three inverse transforms. FFTW's c2r is unnormalised: 1/n^2.
   const double dk = 2.0 * std::numbers::pi / (double(n) * h_);
   const double norm = 1.0 / double(nn);
-  fields_.resize(knots_ * nn * 3);  // every entry is written below (a reused window keeps its memory)
   wall_max_.assign(knots_, 0.0);
   auto* spec = reinterpret_cast<std::complex<double>*>(fftw_->spectrum);
   std::complex<double>* scratch[3];
@@ -302,13 +326,10 @@ void HeatWindow::finish(double field_max) {
         scratch[2][at] = std::complex<double>(-ky * v.imag(), ky * v.real());
       }
     }
-    double* out = fields_.data() + k * nn * 3;
-    for (int c = 0; c < 3; ++c) {
-      fftw_execute_dft_c2r(plans.inverse, fftw_->scratch[c], fftw_->real);
-      for (std::size_t at = 0; at < nn; ++at) out[at * 3 + std::size_t(c)] = fftw_->real[at];
-    }
+    double* out = fftw_->fields + 3 * k * slice_;
+    for (std::size_t c = 0; c < 3; ++c) fftw_execute_dft_c2r(plans.inverse, fftw_->scratch[c], out + c * slice_);
     double m = k > 0 ? wall_max_[k - 1] : 0.0;
-    for (std::size_t at : wall_nodes_) m = std::max(m, std::abs(out[at * 3]));
+    for (std::size_t at : wall_nodes_) m = std::max(m, std::abs(out[at]));
     for (const Vec2& wp : wall_points_) {
       // The field on the wall itself, interpolated (the stencil stays on the lattice).
       const Vec2 r = wp - centre_;
@@ -324,26 +345,40 @@ void HeatWindow::finish(double field_max) {
   need_.resize(knots_);
   for (std::size_t k = 0; k < knots_; ++k) {
     const double tau = double(k) * knot_step_;
-    need_[k] = std::max(value_distance(alpha_, tau, options_.tolerance),
-                        gradient_distance(alpha_, tau, options_.tolerance, options_.feature_length));
+    need_[k] = bound_distance(alpha_, tau, options_.tolerance, options_.feature_length);
   }
+}
+
+double HeatWindow::bound_distance(double alpha, double tau, double tolerance, double feature_length) {
+  return std::max(value_distance(alpha, tau, tolerance), gradient_distance(alpha, tau, tolerance, feature_length));
+}
+
+HeatWindow::Knots HeatWindow::knots_at(double tau) const {
+  // tau's own knot, or the three consecutive ones from the knot at or before
+  // tau (the last three at the end; two when there are only two).
+  Knots k;
+  k.s = knot_step_ > 0.0 ? std::max(0.0, tau) / knot_step_ : 0.0;
+  const std::size_t i = std::min(knots_ - 1, std::size_t(std::floor(k.s + 1e-9)));
+  const bool on_knot = k.s - double(i) < 1e-9 || i + 1 >= knots_;
+  k.first = on_knot ? i : knots_ >= 3 ? std::min(i, knots_ - 3) : i;
+  k.used = on_knot ? 1 : knots_ >= 3 ? 3 : 2;
+  k.s -= double(k.first);
+  return k;
 }
 
 double HeatWindow::required_distance(double tau) const {
   if (knots_ == 0) return 0.0;
-  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
-  const std::size_t i = std::min(knots_ - 1, std::size_t(std::ceil(std::max(0.0, u) - 1e-9)));
-  return need_[i];
+  const Knots k = knots_at(tau);
+  return need_[k.first + k.used - 1];
 }
 
-HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
+HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperature, Vec2* gradient,
+                                    bool in_domain) const {
   if (!(tau >= 0.0 && tau <= duration_ * (1.0 + 1e-12)) || !x.allFinite()) return Trust::kTime;
-  // The knots around tau; the bound's distance of the later one (D grows with tau).
-  const double u = knot_step_ > 0.0 ? tau / knot_step_ : 0.0;
-  const std::size_t i = std::min(knots_ - 1, std::size_t(std::floor(u + 1e-9)));
-  const double f = std::max(0.0, u - double(i));
-  const bool on_knot = f < 1e-9 || i + 1 >= knots_;
-  const std::size_t up = on_knot ? i : i + 1;
+  // The knots used (knots_at), interpolated by the Lagrange polynomial in
+  // time; the bound's distance and M of the latest (D grows with tau).
+  const Knots knots = knots_at(tau);
+  const std::size_t first = knots.first, used = knots.used, up = first + used - 1;
   const double need = need_[up];
   // The stencil reads nodes up to 3 sqrt(2) h from x: all of them must be as far.
   const double reach = 3.0 * std::sqrt(2.0) * h_;
@@ -354,29 +389,47 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
   if (outside_count_ > 0) {
     const int ni = int(std::lround(gx)), nj = int(std::lround(gy));
     const std::size_t at = std::size_t(nj) * std::size_t(n_) + std::size_t(ni);
-    if (outside_[at]) return Trust::kOutside;
     // To the wall: the nearest outside node's distance from the probe's node,
     // less the probe's offset from it, the wall's from the outside nodes (at
-    // most sqrt(2) h) and the stencil's reach.
-    const double d = wall_distance_[at] - (x - node(ni, nj)).norm() - std::sqrt(2.0) * h_ - reach;
+    // most sqrt(2) h) and the stencil's reach. At an outside node (x within
+    // ~h of the wall) no distance is known: refused, unless the caller knows
+    // x lies in the domain and the wall is Dirichlet (Dynkin's bound with
+    // every path meeting the wall).
+    double d = -std::numeric_limits<double>::infinity();
+    if (outside_[at]) {
+      if (!(in_domain && options_.dirichlet_wall)) return Trust::kOutside;
+    } else {
+      d = wall_distance_[at] - (x - node(ni, nj)).norm() - std::sqrt(2.0) * h_ - reach;
+    }
     if (!(d >= need)) {
       if (!options_.dirichlet_wall) return Trust::kWall;
       // Dynkin's bound (above) with M at the knot at or after tau.
       const double hit = d > 0.0 && tau > 0.0 ? std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * tau))) : 1.0;
-      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return Trust::kWall;
+      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return outside_[at] ? Trust::kOutside : Trust::kWall;
     }
   }
-  double w0 = 0.0, w1 = 0.0;
-  Vec2 g0, g1;
-  probe_knot(i, gx, gy, &w0, &g0);
-  if (on_knot) {
-    *temperature = w0;
-    *gradient = g0;
-    return Trust::kYes;
+  // Weights at s (knots at s = 0, 1, 2).
+  const double s = knots.s;
+  double weight[3] = {1.0, 0.0, 0.0};
+  if (used == 2) {
+    weight[0] = 1.0 - s;
+    weight[1] = s;
+  } else if (used == 3) {
+    weight[0] = 0.5 * (s - 1.0) * (s - 2.0);
+    weight[1] = -s * (s - 2.0);
+    weight[2] = 0.5 * s * (s - 1.0);
   }
-  probe_knot(i + 1, gx, gy, &w1, &g1);
-  *temperature = (1.0 - f) * w0 + f * w1;
-  *gradient = (1.0 - f) * g0 + f * g1;
+  double w = 0.0;
+  Vec2 g = Vec2::Zero();
+  for (std::size_t a = 0; a < used; ++a) {
+    double wa = 0.0;
+    Vec2 ga;
+    probe_knot(first + a, gx, gy, &wa, &ga);
+    w += weight[a] * wa;
+    g += weight[a] * ga;
+  }
+  *temperature = w;
+  *gradient = g;
   return Trust::kYes;
 }
 
@@ -385,16 +438,16 @@ void HeatWindow::probe_knot(std::size_t k, double gx, double gy, double* tempera
   double wx[kTaps], wy[kTaps];
   lagrange_weights(gx - double(i0), wx);
   lagrange_weights(gy - double(j0), wy);
-  const std::size_t nn = std::size_t(n_) * std::size_t(n_);
-  const double* f = fields_.data() + k * nn * 3;
+  const double* f = fftw_->fields + 3 * k * slice_;
   double w = 0.0, ddx = 0.0, ddy = 0.0;
   for (int b = 0; b < kTaps; ++b) {
-    const double* row = f + (std::size_t(j0 - 2 + b) * std::size_t(n_) + std::size_t(i0 - 2)) * 3;
+    const std::size_t row = std::size_t(j0 - 2 + b) * std::size_t(n_) + std::size_t(i0 - 2);
+    const double *rw0 = f + row, *rx0 = f + slice_ + row, *ry0 = f + 2 * slice_ + row;
     double rw = 0.0, rx = 0.0, ry = 0.0;
     for (int a = 0; a < kTaps; ++a) {
-      rw += wx[a] * row[3 * a];
-      rx += wx[a] * row[3 * a + 1];
-      ry += wx[a] * row[3 * a + 2];
+      rw += wx[a] * rw0[a];
+      rx += wx[a] * rx0[a];
+      ry += wx[a] * ry0[a];
     }
     w += wy[b] * rw;
     ddx += wy[b] * rx;

@@ -21,6 +21,8 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -34,44 +36,7 @@
 #include "marangoni/solvers/heat_window.h"
 #include "marangoni/solvers/mesh_fe_model.h"
 
-namespace marangoni::solvers {
-
-// Heat windows of past forecasts, reused so that a forecast's lattice and
-// fields do not fault in fresh pages every solve.
-struct LocalForecastPool {
-  std::mutex mutex;
-  std::vector<std::unique_ptr<HeatWindow>> free;
-  std::unique_ptr<HeatWindow> take() {
-    const std::lock_guard lock(mutex);
-    if (free.empty()) return std::make_unique<HeatWindow>();
-    auto w = std::move(free.back());
-    free.pop_back();
-    return w;
-  }
-  void give(std::unique_ptr<HeatWindow> w) {
-    const std::lock_guard lock(mutex);
-    if (w && free.size() < 32) free.push_back(std::move(w));
-  }
-};
-
-}  // namespace marangoni::solvers
-
-namespace marangoni::solvers {
-
-std::string LocalForecastCounters::summary() const {
-  const long f = forecasts, p = probes, b = fallbacks;
-  return fmt::format("{} forecasts, {:.2f} heat windows each; {:.3f} % of {} probes of the free part on the CHOLMOD "
-                     "free response (no window's bound trusted them), in {} forecasts",
-                     f, f > 0 ? double(windows) / double(f) : 0.0, p > 0 ? 100.0 * double(b) / double(p) : 0.0, p,
-                     exact_forecasts.load());
-}
-
-}  // namespace marangoni::solvers
-
 namespace marangoni::solvers::internal {
-
-std::shared_ptr<LocalForecastPool> make_local_pool() { return std::make_shared<LocalForecastPool>(); }
-
 namespace {
 
 using Segment = std::array<Vec2, 2>;
@@ -103,6 +68,248 @@ std::vector<Segment> wall_segments(const Mesh2D& mesh, const Vec2& centre, doubl
   }
   return out;
 }
+
+// A window's nodes are nodes of the lattice of spacing h through the origin,
+// (I h, J h). What the FE state contributes to one is fixed by the mesh: at
+// most four free nodes' values times weights (P1 at the node inside the mesh;
+// outside a Dirichlet wall minus P1 at its mirror point across the nearest
+// wall point; outside any other wall nothing), and outside, that wall point.
+// Cached per model by tiles of kTile x kTile nodes on first use: a window
+// samples ~10^4 nodes, each a point location of ~0.2 us, the same nodes
+// solve after solve as the droplet moves.
+struct LatticeNode {
+  std::array<int, 4> free = {-1, -1, -1, -1};
+  std::array<double, 4> weight = {};
+  Vec2 wall = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+  bool inside = false;
+};
+inline constexpr long kTile = 16;
+struct LatticeTile {
+  std::array<LatticeNode, std::size_t(kTile * kTile)> node;
+};
+
+// The nearest wall points of a tile's nodes need only the segments within
+// d0 + 2 r of the tile's centre (d0: the nearest segment's distance from
+// the centre, r: the tile's half-diagonal), by the triangle inequality.
+std::unique_ptr<LatticeTile> make_tile(const MeshSpace& space, bool dirichlet, std::span<const Segment> walls,
+                                       double h, long ti, long tj) {
+  auto tile = std::make_unique<LatticeTile>();
+  const Mesh2D& mesh = space.mesh();
+  auto p1 = [&](const Vec2& x, double sign, LatticeNode* out) {
+    CellPoint cp;
+    if (!mesh.locate(x, &cp)) return false;
+    for (int a = 0; a < cp.count; ++a) {
+      out->free[std::size_t(a)] = space.free_of(std::size_t(cp.node[std::size_t(a)]));
+      out->weight[std::size_t(a)] = out->free[std::size_t(a)] >= 0 ? sign * cp.shape[std::size_t(a)] : 0.0;
+    }
+    return true;
+  };
+  const Vec2 centre = h * Vec2(double(ti * kTile) + 0.5 * double(kTile - 1), double(tj * kTile) + 0.5 * double(kTile - 1));
+  const double r = std::sqrt(0.5) * h * double(kTile - 1);
+  std::vector<Segment> near;
+  bool near_made = false;
+  for (long j = 0; j < kTile; ++j)
+    for (long i = 0; i < kTile; ++i) {
+      LatticeNode& node = tile->node[std::size_t(j * kTile + i)];
+      const Vec2 x = h * Vec2(double(ti * kTile + i), double(tj * kTile + j));
+      node.inside = p1(x, 1.0, &node);
+      if (node.inside) continue;
+      if (!near_made) {
+        near_made = true;
+        double d0 = std::numeric_limits<double>::infinity();
+        for (const Segment& s : walls) d0 = std::min(d0, (nearest_point(std::span(&s, 1), centre) - centre).norm());
+        for (const Segment& s : walls)
+          if ((nearest_point(std::span(&s, 1), centre) - centre).norm() <= d0 + 2.0 * r) near.push_back(s);
+      }
+      node.wall = nearest_point(near, x);
+      if (dirichlet && node.wall.allFinite()) p1(2.0 * node.wall - x, -1.0, &node);
+    }
+  return tile;
+}
+
+// The mesh on a coarse grid of square cells (the far-field bound, LocalForecast::far_free):
+// per cell the free nodes of every mesh cell whose bounding box overlaps it
+// (so that max |w| over them bounds the P1 field anywhere in the cell), and
+// whether a wall edge's bounding box overlaps it.
+struct CoarseGrid {
+  double size = 0.0;  // m
+  Vec2 lower = Vec2::Zero();
+  long nx = 0, ny = 0;
+  std::vector<std::size_t> offset;  // nx * ny + 1 (CSR)
+  std::vector<int> free;
+  std::vector<char> wall;
+  // The cell range [i0, i1] x [j0, j1] of the box [lo, hi], clamped (empty: i0 > i1).
+  void range(const Vec2& lo, const Vec2& hi, long* i0, long* i1, long* j0, long* j1) const {
+    auto index = [&](double v, double origin, long n) {
+      return std::clamp(long(std::floor((v - origin) / size)), -1L, n);
+    };
+    *i0 = std::max(0L, index(lo.x(), lower.x(), nx));
+    *i1 = std::min(nx - 1, index(hi.x(), lower.x(), nx));
+    *j0 = std::max(0L, index(lo.y(), lower.y(), ny));
+    *j1 = std::min(ny - 1, index(hi.y(), lower.y(), ny));
+  }
+};
+
+CoarseGrid make_coarse_grid(const MeshSpace& space, double size) {
+  const Mesh2D& mesh = space.mesh();
+  CoarseGrid g;
+  g.size = size;
+  g.lower = mesh.bounding_box().lower;
+  const Vec2 extent = mesh.bounding_box().upper - g.lower;
+  g.nx = std::max(1L, long(std::ceil(extent.x() / size)));
+  g.ny = std::max(1L, long(std::ceil(extent.y() / size)));
+  const auto cells = std::size_t(g.nx * g.ny);
+  std::vector<std::vector<int>> lists(cells);
+  for (const Cell& e : mesh.cells()) {
+    Vec2 lo = mesh.nodes()[std::size_t(e.node[0])], hi = lo;
+    for (int a = 1; a < e.size(); ++a) {
+      lo = lo.cwiseMin(mesh.nodes()[std::size_t(e.node[std::size_t(a)])]);
+      hi = hi.cwiseMax(mesh.nodes()[std::size_t(e.node[std::size_t(a)])]);
+    }
+    long i0, i1, j0, j1;
+    g.range(lo, hi, &i0, &i1, &j0, &j1);
+    for (long j = j0; j <= j1; ++j)
+      for (long i = i0; i <= i1; ++i)
+        for (int a = 0; a < e.size(); ++a)
+          if (const int f = space.free_of(std::size_t(e.node[std::size_t(a)])); f >= 0)
+            lists[std::size_t(j * g.nx + i)].push_back(f);
+  }
+  g.offset.assign(cells + 1, 0);
+  for (std::size_t c = 0; c < cells; ++c) {
+    std::sort(lists[c].begin(), lists[c].end());
+    lists[c].erase(std::unique(lists[c].begin(), lists[c].end()), lists[c].end());
+    g.offset[c + 1] = g.offset[c] + lists[c].size();
+  }
+  g.free.reserve(g.offset.back());
+  for (const auto& l : lists) g.free.insert(g.free.end(), l.begin(), l.end());
+  g.wall.assign(cells, 0);
+  for (const auto& edge : mesh.boundary_edges()) {
+    const Vec2 a = mesh.nodes()[std::size_t(edge[0])], b = mesh.nodes()[std::size_t(edge[1])];
+    long i0, i1, j0, j1;
+    g.range(a.cwiseMin(b), a.cwiseMax(b), &i0, &i1, &j0, &j1);
+    for (long j = j0; j <= j1; ++j)
+      for (long i = i0; i <= i1; ++i) g.wall[std::size_t(j * g.nx + i)] = 1;
+  }
+  return g;
+}
+
+}  // namespace
+}  // namespace marangoni::solvers::internal
+
+namespace marangoni::solvers {
+
+// What the local forecasts of a model and its clones share: heat windows of
+// past forecasts, reused so that a forecast's lattice and fields do not fault
+// in fresh pages every solve; the lattice's samples (above); the wall.
+struct LocalForecastPool {
+  std::mutex mutex;
+  std::vector<std::unique_ptr<HeatWindow>> free;
+  std::unique_ptr<HeatWindow> take() {
+    const std::lock_guard lock(mutex);
+    if (free.empty()) return std::make_unique<HeatWindow>();
+    auto w = std::move(free.back());
+    free.pop_back();
+    return w;
+  }
+  void give(std::unique_ptr<HeatWindow> w) {
+    const std::lock_guard lock(mutex);
+    if (w && free.size() < 32) free.push_back(std::move(w));
+  }
+  // Windows of `layout` made, their memory touched, at the first forecast
+  // (the controller's warm-up): a fresh window's 5 MB fault in at ~10 ms on a
+  // virtual machine (measured), which a solve needing more windows than ever
+  // before would pay.
+  static constexpr int kReserved = 6;
+  void reserve(const HeatWindow::Layout& layout, int count) {
+    std::call_once(reserve_once, [&] {
+      for (int i = 0; i < count; ++i) {
+        auto w = std::make_unique<HeatWindow>();
+        w->reserve(layout);
+        give(std::move(w));
+      }
+    });
+  }
+  std::once_flag reserve_once;
+
+  // The whole wall as segments, once.
+  std::span<const internal::Segment> walls(const Mesh2D& mesh) {
+    std::call_once(walls_once, [&] {
+      walls_ = internal::wall_segments(mesh, Vec2::Zero(), std::numeric_limits<double>::infinity());
+    });
+    return walls_;
+  }
+
+  // The tile (ti, tj) of the lattice of spacing h, made on first use. Tiles
+  // of another spacing than the first asked for, or beyond kMaxTiles (~19 MB),
+  // are made in *scratch and not kept.
+  static constexpr std::size_t kMaxTiles = 1024;
+  const internal::LatticeTile& tile(const MeshSpace& space, bool dirichlet, double h, long ti, long tj,
+                                    std::unique_ptr<internal::LatticeTile>* scratch) {
+    {
+      const std::shared_lock lock(tiles_mutex);
+      if (h == spacing) {
+        if (auto it = tiles.find({ti, tj}); it != tiles.end()) return *it->second;
+      }
+    }
+    auto made = internal::make_tile(space, dirichlet, walls(space.mesh()), h, ti, tj);
+    const std::unique_lock lock(tiles_mutex);
+    if (spacing == 0.0) spacing = h;
+    if (h != spacing || tiles.size() >= kMaxTiles) {
+      *scratch = std::move(made);
+      return **scratch;
+    }
+    return *tiles.try_emplace({ti, tj}, std::move(made)).first->second;
+  }
+
+  // The coarse grid of the far-field bound, once (cells of `size`, m).
+  const internal::CoarseGrid& coarse(const MeshSpace& space, double size) {
+    std::call_once(coarse_once, [&] { coarse_ = internal::make_coarse_grid(space, size); });
+    return coarse_;
+  }
+
+  // Every tile within `margin` of the mesh's bounding box, made now (the
+  // controller's warm-up) rather than by the solves that first reach them.
+  void prebuild(const MeshSpace& space, bool dirichlet, double h, double margin) {
+    std::call_once(prebuild_once, [&] {
+      const Box& box = space.mesh().bounding_box();
+      auto tile_of = [&](double v) { return long(std::floor(v / (h * double(internal::kTile)))); };
+      const long i0 = tile_of(box.lower.x() - margin), i1 = tile_of(box.upper.x() + margin);
+      const long j0 = tile_of(box.lower.y() - margin), j1 = tile_of(box.upper.y() + margin);
+      std::unique_ptr<internal::LatticeTile> scratch;
+      if ((i1 - i0 + 1) * (j1 - j0 + 1) > long(kMaxTiles)) return;  // (then on first use)
+      for (long j = j0; j <= j1; ++j)
+        for (long i = i0; i <= i1; ++i) tile(space, dirichlet, h, i, j, &scratch);
+    });
+  }
+
+  std::once_flag walls_once, coarse_once, prebuild_once;
+  std::vector<internal::Segment> walls_;
+  internal::CoarseGrid coarse_;
+  std::shared_mutex tiles_mutex;
+  double spacing = 0.0;
+  std::map<std::pair<long, long>, std::unique_ptr<const internal::LatticeTile>> tiles;
+};
+
+}  // namespace marangoni::solvers
+
+namespace marangoni::solvers {
+
+std::string LocalForecastCounters::summary() const {
+  const long f = forecasts, p = probes, b = fallbacks, r = far;
+  return fmt::format("{} forecasts, {:.2f} heat windows each; of {} probes of the free part {:.3f} % 0 by the "
+                     "far-field bound, {:.3f} % on the CHOLMOD free response (no window's bound trusted them), in {} "
+                     "forecasts",
+                     f, f > 0 ? double(windows) / double(f) : 0.0, p, p > 0 ? 100.0 * double(r) / double(p) : 0.0,
+                     p > 0 ? 100.0 * double(b) / double(p) : 0.0, exact_forecasts.load());
+}
+
+}  // namespace marangoni::solvers
+
+namespace marangoni::solvers::internal {
+
+std::shared_ptr<LocalForecastPool> make_local_pool() { return std::make_shared<LocalForecastPool>(); }
+
+namespace {
 
 class LocalForecast final : public Forecast {
  public:
@@ -137,6 +344,14 @@ class LocalForecast final : public Forecast {
     }
     if (horizon_.steps > 0) model.prepare_step(horizon_.step);
     model.local_counters().forecasts++;
+    // The far field's grid, once per model: made here, by the first forecast
+    // (the controller's warm-up), not inside a solve.
+    coarse_ = &model.local_pool().coarse(model.space(), kCoarseCell);
+    if (horizon_.focus.allFinite()) {
+      model.local_pool().reserve(layout_, std::min(options_.windows, LocalForecastPool::kReserved));
+      model.local_pool().prebuild(model.space(), model.options().wall == WallCondition::kDirichlet, options_.spacing,
+                                  double(layout_.support + 1) * options_.spacing);
+    }
     first_ = model.local_pool().take();
     if (horizon_.focus.allFinite()) build_window(horizon_.focus);
   }
@@ -148,21 +363,31 @@ class LocalForecast final : public Forecast {
   std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
                                        std::span<const double> power_scale) const override;
 
-  // The free part at step k and x. Returns false where no window trusted x
-  // and the CHOLMOD free response answered.
-  bool free_part(std::size_t k, const Vec2& x, MeshSpace::Stencil* scratch, double* temperature,
-                 Vec2* gradient) const {
+  // Who answered a probe of the free part.
+  enum class Source { kWindow, kFar, kExact };
+
+  // The free part at step k and x: a window's, 0 by the far-field bound, or
+  // (no window trusted x) the CHOLMOD free response's.
+  Source free_part(std::size_t k, const Vec2& x, MeshSpace::Stencil* scratch, double* temperature,
+                   Vec2* gradient) const {
     build_window(x);
     const double tau = times_[k];
     const HeatWindow::Trust trust = first_->check(tau, x, temperature, gradient);  // immutable once built
-    if (trust == HeatWindow::Trust::kYes) return true;
+    if (trust == HeatWindow::Trust::kYes) return Source::kWindow;
     if (!model_.space().mesh().contains(x)) {
       // Outside the domain every FE field is 0 (MeshSpace::stencil): so is the free part.
       *temperature = 0.0;
       *gradient = Vec2::Zero();
-      return true;
+      return Source::kWindow;
     }
+    // Beside a Dirichlet wall (x is in the domain now).
+    if (trust == HeatWindow::Trust::kOutside && first_->probe(tau, x, temperature, gradient, true)) return Source::kWindow;
     if (trust == HeatWindow::Trust::kEdge && x.allFinite()) {
+      if (far_free(k, x)) {
+        *temperature = 0.0;
+        *gradient = Vec2::Zero();
+        return Source::kFar;
+      }
       // The window of x's cell (a grid of the trusted half-width, so that
       // which window answers does not depend on the order of the probes).
       const std::pair<long, long> cell{std::lround(std::floor(x.x() / cell_)), std::lround(std::floor(x.y() / cell_))};
@@ -182,7 +407,7 @@ class LocalForecast final : public Forecast {
           window = more_.emplace(cell, std::move(w)).first->second.get();
         }
       }
-      if (window && window->probe(tau, x, temperature, gradient)) return true;
+      if (window && window->probe(tau, x, temperature, gradient, true)) return Source::kWindow;
     }
     std::call_once(exact_once_, [&] {
       model_.local_counters().exact_forecasts++;
@@ -199,7 +424,92 @@ class LocalForecast final : public Forecast {
     const std::span<const double> free(exact_.data() + k * n, n);
     const std::vector<double>& zero = zeros();
     model_.probe_pair(free, std::span<const double>(zero.data(), n), x, scratch, temperature, gradient);
-    return false;
+    return Source::kExact;
+  }
+
+  // The far field. For the heat equation of the plane (inside a Dirichlet
+  // wall too, by the maximum principle; across a straight one exactly, by the
+  // odd reflection) the free part at x after tau obeys
+  //   |w| <= m + max|w| exp(-D^2 / (4 alpha tau)),
+  //   |grad w| <= m I(tau) + max|w| (integral of |grad G| beyond D),
+  // m the largest |w0| within D of x (beside a Dirichlet wall within 2 D +
+  // a cell: the mirror image's neighbourhood), I(tau) = integral of |grad G|
+  // = sqrt(pi) / (2 sqrt(alpha tau)). With D the windows' bound distance for
+  // half the tolerance and m <= tolerance / 2 max|w| min(1, 1 / (feature_length I)),
+  // both stay within the windows' criteria (heat_window.h): the free part is
+  // taken as 0 there, without a window (a candidate's droplet forecast to run
+  // ahead of the heat). m from the coarse grid's cells, each the largest |w0|
+  // of its nodes (made on first use, per forecast). Not near a Robin wall
+  // (its kernel is not bounded by the plane's).
+  bool far_free(std::size_t k, const Vec2& x) const {
+    const double tau = times_[k];
+    if (!(tau > 0.0)) return false;
+    std::call_once(far_once_, [&] {
+      const std::size_t cells = coarse_->offset.size() - 1;
+      cell_max_ = std::make_unique<std::atomic<double>[]>(cells);
+      decided_ = std::make_unique<std::atomic<std::uint64_t>[]>(cells);
+      far_ = std::make_unique<std::atomic<std::uint64_t>[]>(cells);
+      for (std::size_t c = 0; c < cells; ++c) {
+        cell_max_[c].store(-1.0, std::memory_order_relaxed);
+        decided_[c].store(0, std::memory_order_relaxed);
+        far_[c].store(0, std::memory_order_relaxed);
+      }
+      far_distance_.assign(times_.size(), 0.0);
+      far_limit_.assign(times_.size(), -1.0);
+      const double tol = 0.5 * options_.tolerance;
+      for (std::size_t j = 1; j < times_.size(); ++j) {
+        far_distance_[j] = HeatWindow::bound_distance(constants_.diffusivity, times_[j], tol, options_.feature_length);
+        const double whole = heat_kernel_tail(0.0, constants_.diffusivity, times_[j]).gradient;  // I(tau)
+        far_limit_[j] = tol * field_max_ * std::min(1.0, 1.0 / (options_.feature_length * whole));
+      }
+    });
+    // Decided for x's whole coarse cell (its box widened by D), once per
+    // cell and step: bit k of decided_ and far_.
+    const CoarseGrid& g = *coarse_;
+    const Vec2 f = (x - g.lower) / g.size;
+    const long ci = long(std::floor(f.x())), cj = long(std::floor(f.y()));
+    if (!(ci >= 0 && cj >= 0 && ci < g.nx && cj < g.ny)) return false;
+    const auto cell = std::size_t(cj * g.nx + ci);
+    const std::uint64_t bit = k < 64 ? std::uint64_t{1} << k : 0;
+    if (bit && (decided_[cell].load(std::memory_order_acquire) & bit))
+      return (far_[cell].load(std::memory_order_relaxed) & bit) != 0;
+    const Vec2 lo = g.lower + g.size * Vec2(double(ci), double(cj)), hi = lo + Vec2::Constant(g.size);
+    const double d = far_distance_[k];
+    long i0, i1, j0, j1;
+    g.range((lo.array() - d).matrix(), (hi.array() + d).matrix(), &i0, &i1, &j0, &j1);
+    bool wall = false;
+    for (long j = j0; j <= j1 && !wall; ++j)
+      for (long i = i0; i <= i1; ++i)
+        if (g.wall[std::size_t(j * g.nx + i)]) {
+          wall = true;
+          break;
+        }
+    bool far = !wall || model_.options().wall == WallCondition::kDirichlet;
+    if (far && wall) {
+      const double reach = 2.0 * d + g.size;
+      g.range((lo.array() - reach).matrix(), (hi.array() + reach).matrix(), &i0, &i1, &j0, &j1);
+    }
+    const double limit = far_limit_[k];
+    for (long j = j0; j <= j1 && far; ++j)
+      for (long i = i0; i <= i1; ++i) {
+        const auto c = std::size_t(j * g.nx + i);
+        double m = cell_max_[c].load(std::memory_order_relaxed);
+        if (m < 0.0) {
+          m = 0.0;
+          for (std::size_t e = g.offset[c]; e < g.offset[c + 1]; ++e)
+            m = std::max(m, std::abs(state_[std::size_t(g.free[e])]));
+          cell_max_[c].store(m, std::memory_order_relaxed);
+        }
+        if (!(m <= limit)) {
+          far = false;
+          break;
+        }
+      }
+    if (bit) {
+      if (far) far_[cell].fetch_or(bit, std::memory_order_relaxed);
+      decided_[cell].fetch_or(bit, std::memory_order_release);
+    }
+    return far;
   }
 
   // The first window, around `centre`, once (the first caller's centre wins).
@@ -213,32 +523,33 @@ class LocalForecast final : public Forecast {
   // Samples the FE state (P1 on the free nodes) around centre. Outside the
   // mesh: at a Dirichlet wall minus the field at the mirror point across the
   // nearest wall point (odd reflection: the free-space evolution then keeps
-  // w ~ 0 on the wall, exactly on a straight one), else 0.
+  // w ~ 0 on the wall, exactly on a straight one), else 0 (the lattice's
+  // cached samples, LatticeNode).
   void fill(HeatWindow& window, const Vec2& centre) const {
-    const Mesh2D& mesh = model_.space().mesh();
-    auto value = [&](const Vec2& p, double* w) {
-      CellPoint cp;
-      if (!mesh.locate(p, &cp)) return false;
-      double v = 0.0;
-      for (int a = 0; a < cp.count; ++a) {
-        const int f = model_.space().free_of(std::size_t(cp.node[std::size_t(a)]));
-        if (f >= 0) v += cp.shape[std::size_t(a)] * state_[std::size_t(f)];
-      }
-      *w = v;
-      return true;
-    };
-    // The wall's edges near the window (twice the lattice's sampled square).
-    const std::vector<Segment> edges =
-        wall_segments(mesh, centre, 2.0 * double(layout_.support + 1) * options_.spacing);
+    const double h = options_.spacing;
     const bool dirichlet = model_.options().wall == WallCondition::kDirichlet;
+    LocalForecastPool& pool = model_.local_pool();
+    const LatticeTile* tile = nullptr;
+    std::unique_ptr<LatticeTile> scratch;
+    long at_ti = 0, at_tj = 0;
     window.build(centre, constants_.diffusivity, duration_, horizon_.step, options_, field_max_,
                  [&](const Vec2& p, double* w, Vec2* wall) {
-                   if (value(p, w)) return true;
-                   *w = 0.0;
-                   *wall = nearest_point(edges, p);
-                   double mirrored = 0.0;
-                   if (dirichlet && wall->allFinite() && value(2.0 * *wall - p, &mirrored)) *w = -mirrored;
-                   return false;
+                   // p = (I h, J h) up to rounding.
+                   const long i = std::lround(p.x() / h), j = std::lround(p.y() / h);
+                   const long ti = i >= 0 ? i / kTile : -((-i - 1) / kTile) - 1;
+                   const long tj = j >= 0 ? j / kTile : -((-j - 1) / kTile) - 1;
+                   if (!tile || ti != at_ti || tj != at_tj) {
+                     tile = &pool.tile(model_.space(), dirichlet, h, ti, tj, &scratch);
+                     at_ti = ti;
+                     at_tj = tj;
+                   }
+                   const LatticeNode& node = tile->node[std::size_t((j - tj * kTile) * kTile + (i - ti * kTile))];
+                   double v = 0.0;
+                   for (std::size_t a = 0; a < 4; ++a)
+                     if (node.free[a] >= 0) v += node.weight[a] * state_[std::size_t(node.free[a])];
+                   *w = v;
+                   if (!node.inside) *wall = node.wall;
+                   return node.inside;
                  });
   }
 
@@ -250,13 +561,8 @@ class LocalForecast final : public Forecast {
     return first_->support_half_width() - std::max(std::abs(r.x()), std::abs(r.y()));
   }
 
-  // The whole wall as segments (the images of lasers near it), once.
-  std::span<const Segment> all_walls() const {
-    std::call_once(walls_once_, [&] {
-      walls_ = wall_segments(model_.space().mesh(), Vec2::Zero(), std::numeric_limits<double>::infinity());
-    });
-    return walls_;
-  }
+  // The whole wall as segments (the images of lasers near it).
+  std::span<const Segment> all_walls() const { return model_.local_pool().walls(model_.space().mesh()); }
 
   const std::vector<double>& zeros() const {
     std::call_once(zero_once_, [&] { zero_.assign(state_.size(), 0.0); });
@@ -272,8 +578,12 @@ class LocalForecast final : public Forecast {
   std::vector<double> times_;  // k h, k = 0..steps
   HeatWindow::Layout layout_;  // every window's (the options and horizon fix it)
   double duration_ = 0.0, cell_ = 0.0, image_reach_ = 0.0, image_sign_ = -1.0;
-  mutable std::once_flag window_once_, exact_once_, zero_once_, walls_once_;
-  mutable std::vector<Segment> walls_;
+  mutable std::once_flag window_once_, exact_once_, zero_once_, far_once_;
+  static constexpr double kCoarseCell = 0.5e-3;  // m, the far field's cells
+  const CoarseGrid* coarse_ = nullptr;
+  mutable std::unique_ptr<std::atomic<double>[]> cell_max_;  // per coarse cell, -1: not yet
+  mutable std::unique_ptr<std::atomic<std::uint64_t>[]> decided_, far_;  // per coarse cell, bit k: step k
+  mutable std::vector<double> far_distance_, far_limit_;     // per step: D and m's limit
   std::unique_ptr<HeatWindow> first_;  // from the model's pool; built once (window_once_)
   mutable std::shared_mutex mutex_;  // guards more_
   mutable std::map<std::pair<long, long>, std::unique_ptr<HeatWindow>> more_;
@@ -310,6 +620,7 @@ class LocalForecastBatch final : public ForecastBatch {
   ~LocalForecastBatch() override {
     f_.model_.local_counters().probes += probes_;
     f_.model_.local_counters().fallbacks += fallbacks_;
+    f_.model_.local_counters().far += far_;
   }
 
   void at_step(int k, std::span<const Vec2> droplet, std::span<Vec2> gradient,
@@ -325,7 +636,11 @@ class LocalForecastBatch final : public ForecastBatch {
       double w = 0.0;
       Vec2 g = Vec2::Zero();
       ++probes_;
-      if (!f_.free_part(k, droplet[c], &scratch_, &w, &g)) ++fallbacks_;
+      switch (f_.free_part(k, droplet[c], &scratch_, &w, &g)) {
+        case LocalForecast::Source::kWindow: break;
+        case LocalForecast::Source::kFar: ++far_; break;
+        case LocalForecast::Source::kExact: ++fallbacks_; break;
+      }
       kernels::FieldSample own;
       if (scale_[c] != 0.0) {
         const Vec2 d = droplet[c] - laser_[c];
@@ -352,7 +667,7 @@ class LocalForecastBatch final : public ForecastBatch {
   std::vector<double> image_scale_;  // 0: no image
   MeshSpace::Stencil scratch_;
   int k_ = 0;
-  long probes_ = 0, fallbacks_ = 0;
+  long probes_ = 0, fallbacks_ = 0, far_ = 0;
 };
 
 std::unique_ptr<ForecastBatch> LocalForecast::begin(std::span<const Vec2> laser,

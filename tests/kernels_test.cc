@@ -5,6 +5,7 @@
 #include <numbers>
 #include <random>
 
+#include "marangoni/kernels/distance_transform.h"
 #include "marangoni/kernels/pulse_kernels.h"
 
 namespace mk = marangoni::kernels;
@@ -224,3 +225,39 @@ TEST(MovingSource, GradientIsTheDerivativeOfLemma3) {
 }
 
 }  // namespace
+
+// The distance transform against its brute-force twin on random seed
+// patterns (sparse to dense, odd shapes), and against the closed form of one
+// seed and of a wall of seeds (a column: the distance is |i - a|).
+TEST(DistanceTransform, EqualsBruteForceOnRandomSeeds) {
+  std::mt19937_64 rng(20261224);
+  for (int trial = 0; trial < 60; ++trial) {
+    const int nx = 1 + int(rng() % 40), ny = 1 + int(rng() % 40);
+    const double density = std::pow(10.0, -3.0 * double(rng() % 1000) / 1000.0);
+    std::vector<char> seed(std::size_t(nx * ny));
+    for (char& s : seed) s = double(rng() % 100000) / 100000.0 < density ? 1 : 0;
+    std::vector<double> fast(seed.size()), naive(seed.size());
+    marangoni::kernels::squared_distance_transform(seed, nx, ny, fast);
+    marangoni::kernels::squared_distance_transform_naive(seed, nx, ny, naive);
+    for (std::size_t i = 0; i < seed.size(); ++i) ASSERT_EQ(fast[i], naive[i]) << "trial " << trial << " node " << i;
+  }
+}
+
+TEST(DistanceTransform, ClosedForms) {
+  const int nx = 23, ny = 17;
+  std::vector<char> seed(std::size_t(nx * ny), 0);
+  std::vector<double> d(seed.size());
+  marangoni::kernels::squared_distance_transform(seed, nx, ny, d);
+  for (double v : d) EXPECT_EQ(v, marangoni::kernels::kNoSeed);
+  seed[std::size_t(5 * nx + 7)] = 1;
+  marangoni::kernels::squared_distance_transform(seed, nx, ny, d);
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) EXPECT_EQ(d[std::size_t(j * nx + i)], double((i - 7) * (i - 7) + (j - 5) * (j - 5)));
+  std::fill(seed.begin(), seed.end(), 0);
+  for (int j = 0; j < ny; ++j) seed[std::size_t(j * nx + 19)] = 1;
+  marangoni::kernels::squared_distance_transform(seed, nx, ny, d);
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) EXPECT_EQ(d[std::size_t(j * nx + i)], double((i - 19) * (i - 19)));
+  std::vector<double> wrong(3);
+  EXPECT_THROW(marangoni::kernels::squared_distance_transform(seed, nx, ny, wrong), std::invalid_argument);
+}

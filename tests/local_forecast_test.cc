@@ -278,29 +278,53 @@ TEST(HeatWindow, PropagatesAGaussianExactlyUpToSixthOrderInterpolation) {
   EXPECT_GT(std::log2(g1 / g2), 5.5);
 }
 
-TEST(HeatWindow, LinearInTimeBetweenKnots) {
-  // Probes between 60 ms knots against the closed form: the sharpest field
-  // the forecast sees (a fresh beam-sized pulse) changes on a ~1 s scale.
+// Worst error between knots of `interval` (no step given) against the closed
+// form, relative to the peak, at probes off every knot.
+double between_knots_error(double interval, double spacing, std::size_t* knots) {
   const GaussianField g;
   ms::HeatWindowOptions o;
   o.trusted = 2e-3;
-  o.knot_interval = 0.06;
+  o.spacing = spacing;
+  o.tolerance = 1e-12;
+  o.knot_interval = interval;
   ms::HeatWindow window;
   window.build(Vec2::Zero(), g.c.diffusivity, 1.0, 0.0, o, 0.0, [&](const Vec2& x, double* w, Vec2*) {
     *w = g.at(x, 0.0).temperature;
     return true;
   });
-  EXPECT_EQ(window.knots(), 18u);  // ceil(1 / 0.06) + 1, no step given
+  *knots = window.knots();
   double worst = 0.0;
-  for (double tau : {0.015, 0.045, 0.5, 0.985})
+  for (double tau : {0.017, 0.05, 0.5, 0.93, 0.985})
     for (const Vec2& x : {Vec2(0.0, 0.0), Vec2(1e-3, 0.5e-3), Vec2(-1.5e-3, 1e-3)}) {
       double w = 0.0;
       Vec2 grad;
-      ASSERT_TRUE(window.probe(tau, x, &w, &grad));
+      EXPECT_TRUE(window.probe(tau, x, &w, &grad));
       worst = std::max(worst, std::abs(w - g.at(x, tau).temperature) / g.at(g.x0, tau).temperature);
     }
-  std::printf("between knots: worst |error| %.2e of the peak\n", worst);
-  EXPECT_LT(worst, 2e-3);
+  return worst;
+}
+
+TEST(HeatWindow, QuadraticInTimeBetweenKnots) {
+  // The sharpest field the forecast sees (a beam-sized pulse 50 ms old)
+  // changes on a ~1 s scale. At a fine lattice (the space error ~1e-7, below
+  // the time error), the quadratic through three knots is third order in the
+  // knot interval: halving it divides the error by ~8 once in the asymptotic
+  // range (linear interpolation: by 4).
+  std::size_t knots = 0;
+  const double e1 = between_knots_error(0.25, 0.0625e-3, &knots);
+  EXPECT_EQ(knots, 5u);  // 1 / 0.25 + 1
+  const double e2 = between_knots_error(0.125, 0.0625e-3, &knots);
+  EXPECT_EQ(knots, 9u);
+  const double e3 = between_knots_error(0.0625, 0.0625e-3, &knots);
+  // The default (0.12 s) at the default lattice, space and time together.
+  const double as_used = between_knots_error(0.12, 0.25e-3, &knots);
+  EXPECT_EQ(knots, 10u);  // ceil(1 / 0.12) + 1
+  std::printf("between knots: %.2e, %.2e, %.2e at 0.25, 0.125, 0.0625 s (orders %.2f, %.2f); default (0.12 s, "
+              "0.25 mm) %.2e of the peak\n",
+              e1, e2, e3, std::log2(e1 / e2), std::log2(e2 / e3), as_used);
+  EXPECT_GT(std::log2(e2 / e3), 2.7);
+  EXPECT_LT(e2, 1e-4);
+  EXPECT_LT(as_used, 2e-3);
 }
 
 TEST(HeatWindow, RefusesProbesItsBoundDoesNotTrust) {
@@ -374,15 +398,18 @@ namespace {
 // the reference's largest values, and the window's fallbacks.
 struct Comparison {
   double gradient = 0.0, temperature = 0.0;
-  long probes = 0, fallbacks = 0, windows = 0;
+  long probes = 0, fallbacks = 0, windows = 0, far = 0;
   bool order_independent = true;  // the same values with the candidates reversed
   // Against the pulse sum (the exact field of the unbounded layer, driven
   // alike): the gradient errors of the CHOLMOD and of the local forecast.
   double truth_cholmod = 0.0, truth_local = 0.0;
 };
 
+// hot: a spot at the droplet's end + hot (m) heated for 0.5 s before the run
+// (zero: none), and a quarter of the candidates heading for it.
 Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec2& direction, double run,
-                             ms::WallCondition wall = ms::WallCondition::kDirichlet, double speed = 2e-3) {
+                             ms::WallCondition wall = ms::WallCondition::kDirichlet, double speed = 2e-3,
+                             const Vec2& hot = Vec2::Zero()) {
   std::string error;
   ms::MeshFeOptions o;
   o.wall = wall;
@@ -398,6 +425,13 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
   ms::PulseSumOptions po;
   po.quadrature = ms::PulseQuadrature::kMidpoint;
   ms::PulseSumModel truth(kWater, kBeam, po);
+  const Vec2 end = start + direction * (2e-3 * (std::ceil(run / dt) * dt)) + 1.5e-3 * direction;
+  const Vec2 spot = end + hot;
+  const bool heated = hot != Vec2::Zero();
+  for (int k = 0; heated && k < 50; ++k) {
+    reference->step(dt, spot, spot, 0.01, 0.01);
+    truth.step(dt, spot, spot, 0.01, 0.01);
+  }
   for (int k = 0; k * dt < run; ++k) {
     const Vec2 next = start + direction * (2e-3 * (k + 1) * dt);
     const double p = (k % 9) < 3 ? 0.003 : 0.0;
@@ -424,6 +458,7 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
     lasers.push_back(droplet + 2.5e-3 * Vec2(u(rng), u(rng)));
     const double a = std::numbers::pi * u(rng);
     velocity.push_back(speed * (0.5 + 0.5 * u(rng)) * Vec2(std::cos(a), std::sin(a)));
+    if (heated && c % 4 == 0) velocity.back() = (spot - droplet) / 1.0 + 1e-3 * Vec2(u(rng), u(rng));  // there in 1 s
     scale.push_back(1.0 + 0.5 * u(rng));
   }
   auto br = fr->begin(lasers, scale), bl = fl->begin(lasers, scale), bt = ft->begin(lasers, scale);
@@ -473,11 +508,12 @@ Comparison compare_forecasts(const char* mesh_name, const Vec2& start, const Vec
   out.temperature = terr / tmax;
   out.probes = local->local_counters().probes;
   out.fallbacks = local->local_counters().fallbacks;
+  out.far = local->local_counters().far;
   std::printf("%s: local vs CHOLMOD forecast, %d candidates x %d steps: |d grad| %.2f%% of %.3g K/m, |dT| %.2f%% "
-              "of %.3g K; %ld of %ld probes on the CHOLMOD free part, %ld windows; against the pulse sum (no "
-              "wall): CHOLMOD %.2f%%, local %.2f%%\n",
+              "of %.3g K; %ld of %ld probes on the CHOLMOD free part, %ld 0 by the far-field bound, %ld windows; "
+              "against the pulse sum (no wall): CHOLMOD %.2f%%, local %.2f%%\n",
               mesh_name, k_candidates, h.steps, 100 * out.gradient, gmax, 100 * out.temperature, tmax, out.fallbacks,
-              out.probes, out.windows, 100 * out.truth_cholmod, 100 * out.truth_local);
+              out.probes, out.far, out.windows, 100 * out.truth_cholmod, 100 * out.truth_local);
   return out;
 }
 
@@ -507,6 +543,30 @@ TEST(LocalForecast, DropletsForecastToRunFarGetWindowsOfTheirOwn) {
   EXPECT_TRUE(c.order_independent);
   EXPECT_LT(c.gradient, 0.03);
   EXPECT_LT(c.truth_local, c.truth_cholmod);
+}
+
+TEST(LocalForecast, AheadOfTheHeatTheFarFieldBoundAnswersWithoutWindows) {
+  // The same fast candidates: those that run into cold liquid, where the FE
+  // state within D is below the bound's limit, get a free part of 0 (the
+  // far-field bound, local_forecast.cc) and no window of their own.
+  const Comparison c = compare_forecasts("dish_sec45.msh", Vec2(-5e-3, -3.5e-3), Vec2(1.0, 0.0), 2.0,
+                                         ms::WallCondition::kDirichlet, 12e-3);
+  EXPECT_GT(c.far, 0);
+  EXPECT_LT(c.gradient, 0.03);
+  EXPECT_LT(c.truth_local, c.truth_cholmod);
+  // A hot spot 8.8 mm away on the path's second leg (in the mesh's fine
+  // band), heated 2.5 s before, with candidates heading for it: the bound
+  // must refuse there (its gradient is of the order of the droplet's own
+  // heat), windows answer, and the forecast stays as close to the exact field
+  // (the pulse sum) as without it. A bound that answered 0 there would miss
+  // that gradient.
+  const Comparison h = compare_forecasts("dish_sec45.msh", Vec2(-5e-3, -3.5e-3), Vec2(1.0, 0.0), 2.0,
+                                         ms::WallCondition::kDirichlet, 12e-3, Vec2(4.8e-3, 7.4e-3));
+  EXPECT_GT(h.windows, 1);
+  EXPECT_EQ(h.fallbacks, 0);
+  EXPECT_LT(h.gradient, 0.03);
+  EXPECT_LT(h.truth_local, 0.01);
+  EXPECT_LT(h.truth_local, h.truth_cholmod);
 }
 
 TEST(LocalForecast, NearADirichletWallDynkinsBoundTrustsTheWindow) {

@@ -7,8 +7,12 @@
 // and three inverse FFTs (w, dw/dx, dw/dy on the lattice). Between lattice
 // nodes the three fields are interpolated by 6 x 6-point Lagrange
 // polynomials (order h^6). The knots are every m-th multiple of the caller's
-// step (the horizon's), m the most that fits in knot_interval (default: every
-// step, so a forecast's probes fall on knots); between knots linearly in time.
+// step (the horizon's), m the most that fits in knot_interval (default 0.12 s:
+// every fourth of the seed's 30 ms steps); between knots by the quadratic
+// through three consecutive knots (order dt^3: for a fresh beam-sized pulse,
+// whose field changes at the rate alpha / (r_L / 2)^2 ~ 0.6 / s, ~2e-5 of
+// the peak at 0.12 s, against ~1.5e-4 for linear at 0.06 s with twice the
+// knots).
 //
 // What it leaves out, and the bound used to decide where it is trusted: the
 // field beyond the inner square (half-width `inner`, where the taper starts),
@@ -70,7 +74,7 @@ struct HeatWindowOptions {
   double trusted = 0.0;
   double taper = 1.5e-3;       // width of the smooth taper to zero, m
   double tolerance = 2e-3;     // of max|w| (above): twice the interpolation error (~1e-3 at 0.25 mm)
-  double knot_interval = 0.06; // s, the longest time between propagated fields
+  double knot_interval = 0.12; // s, the longest time between propagated fields
   bool dirichlet_wall = false; // outside the domain the field is 0 (the wall is Dirichlet)
   double feature_length = 0.5e-3;  // m, the gradient criterion's scale (r_L / 2)
   // The local forecast's windows per forecast at most: the first around the
@@ -112,10 +116,13 @@ class HeatWindow {
     kTime,     // tau not in [0, duration], or x not finite
   };
   // The propagated field at time tau and x when trusted (above); otherwise
-  // *temperature and *gradient are untouched.
-  Trust check(double tau, const Vec2& x, double* temperature, Vec2* gradient) const;
-  bool probe(double tau, const Vec2& x, double* temperature, Vec2* gradient) const {
-    return check(tau, x, temperature, gradient) == Trust::kYes;
+  // *temperature and *gradient are untouched. in_domain: the caller knows x
+  // lies in the domain; then at a Dirichlet wall a probe whose lattice node
+  // is outside (x within ~h of the wall) is not refused but held to Dynkin's
+  // bound with d = 0: trusted when M(tau) <= tolerance * max|w|.
+  Trust check(double tau, const Vec2& x, double* temperature, Vec2* gradient, bool in_domain = false) const;
+  bool probe(double tau, const Vec2& x, double* temperature, Vec2* gradient, bool in_domain = false) const {
+    return check(tau, x, temperature, gradient, in_domain) == Trust::kYes;
   }
 
   // Lattice and knots for given options (what build allocates).
@@ -127,6 +134,9 @@ class HeatWindow {
     double bytes() const { return double(knots) * double(n) * double(n) * 3.0 * double(sizeof(double)); }
   };
   static Layout layout(double alpha, double duration, double step, const HeatWindowOptions& options);
+  // Allocates (and touches) the memory of a window of this layout now, so
+  // that a later build of it allocates nothing.
+  void reserve(const Layout& layout);
 
   int size() const { return n_; }              // lattice nodes per side
   double spacing() const { return h_; }
@@ -135,9 +145,13 @@ class HeatWindow {
   std::size_t knots() const { return knots_; }
   double max_abs() const { return max_abs_; }  // max|w|: field_max or the samples'
   double trusted() const { return trusted_; }  // half-width trusted at the last time
-  // The bound's distance D at tau (the later knot's; the larger of the
-  // value's and the gradient's criterion).
+  // The bound's distance D at tau (the latest knot's that a probe at tau
+  // reads; the larger of the value's and the gradient's criterion).
   double required_distance(double tau) const;
+  // The same for any alpha, tau, tolerance and feature length: the least D
+  // with exp(-D^2 / (4 alpha tau)) <= tolerance and feature_length * (integral
+  // of |grad G| beyond D) <= tolerance.
+  static double bound_distance(double alpha, double tau, double tolerance, double feature_length);
   double support_half_width() const { return double(support_) * h_; }  // of the sampled square
   std::size_t outside_count() const { return outside_count_; }
 
@@ -146,8 +160,16 @@ class HeatWindow {
 
  private:
   void begin(const Vec2& centre, double alpha, double duration, double step, const HeatWindowOptions& options);
+  void allocate(int n, std::size_t knots);  // the FFT arrays and fields (Fftw), kept when large enough
   void finish(double field_max);  // taper, wall distances, FFT, propagation, the bound's distances
   void probe_knot(std::size_t knot, double gx, double gy, double* temperature, Vec2* gradient) const;
+  // The knots a probe at tau reads: `used` (1 to 3) from `first`, tau at
+  // first + s knot steps.
+  struct Knots {
+    std::size_t first = 0, used = 1;
+    double s = 0.0;
+  };
+  Knots knots_at(double tau) const;
 
   struct Fftw;
   std::unique_ptr<Fftw> fftw_;
@@ -160,7 +182,7 @@ class HeatWindow {
   std::vector<char> outside_;          // n x n
   std::vector<double> wall_distance_;  // n x n, m, to the nearest outside node (inf: none)
   std::size_t outside_count_ = 0;
-  std::vector<double> fields_;         // knots x n x n x 3 (w, dw/dx, dw/dy)
+  std::size_t slice_ = 0;              // of the fields (w, dw/dx, dw/dy per knot; Fftw::fields)
   std::vector<std::size_t> wall_nodes_;  // outside nodes touching inside ones, and those inside ones
   std::vector<Vec2> wall_point_;         // n x n: outside nodes' nearest wall point (NaN: not given)
   std::vector<Vec2> wall_points_;        // the front nodes' wall points, where M is measured

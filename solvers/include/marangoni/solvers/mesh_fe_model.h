@@ -109,7 +109,8 @@ struct MeshFeOptions {
 struct LocalForecastPool;  // heat windows kept for the next forecasts (solvers/local_forecast.cc)
 
 struct LocalForecastCounters {
-  std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0};
+  // far: probes beyond the windows answered 0 by the far-field bound (solvers/local_forecast.cc).
+  std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0}, far{0};
   std::string summary() const;  // one line for the CLI
 };
 
