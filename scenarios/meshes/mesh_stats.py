@@ -5,9 +5,11 @@ Prints the node count (nodes used by a triangle or quadrilateral, and all
 nodes listed), the triangle (type 2) and quadrilateral (type 3) counts, the
 orientation of those cells (signed area > 0: counter-clockwise), the smallest
 and largest cell edge, and optionally the largest edge lying wholly within a
-distance of a polyline (both end points within DIST of it).
+distance of a polyline (both end points within DIST of it), or within a box
+(both end points inside it).
 
   python3 mesh_stats.py FILE.msh [--polyline x1,y1 x2,y2 ... --dist D]
+                                 [--box xmin,ymin,xmax,ymax]
 
 Units are those of the file (mm for the project's meshes). Only the Python
 standard library is used.
@@ -102,7 +104,7 @@ def main(argv):
         print(__doc__)
         return 2
     path = argv[1]
-    poly, dist = [], None
+    poly, dist, box = [], None, None
     k = 2
     while k < len(argv):
         if argv[k] == "--polyline":
@@ -111,6 +113,11 @@ def main(argv):
                 x, y = argv[k].split(",")
                 poly.append((float(x), float(y)))
                 k += 1
+        elif argv[k] == "--box" and k + 1 < len(argv):
+            box = [float(v) for v in argv[k + 1].split(",")]
+            if len(box) != 4 or box[0] >= box[2] or box[1] >= box[3]:
+                raise SystemExit("--box: xmin,ymin,xmax,ymax with xmin < xmax, ymin < ymax")
+            k += 2
         elif argv[k] == "--dist":
             dist = float(argv[k + 1])
             k += 2
@@ -177,6 +184,17 @@ def main(argv):
                   % (len(sel), d, max(sel), min(sel)))
         else:
             print("near polyline no edge wholly within %g" % d)
+    if box:
+        def inside(t):
+            x, y = nodes[t][0], nodes[t][1]
+            return box[0] <= x <= box[2] and box[1] <= y <= box[3]
+        sel = [L for (a, b), L in zip(edges, lens) if inside(a) and inside(b)]
+        where = "[%g, %g] x [%g, %g]" % (box[0], box[2], box[1], box[3])
+        if sel:
+            print("in box        %d edges wholly within %s: max edge %.6g, min edge %.6g"
+                  % (len(sel), where, max(sel), min(sel)))
+        else:
+            print("in box        no edge wholly within %s" % where)
     return 0
 
 
