@@ -1,12 +1,93 @@
 #include "marangoni/io/tracking_suite.h"
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
+
+#include <fmt/format.h>
 
 #include "marangoni/mpc/simulation.h"
 
 namespace marangoni::io {
+
+std::string thermal_model_label(const Scenario& s) {
+  switch (s.thermal_model) {
+    case ThermalModelType::kPulseSum: return "pulse sum";
+    case ThermalModelType::kSpectral: return "spectral";
+    case ThermalModelType::kModal: return "modal";
+    case ThermalModelType::kFe:
+      if (s.domain_shape == DomainShape::kRectangle) return "fe";
+      return s.fe_local_forecast ? "fe (local forecast)" : "fe (cholmod forecast)";
+  }
+  return "?";
+}
+
+bool parse_box_mm(std::string_view text, solvers::Box* out, std::string* error) {
+  std::vector<double> v;
+  bool ok = true;
+  for (std::size_t from = 0; ok && from <= text.size();) {
+    const std::size_t comma = std::min(text.find(',', from), text.size());
+    std::string_view item = text.substr(from, comma - from);
+    while (!item.empty() && item.front() == ' ') item.remove_prefix(1);
+    while (!item.empty() && item.back() == ' ') item.remove_suffix(1);
+    double x = 0.0;
+    const auto [end, ec] = std::from_chars(item.data(), item.data() + item.size(), x);
+    ok = !item.empty() && ec == std::errc() && end == item.data() + item.size() && std::isfinite(x);
+    v.push_back(x);
+    from = comma + 1;
+  }
+  if (!ok || v.size() != 4) {
+    *error = fmt::format("box '{}': expected xmin,ymin,xmax,ymax in mm (four finite numbers)", text);
+    return false;
+  }
+  if (!(v[0] < v[2]) || !(v[1] < v[3])) {
+    *error = fmt::format("box '{}': needs xmin < xmax and ymin < ymax", text);
+    return false;
+  }
+  out->lower = Vec2(v[0] * 1e-3, v[1] * 1e-3);
+  out->upper = Vec2(v[2] * 1e-3, v[3] * 1e-3);
+  return true;
+}
+
+bool suite_box(const Scenario& s, const std::optional<solvers::Box>& box, solvers::Box* out, std::string* error) {
+  if (!box) {
+    if (s.domain_shape != DomainShape::kRectangle) {
+      *error = fmt::format(
+          "a {} domain needs the path suite's box (e.g. --box -8,-6,8,6 in mm): its bounding box "
+          "[{:g}, {:g}] x [{:g}, {:g}] mm is the whole dish, not where the paths belong",
+          s.domain_shape == DomainShape::kDisc ? "disc" : "mesh", 1e3 * s.domain.lower.x(), 1e3 * s.domain.upper.x(),
+          1e3 * s.domain.lower.y(), 1e3 * s.domain.upper.y());
+      return false;
+    }
+    *out = s.domain;
+    return true;
+  }
+  const solvers::Box& b = *box;
+  const Vec2 size = b.upper - b.lower;
+  const std::string where = fmt::format("[{:g}, {:g}] x [{:g}, {:g}] mm", 1e3 * b.lower.x(), 1e3 * b.upper.x(),
+                                        1e3 * b.lower.y(), 1e3 * b.upper.y());
+  if (!b.lower.allFinite() || !b.upper.allFinite() || size.x() < kSuiteBoxWidth * (1.0 - 1e-12) ||
+      size.y() < kSuiteBoxHeight * (1.0 - 1e-12)) {
+    *error = fmt::format("the path suite's box {} is smaller than the {:g} x {:g} mm the suite is sized for", where,
+                         1e3 * kSuiteBoxWidth, 1e3 * kSuiteBoxHeight);
+    return false;
+  }
+  constexpr double kProbe = 0.25e-3;  // m
+  const int nx = int(std::ceil(size.x() / kProbe)), ny = int(std::ceil(size.y() / kProbe));
+  for (int i = 0; i <= nx; ++i) {
+    for (int j = 0; j <= ny; ++j) {
+      const Vec2 p = b.lower + Vec2(size.x() * i / nx, size.y() * j / ny);
+      if (!in_domain(s, p)) {
+        *error = fmt::format("the path suite's box {} leaves the domain at ({:.3f}, {:.3f}) mm", where,
+                             1e3 * p.x(), 1e3 * p.y());
+        return false;
+      }
+    }
+  }
+  *out = b;
+  return true;
+}
 
 std::vector<TrackingCondition> tracking_conditions() {
   TrackingCondition off;

@@ -5,7 +5,9 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "marangoni/io/scenario.h"
@@ -20,6 +22,26 @@ struct TrackingCondition {
   double position_noise = 0.0;  // sigma of the measured position, m
   std::uint64_t seed = 1;
 };
+
+// The thermal model as the suite's JSON lines and reports name it: "pulse sum",
+// "spectral", "modal", "fe", or on a disc or mesh "fe (local forecast)" /
+// "fe (cholmod forecast)" (thermal.forecast).
+std::string thermal_model_label(const Scenario& s);
+
+// The smallest box the suite is sized for (mpc/path_library.h: the seed's
+// 16 x 12 mm dish; in a smaller box a path may not fit).
+inline constexpr double kSuiteBoxWidth = 16e-3, kSuiteBoxHeight = 12e-3;  // m
+
+// The box (m) mpc::path_suite places the paths in, for scenario `s`: `box` when
+// given, else the rectangle domain itself. A disc or mesh domain has no box of
+// its own (its bounding box is the whole dish, mostly far from the droplet and
+// the fine mesh), so there `box` is required. `box` must be at least
+// kSuiteBoxWidth x kSuiteBoxHeight and lie in the domain (every point of a
+// 0.25 mm grid over it in_domain). False and `error` otherwise.
+bool suite_box(const Scenario& s, const std::optional<solvers::Box>& box, solvers::Box* out, std::string* error);
+// "xmin,ymin,xmax,ymax" in mm (four finite numbers, xmin < xmax, ymin < ymax)
+// -> the box in m; false and `error` on anything else.
+bool parse_box_mm(std::string_view text, solvers::Box* out, std::string* error);
 
 // The suite's two conditions: the model is the plant; or it is off by 20 % in
 // b_D, c_D and r_L (the plant pushes 25 % harder, brakes 17 % less and heats a
