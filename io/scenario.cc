@@ -1168,6 +1168,10 @@ bool Scenario::operator==(const Scenario& o) const {
          fe.gradient == o.fe.gradient && modal_step == o.modal_step && modes_x == o.modes_x &&
          modes_y == o.modes_y && modes == o.modes && modal_cache == o.modal_cache &&
          modal_forecast_load_interpolated == o.modal_forecast_load_interpolated &&
+         fe_local_forecast == o.fe_local_forecast &&
+         (!fe_local_forecast || (forecast_window.trusted == o.forecast_window.trusted &&
+                                 forecast_window.spacing == o.forecast_window.spacing &&
+                                 forecast_window.tolerance == o.forecast_window.tolerance)) &&
          domain_shape == o.domain_shape && disc_centre == o.disc_centre && disc_radius == o.disc_radius &&
          disc_element_size == o.disc_element_size && disc_wall_element_size == o.disc_wall_element_size &&
          disc_fine_radius == o.disc_fine_radius && mesh_scale == o.mesh_scale &&
@@ -1430,6 +1434,12 @@ std::string to_toml(const Scenario& s) {
     if (s.domain_shape == DomainShape::kRectangle) line("element_size = " + num(s.fe.element_size) + "  # m");
     line(std::string("load = ") + (s.fe.load == solvers::FeLoadRule::kPartition ? "\"partition\"" : "\"quadrature\""));
     line(std::string("gradient = ") + (s.fe.gradient == solvers::FeGradient::kElement ? "\"element\"" : "\"recovered\""));
+    if (s.thermal_model == ThermalModelType::kFe && s.fe_local_forecast) {
+      line("forecast = \"local\"");
+      line("forecast_window = " + num(s.forecast_window.trusted) + "  # m, 0 = 7 mm per second of mpc.horizon, at least 3 mm");
+      line("forecast_spacing = " + num(s.forecast_window.spacing) + "  # m");
+      line("forecast_tolerance = " + num(s.forecast_window.tolerance) + "  # of max |w|");
+    }
     if (s.thermal_model == ThermalModelType::kSpectral) {
       line(std::string("time_step = ") + (s.modal_step == solvers::ModalStep::kExponential ? "\"exponential\"" : "\"crank_nicolson\""));
       line(fmt::format("modes = [{}, {}]  # 0 = all", s.modes_x, s.modes_y));
