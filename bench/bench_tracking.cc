@@ -104,12 +104,12 @@ int main(int argc, char** argv) {
               R"("condition": "{}", "passed": {}, "reached_end": {}, "left_dish": {}, "lost": {}, )"
               R"("max_abs_n": {:.6g}, "approached": {}, "approach_s": {:.6g}, "start_offset": {:.6g}, "time": {:.6g}, )"
               R"("mean_speed": {:.6g}, "solves": {}, "fitted_fraction": {:.6g}, "deadline_fraction": {:.6g}, )"
-              R"("median_solve": {:.6g}, "max_solve": {:.6g}, "wall_time": {:.6g}, "threads": {}}})",
+              R"("median_solve": {:.6g}, "max_solve": {:.6g}, "wall_time": {:.6g}, "threads": {}, "deadline": {:.6g}}})",
               file, io::thermal_model_label(base), label,
               r.name, r.path_class, r.condition, r.passed(), r.reached_end, r.left_dish, r.lost, r.max_abs_n,
               r.approached, r.approach_s, r.start_offset, r.time, r.mean_speed, r.solves, r.fitted_fraction,
               r.deadline_fraction, r.median_solve, r.max_solve, r.wall_time,
-              r.threads).c_str());
+              r.threads, scenario.mpc.deadline).c_str());
           std::fflush(stdout);
         }
       }

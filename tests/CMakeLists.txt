@@ -251,6 +251,14 @@ add_test(NAME e2e_dish_mpc
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_mpc.sh $<TARGET_FILE:marangoni> ${CMAKE_SOURCE_DIR}
           ${CMAKE_BINARY_DIR})
 set_tests_properties(e2e_dish_mpc PROPERTIES TIMEOUT 900)
+# The path suite on the real dish (dish_suite_track.toml: FE plant, local
+# forecast, the suite's MPC): the first random_smooth, corner and circle cases,
+# nominal, pass; no --box on a mesh domain is refused.
+if(TARGET marangoni_bench_tracking)
+  add_test(NAME e2e_dish_suite
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_dish_suite.sh $<TARGET_FILE:marangoni_bench_tracking> ${CMAKE_SOURCE_DIR})
+  set_tests_properties(e2e_dish_suite PROPERTIES LABELS no_sanitize TIMEOUT 600)
+endif()
 # The modal model at the presets' mode counts on the Gmsh dish against CHOLMOD
 # (two Lanczos eigensolves on 14k unknowns, cached beside e2e_dish_mpc's).
 add_executable(dish_test dish_test.cc)
