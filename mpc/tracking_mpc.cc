@@ -120,6 +120,10 @@ void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start&
     dark.power.clear();
     free_ = model.forecast(dark);
   }
+  // Forecasts that leave the free response out of a batch on request add it once.
+  auto separable = [](const std::unique_ptr<solvers::Forecast>& f) { return !f || f->begin_own({}, {}) != nullptr; };
+  separate_ = free_ && std::all_of(forecasts_.begin(), forecasts_.end(), separable) &&
+              std::all_of(transit_forecasts_.begin(), transit_forecasts_.end(), separable);
   start_ = start;
 }
 
@@ -187,8 +191,12 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
   const bool one_probe = integrator == solvers::DropletIntegrator::kEuler ||
                          options_.reuse_corrector_gradient;
   // One batch per block and per transit step; their sum counts the free
-  // response superposed_ times.
+  // response superposed_ times (separate_: none, their own responses alone,
+  // and the free response once, from the dark forecast).
   std::vector<std::unique_ptr<solvers::ForecastBatch>> batches;
+  auto open = [&](const solvers::Forecast& f, std::span<const Vec2> at, std::span<const double> u) {
+    return separate_ ? f.begin_own(at, u) : f.begin(at, u);
+  };
   {
     std::vector<Vec2> at(n);
     std::vector<double> u(fraction.empty() ? 0 : n);
@@ -196,7 +204,7 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       if (!forecasts_[j]) continue;
       for (std::size_t i = 0; i < n; ++i) at[i] = laser[i * nb + j];
       for (std::size_t i = 0; i < u.size(); ++i) u[i] = fraction[i * nb + j];
-      batches.push_back(forecasts_[j]->begin(at, u));
+      batches.push_back(open(*forecasts_[j], at, u));
     }
     // Transit step k at the spot's midpoint position on its way to block 0,
     // at block 0's power fraction.
@@ -205,7 +213,7 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       const double t = (double(k) + 0.5) * h;
       for (std::size_t i = 0; i < n; ++i)
         at[i] = spot_after(options_.motion, gantry_, start_.spot, laser[i * nb], t).position;
-      batches.push_back(transit_forecasts_[k]->begin(at, u));
+      batches.push_back(open(*transit_forecasts_[k], at, u));
     }
     if (free_) batches.push_back(free_->begin(at, {}));
   }
@@ -221,7 +229,7 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
       if (k > 0) batches[b]->at_step(k, x, go, wo);
       else batches[b]->probe(x, go, wo);
       if (first) continue;
-      const double sign = b < superposed ? 1.0 : -double(superposed - 1);
+      const double sign = separate_ || b < superposed ? 1.0 : -double(superposed - 1);
       for (std::size_t i = 0; i < n; ++i) {
         g[i] += sign * g_part[i];
         w[i] += sign * w_part[i];

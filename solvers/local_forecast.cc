@@ -127,6 +127,8 @@ std::unique_ptr<LatticeTile> make_tile(const MeshSpace& space, bool dirichlet, s
   return tile;
 }
 
+class FreePart;
+
 // The mesh on a coarse grid of square cells (the far-field bound, LocalForecast::far_free):
 // per cell the free nodes of every mesh cell whose bounding box overlaps it
 // (so that max |w| over them bounds the P1 field anywhere in the cell), and
@@ -282,6 +284,14 @@ struct LocalForecastPool {
     });
   }
 
+  // The free part of a forecast of `model` over `horizon`: the last one made
+  // when it matches (the same model, state, steps and focus: the forecasts
+  // of one solve), else a new one.
+  std::shared_ptr<const internal::FreePart> share(const MeshFeThermalModel& model, const Horizon& horizon);
+
+  std::mutex share_mutex;
+  std::weak_ptr<const internal::FreePart> last;
+
   std::once_flag walls_once, coarse_once, prebuild_once;
   std::vector<internal::Segment> walls_;
   internal::CoarseGrid coarse_;
@@ -311,65 +321,61 @@ std::shared_ptr<LocalForecastPool> make_local_pool() { return std::make_shared<L
 
 namespace {
 
-class LocalForecast final : public Forecast {
+// The free part of the forecasts made from one FE state over one horizon's
+// steps (the free response does not depend on the candidates' powers): the
+// windows, the far-field bound and the CHOLMOD fallback. The forecasts made
+// from the same state in a row (the MPC's blocks, transit steps and dark
+// forecast, LocalForecastPool::share) share one: its windows are built once.
+class FreePart {
  public:
-  LocalForecast(const MeshFeThermalModel& model, Horizon horizon)
-      : model_(model), horizon_(std::move(horizon)), state_(model.state().begin(), model.state().end()) {
-    const LiquidProperties& l = model.liquid();
-    constants_.diffusivity = l.diffusivity();
-    constants_.heat_capacity = l.heat_capacity();
-    constants_.absorption = l.absorption;
-    constants_.beam_radius_squared = model.beam().radius * model.beam().radius;
-    for (int k = 0; k <= std::max(0, horizon_.steps); ++k) times_.push_back(double(k) * horizon_.step);
+  FreePart(const MeshFeThermalModel& model, const Horizon& horizon)
+      : model_(model), state_(model.state().begin(), model.state().end()), step_(horizon.step),
+        steps_(std::max(0, horizon.steps)), focus_(horizon.focus) {
+    alpha_ = model.liquid().diffusivity();
+    for (int k = 0; k <= steps_; ++k) times_.push_back(double(k) * step_);
     duration_ = times_.back();
     for (double w : state_) field_max_ = std::max(field_max_, std::abs(w));
     options_ = model.options().window;
     options_.dirichlet_wall = model.options().wall == WallCondition::kDirichlet;
     if (model.beam().radius > 0.0) options_.feature_length = 0.5 * model.beam().radius;
-    layout_ = HeatWindow::layout(constants_.diffusivity, duration_, horizon_.step, options_);
+    layout_ = HeatWindow::layout(alpha_, duration_, step_, options_);
     cell_ = layout_.trusted;
-    // Images of a laser near the wall (own part): the beam's heat reaches
-    // sqrt(s_max / 2) ln-scaled; beyond image_reach_ from the wall its image
-    // changes the field by less than 1e-6 of the beam's own.
-    const double s_max = 8.0 * constants_.diffusivity * duration_ + constants_.beam_radius_squared;
-    image_reach_ = std::sqrt(0.5 * s_max * std::log(1e6));
-    const MeshFeOptions& mo = model.options();
-    if (mo.wall == WallCondition::kDirichlet) {
-      image_sign_ = -1.0;
-    } else {
-      // Robin: between insulated (+1) and Dirichlet (-1), by the Biot number
-      // at the heat's reach (an approximation; exact at both ends).
-      const double biot = mo.wall_heat_transfer * std::sqrt(s_max) / l.conductivity;
-      image_sign_ = (1.0 - biot) / (1.0 + biot);
-    }
-    if (horizon_.steps > 0) model.prepare_step(horizon_.step);
-    model.local_counters().forecasts++;
+    if (steps_ > 0) model.prepare_step(step_);
     // The far field's grid, once per model: made here, by the first forecast
     // (the controller's warm-up), not inside a solve.
     coarse_ = &model.local_pool().coarse(model.space(), kCoarseCell);
-    if (horizon_.focus.allFinite()) {
+    if (focus_.allFinite()) {
       model.local_pool().reserve(layout_, std::min(options_.windows, LocalForecastPool::kReserved));
       model.local_pool().prebuild(model.space(), model.options().wall == WallCondition::kDirichlet, options_.spacing,
                                   double(layout_.support + 1) * options_.spacing);
     }
     first_ = model.local_pool().take();
-    if (horizon_.focus.allFinite()) build_window(horizon_.focus);
+    if (focus_.allFinite()) build_window(focus_);
   }
-  ~LocalForecast() override {
+  ~FreePart() {
     LocalForecastPool& pool = model_.local_pool();
     pool.give(std::move(first_));
     for (auto& [cell, w] : more_) pool.give(std::move(w));
   }
-  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
-                                       std::span<const double> power_scale) const override;
+  FreePart(const FreePart&) = delete;
+  FreePart& operator=(const FreePart&) = delete;
+
+  // Whether a forecast of `model` over `horizon` has this free part: the same
+  // model object (its solver, pool and counters), state, steps and focus.
+  bool matches(const MeshFeThermalModel& model, const Horizon& horizon) const {
+    const auto state = model.state();
+    return &model == &model_ && horizon.step == step_ && std::max(0, horizon.steps) == steps_ &&
+           (horizon.focus == focus_ || (!horizon.focus.allFinite() && !focus_.allFinite())) &&
+           state.size() == state_.size() && std::equal(state.begin(), state.end(), state_.begin());
+  }
 
   // Who answered a probe of the free part.
   enum class Source { kWindow, kFar, kExact };
 
   // The free part at step k and x: a window's, 0 by the far-field bound, or
   // (no window trusted x) the CHOLMOD free response's.
-  Source free_part(std::size_t k, const Vec2& x, MeshSpace::Stencil* scratch, double* temperature,
-                   Vec2* gradient) const {
+  Source at(std::size_t k, const Vec2& x, MeshSpace::Stencil* scratch, double* temperature,
+            Vec2* gradient) const {
     build_window(x);
     const double tau = times_[k];
     const HeatWindow::Trust trust = first_->check(tau, x, temperature, gradient);  // immutable once built
@@ -417,7 +423,7 @@ class LocalForecast final : public Forecast {
       const std::vector<double> zero(n, 0.0);
       for (std::size_t j = 1; j < times_.size(); ++j) {
         std::copy_n(exact_.begin() + std::ptrdiff_t((j - 1) * n), n, exact_.begin() + std::ptrdiff_t(j * n));
-        model_.step_columns(horizon_.step, std::span(exact_).subspan(j * n, n), zero, 1);
+        model_.step_columns(step_, std::span(exact_).subspan(j * n, n), zero, 1);
       }
     });
     const std::size_t n = state_.size();
@@ -458,8 +464,8 @@ class LocalForecast final : public Forecast {
       far_limit_.assign(times_.size(), -1.0);
       const double tol = 0.5 * options_.tolerance;
       for (std::size_t j = 1; j < times_.size(); ++j) {
-        far_distance_[j] = HeatWindow::bound_distance(constants_.diffusivity, times_[j], tol, options_.feature_length);
-        const double whole = heat_kernel_tail(0.0, constants_.diffusivity, times_[j]).gradient;  // I(tau)
+        far_distance_[j] = HeatWindow::bound_distance(alpha_, times_[j], tol, options_.feature_length);
+        const double whole = heat_kernel_tail(0.0, alpha_, times_[j]).gradient;  // I(tau)
         far_limit_[j] = tol * field_max_ * std::min(1.0, 1.0 / (options_.feature_length * whole));
       }
     });
@@ -532,7 +538,7 @@ class LocalForecast final : public Forecast {
     const LatticeTile* tile = nullptr;
     std::unique_ptr<LatticeTile> scratch;
     long at_ti = 0, at_tj = 0;
-    window.build(centre, constants_.diffusivity, duration_, horizon_.step, options_, field_max_,
+    window.build(centre, alpha_, duration_, step_, options_, field_max_,
                  [&](const Vec2& p, double* w, Vec2* wall) {
                    // p = (I h, J h) up to rounding.
                    const long i = std::lround(p.x() / h), j = std::lround(p.y() / h);
@@ -561,23 +567,26 @@ class LocalForecast final : public Forecast {
     return first_->support_half_width() - std::max(std::abs(r.x()), std::abs(r.y()));
   }
 
-  // The whole wall as segments (the images of lasers near it).
-  std::span<const Segment> all_walls() const { return model_.local_pool().walls(model_.space().mesh()); }
-
   const std::vector<double>& zeros() const {
     std::call_once(zero_once_, [&] { zero_.assign(state_.size(), 0.0); });
     return zero_;
   }
 
+  const MeshFeThermalModel& model() const { return model_; }
+  const std::vector<double>& times() const { return times_; }
+
+ private:
   const MeshFeThermalModel& model_;
-  Horizon horizon_;
   std::vector<double> state_;  // the FE state at t0 (free nodes)
+  double step_ = 0.0;
+  int steps_ = 0;
+  Vec2 focus_;
+  double alpha_ = 0.0;
   double field_max_ = 0.0;     // max |state|
-  kernels::PulseConstants constants_;
   HeatWindowOptions options_;
   std::vector<double> times_;  // k h, k = 0..steps
   HeatWindow::Layout layout_;  // every window's (the options and horizon fix it)
-  double duration_ = 0.0, cell_ = 0.0, image_reach_ = 0.0, image_sign_ = -1.0;
+  double duration_ = 0.0, cell_ = 0.0;
   mutable std::once_flag window_once_, exact_once_, zero_once_, far_once_;
   static constexpr double kCoarseCell = 0.5e-3;  // m, the far field's cells
   const CoarseGrid* coarse_ = nullptr;
@@ -590,11 +599,55 @@ class LocalForecast final : public Forecast {
   mutable std::vector<double> exact_, zero_;
 };
 
+class LocalForecast final : public Forecast {
+ public:
+  LocalForecast(const MeshFeThermalModel& model, Horizon horizon)
+      : model_(model), horizon_(std::move(horizon)) {
+    const LiquidProperties& l = model.liquid();
+    constants_.diffusivity = l.diffusivity();
+    constants_.heat_capacity = l.heat_capacity();
+    constants_.absorption = l.absorption;
+    constants_.beam_radius_squared = model.beam().radius * model.beam().radius;
+    const double duration = double(std::max(0, horizon_.steps)) * horizon_.step;
+    // Images of a laser near the wall (own part): the beam's heat reaches
+    // sqrt(s_max / 2) ln-scaled; beyond image_reach_ from the wall its image
+    // changes the field by less than 1e-6 of the beam's own.
+    const double s_max = 8.0 * constants_.diffusivity * duration + constants_.beam_radius_squared;
+    image_reach_ = std::sqrt(0.5 * s_max * std::log(1e6));
+    const MeshFeOptions& mo = model.options();
+    if (mo.wall == WallCondition::kDirichlet) {
+      image_sign_ = -1.0;
+    } else {
+      // Robin: between insulated (+1) and Dirichlet (-1), by the Biot number
+      // at the heat's reach (an approximation; exact at both ends).
+      const double biot = mo.wall_heat_transfer * std::sqrt(s_max) / l.conductivity;
+      image_sign_ = (1.0 - biot) / (1.0 + biot);
+    }
+    model.local_counters().forecasts++;
+    free_ = model.local_pool().share(model, horizon_);
+  }
+  std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
+                                       std::span<const double> power_scale) const override;
+  std::unique_ptr<ForecastBatch> begin_own(std::span<const Vec2> laser,
+                                           std::span<const double> power_scale) const override;
+
+  // The whole wall as segments (the images of lasers near it).
+  std::span<const Segment> all_walls() const { return model_.local_pool().walls(model_.space().mesh()); }
+
+  const MeshFeThermalModel& model_;
+  Horizon horizon_;
+  kernels::PulseConstants constants_;
+  double image_reach_ = 0.0, image_sign_ = -1.0;
+  std::shared_ptr<const FreePart> free_;
+};
+
 class LocalForecastBatch final : public ForecastBatch {
  public:
-  LocalForecastBatch(const LocalForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale)
-      : f_(f), laser_(laser.begin(), laser.end()), scale_(laser.size(), 1.0), image_(laser.size()),
-        image_scale_(laser.size(), 0.0) {
+  // with_free: the free part and the candidates' own; else their own alone.
+  LocalForecastBatch(const LocalForecast& f, std::span<const Vec2> laser, std::span<const double> power_scale,
+                     bool with_free)
+      : f_(f), free_(*f.free_), with_free_(with_free), laser_(laser.begin(), laser.end()),
+        scale_(laser.size(), 1.0), image_(laser.size()), image_scale_(laser.size(), 0.0) {
     if (!power_scale.empty()) scale_.assign(power_scale.begin(), power_scale.end());
     // A laser near the wall: its image across the wall's tangent at the
     // nearest point (sign -1 at a Dirichlet wall: exact for a straight one).
@@ -602,9 +655,9 @@ class LocalForecastBatch final : public ForecastBatch {
     // none at all from 2 r_L beyond the wall.
     const Mesh2D& mesh = f_.model_.space().mesh();
     if (laser_.empty()) return;
-    f_.build_window(laser_.front());
+    free_.build_window(laser_.front());
     for (std::size_t c = 0; c < laser_.size(); ++c) {
-      if (!laser_[c].allFinite() || f_.wall_distance_at_least(laser_[c]) >= f_.image_reach_) continue;
+      if (!laser_[c].allFinite() || free_.wall_distance_at_least(laser_[c]) >= f_.image_reach_) continue;
       const Vec2 p = nearest_point(f_.all_walls(), laser_[c]);
       if (!p.allFinite()) continue;  // a mesh without a wall
       const double d = (laser_[c] - p).norm();
@@ -631,15 +684,17 @@ class LocalForecastBatch final : public ForecastBatch {
 
   void probe(std::span<const Vec2> droplet, std::span<Vec2> gradient, std::span<double> temperature) override {
     const auto k = std::size_t(k_);
-    const double elapsed = f_.times_[k];
+    const double elapsed = free_.times()[k];
     for (std::size_t c = 0; c < laser_.size(); ++c) {
       double w = 0.0;
       Vec2 g = Vec2::Zero();
-      ++probes_;
-      switch (f_.free_part(k, droplet[c], &scratch_, &w, &g)) {
-        case LocalForecast::Source::kWindow: break;
-        case LocalForecast::Source::kFar: ++far_; break;
-        case LocalForecast::Source::kExact: ++fallbacks_; break;
+      if (with_free_) {
+        ++probes_;
+        switch (free_.at(k, droplet[c], &scratch_, &w, &g)) {
+          case FreePart::Source::kWindow: break;
+          case FreePart::Source::kFar: ++far_; break;
+          case FreePart::Source::kExact: ++fallbacks_; break;
+        }
       }
       kernels::FieldSample own;
       if (scale_[c] != 0.0) {
@@ -661,6 +716,8 @@ class LocalForecastBatch final : public ForecastBatch {
 
  private:
   const LocalForecast& f_;
+  const FreePart& free_;
+  bool with_free_ = true;
   std::vector<Vec2> laser_;
   std::vector<double> scale_;
   std::vector<Vec2> image_;
@@ -672,10 +729,36 @@ class LocalForecastBatch final : public ForecastBatch {
 
 std::unique_ptr<ForecastBatch> LocalForecast::begin(std::span<const Vec2> laser,
                                                     std::span<const double> power_scale) const {
-  return std::make_unique<LocalForecastBatch>(*this, laser, power_scale);
+  return std::make_unique<LocalForecastBatch>(*this, laser, power_scale, true);
+}
+
+std::unique_ptr<ForecastBatch> LocalForecast::begin_own(std::span<const Vec2> laser,
+                                                        std::span<const double> power_scale) const {
+  return std::make_unique<LocalForecastBatch>(*this, laser, power_scale, false);
 }
 
 }  // namespace
+
+}  // namespace marangoni::solvers::internal
+
+namespace marangoni::solvers {
+
+std::shared_ptr<const internal::FreePart> LocalForecastPool::share(const MeshFeThermalModel& model,
+                                                                  const Horizon& horizon) {
+  {
+    const std::lock_guard lock(share_mutex);
+    if (auto part = last.lock(); part && part->matches(model, horizon)) return part;
+  }
+  // Made outside the lock (it takes the pool's other locks, and builds a window).
+  auto part = std::make_shared<const internal::FreePart>(model, horizon);
+  const std::lock_guard lock(share_mutex);
+  last = part;
+  return part;
+}
+
+}  // namespace marangoni::solvers
+
+namespace marangoni::solvers::internal {
 
 std::unique_ptr<Forecast> make_local_forecast(const MeshFeThermalModel& model, const Horizon& horizon) {
   return std::make_unique<LocalForecast>(model, horizon);

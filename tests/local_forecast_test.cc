@@ -20,6 +20,8 @@
 #include <vector>
 
 #include "marangoni/kernels/pulse_kernels.h"
+#include "marangoni/mpc/reference_path.h"
+#include "marangoni/mpc/tracking_mpc.h"
 #include "marangoni/solvers/heat_window.h"
 #include "marangoni/solvers/mesh2d.h"
 #include "marangoni/solvers/mesh_fe_model.h"
@@ -588,4 +590,152 @@ TEST(LocalForecast, NearARobinWallFallsBackToCholmodAndStillAgrees) {
   EXPECT_GT(c.fallbacks, 0);
   EXPECT_LT(c.gradient, 0.03);
   EXPECT_LT(c.temperature, 0.03);
+}
+
+namespace {
+
+// A model whose forecasts cannot leave the free response out
+// (Forecast::begin_own returns nullptr): the MPC then sums its blocks' full
+// forecasts and takes the surplus free responses away.
+class WithoutOwnBatches final : public ms::ThermalModel {
+ public:
+  explicit WithoutOwnBatches(const ms::ThermalModel& inner) : inner_(inner) {}
+  void step(double, const Vec2&, const Vec2&, double, double) override {}
+  double time() const override { return inner_.time(); }
+  double temperature_at(const Vec2& x) const override { return inner_.temperature_at(x); }
+  Vec2 gradient_at(const Vec2& x) const override { return inner_.gradient_at(x); }
+  void sample(const ms::Grid& grid, std::span<double> out) const override { inner_.sample(grid, out); }
+  std::unique_ptr<ms::Forecast> forecast(const ms::Horizon& horizon) const override {
+    struct Full final : ms::Forecast {
+      std::unique_ptr<ms::Forecast> f;
+      std::unique_ptr<ms::ForecastBatch> begin(std::span<const Vec2> laser,
+                                               std::span<const double> scale) const override {
+        return f->begin(laser, scale);
+      }
+    };
+    auto full = std::make_unique<Full>();
+    full->f = inner_.forecast(horizon);
+    return full;
+  }
+  std::unique_ptr<ms::ThermalModel> clone() const override { return nullptr; }
+
+ private:
+  const ms::ThermalModel& inner_;
+};
+
+// The dish's FE state after the laser ran 1.5 s along the §4.5 path's first leg.
+std::unique_ptr<ms::MeshFeThermalModel> heated_local_model() {
+  std::string error;
+  ms::MeshFeOptions o;
+  o.forecast = ms::MeshFeForecastKind::kLocal;
+  auto model = ms::MeshFeThermalModel::Create(kWater, kBeam, read_mesh("dish_sec45.msh"), o, &error);
+  EXPECT_TRUE(model) << error;
+  for (int k = 0; k < 150; ++k) {
+    const Vec2 a(-5e-3 + 2e-3 * k * 0.01, -3.5e-3), b(-5e-3 + 2e-3 * (k + 1) * 0.01, -3.5e-3);
+    const double p = (k % 9) < 3 ? 0.003 : 0.0;
+    model->step(0.01, a, b, p, p);
+  }
+  return model;
+}
+
+}  // namespace
+
+TEST(LocalForecast, OwnBatchesPlusTheDarkForecastEqualTheFullBatches) {
+  // By linearity a candidate's field is the free response plus its own: the
+  // batch without the free part (begin_own) plus the forecast without power
+  // must equal the full batch, and forecasts of one state share one free
+  // part (its window is built once).
+  auto model = heated_local_model();
+  ms::Horizon h;
+  h.step = 0.03;
+  h.steps = 33;
+  h.power = {0.003, 0.003, 0.0, 0.002};
+  h.focus = Vec2(-1.5e-3, -3.5e-3);
+  ms::Horizon dark = h;
+  dark.power.clear();
+  const long windows = model->local_counters().windows;
+  auto full = model->forecast(h);
+  auto free = model->forecast(dark);
+  EXPECT_EQ(model->local_counters().windows - windows, 1);  // shared
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Vec2> laser, at(16);
+  std::vector<double> scale;
+  for (int c = 0; c < 16; ++c) {
+    laser.push_back(h.focus + 2e-3 * Vec2(u(rng), u(rng)));
+    scale.push_back(1.0 + 0.5 * u(rng));
+  }
+  auto bf = full->begin(laser, scale), bo = full->begin_own(laser, scale), bd = free->begin(laser, {});
+  ASSERT_TRUE(bo);
+  std::vector<Vec2> gf(16), go(16), gd(16);
+  std::vector<double> tf(16), to(16), td(16);
+  double worst = 0.0, scale_g = 0.0;
+  for (int k = 1; k <= h.steps; ++k) {
+    for (int c = 0; c < 16; ++c) at[std::size_t(c)] = h.focus + 3e-3 * double(k) / h.steps * Vec2(u(rng), u(rng));
+    bf->at_step(k, at, gf, tf);
+    bo->at_step(k, at, go, to);
+    bd->at_step(k, at, gd, td);
+    for (std::size_t c = 0; c < 16; ++c) {
+      worst = std::max(worst, (gf[c] - (go[c] + gd[c])).norm());
+      scale_g = std::max(scale_g, gf[c].norm());
+      EXPECT_NEAR(tf[c], to[c] + td[c], 1e-12 * std::abs(tf[c]) + 1e-18);
+    }
+  }
+  EXPECT_LE(worst, 1e-12 * scale_g);
+  EXPECT_GT(scale_g, 0.0);
+}
+
+TEST(LocalForecast, TheMpcsBlocksWithOneFreeResponseEqualTheSuperposition) {
+  // The tracking MPC's move blocking (3 blocks and a transit) on the local
+  // forecast: its own-response batches plus one free response give the same
+  // costs and trajectory, to rounding, as summing the full forecasts and
+  // taking the surplus free responses away (a model without begin_own).
+  auto model = heated_local_model();
+  const WithoutOwnBatches classic(*model);
+  namespace mpc = marangoni::mpc;
+  mpc::ReferencePath path;
+  std::string error;
+  ASSERT_TRUE(mpc::ReferencePath::Create(std::vector<Vec2>{{-2e-3, -3.5e-3}, {1e-3, -3.5e-3}, {5.5e-3, 4.3e-3}},
+                                         1e-3, &path, &error))
+      << error;
+  mpc::TrackingMpcOptions o;
+  o.horizon = 1.0;
+  o.step = 0.03;
+  o.period = 0.03;
+  o.power = 0.003;
+  o.parametrisation = mpc::ControlParametrisation::kBlocks;
+  o.blocks = 3;
+  o.curvilinear = mpc::CurvilinearUpdate::kProjection;
+  o.motion.model = mpc::SpotMotion::kTrapezoid;
+  o.motion.feed = 0.02;  // m/s: a slow gantry, so that the transit takes steps of its own
+  o.motion.max_transit_steps = 2;
+  const ms::Box box{{-45e-3, -45e-3}, {45e-3, 45e-3}};
+  mpc::TrackingPredictor separate(path, ms::DropletParameters{}, box, o), summed(path, ms::DropletParameters{}, box, o);
+  mpc::TrackingPredictor::Start start;
+  start.droplet = {{-1.5e-3, -3.4e-3}, {1e-3, 0.1e-3}};
+  model->probe(start.droplet.position, &start.temperature, &start.gradient);
+  start.xi = path.project(start.droplet.position);
+  start.spot.position = Vec2(-2.5e-3, -3.5e-3);
+  separate.prepare(*model, start);
+  summed.prepare(classic, start);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const int n = 12, nb = separate.blocks();
+  ASSERT_EQ(nb, 3);
+  ASSERT_GT(separate.transit_steps(), 0);
+  std::vector<Vec2> laser;
+  std::vector<double> fraction;
+  for (int i = 0; i < n * nb; ++i) {
+    laser.push_back(start.droplet.position + 2e-3 * Vec2(u(rng), u(rng)));
+    fraction.push_back(0.5 + 0.5 * u(rng));
+  }
+  std::vector<double> a(n), b(n);
+  separate.costs(laser, fraction, a);
+  summed.costs(laser, fraction, b);
+  for (int i = 0; i < n; ++i) EXPECT_NEAR(a[std::size_t(i)], b[std::size_t(i)], 1e-9 * std::abs(b[std::size_t(i)]));
+  const auto ta = separate.trajectory(std::span(laser).first(3), std::span(fraction).first(3));
+  const auto tb = summed.trajectory(std::span(laser).first(3), std::span(fraction).first(3));
+  ASSERT_EQ(ta.droplet.size(), tb.droplet.size());
+  for (std::size_t k = 0; k < ta.droplet.size(); ++k)
+    EXPECT_NEAR((ta.droplet[k].position - tb.droplet[k].position).norm(), 0.0, 1e-12);
 }

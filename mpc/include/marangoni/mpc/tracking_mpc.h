@@ -256,6 +256,7 @@ class TrackingPredictor {
   std::vector<std::unique_ptr<solvers::Forecast>> transit_forecasts_;
   std::unique_ptr<solvers::Forecast> free_;  // the free response (more than one forecast)
   int superposed_ = 1;                       // forecasts summed per candidate
+  bool separate_ = false;                    // their own responses (Forecast::begin_own) plus free_
   Start start_;
   // Threads per batch, chosen from the timings of past batches (never slower
   // than one thread on a busy host; results/threads.md); one for the run.

@@ -48,6 +48,17 @@ class Forecast {
   // candidate's own response is linear in its power).
   virtual std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
                                                std::span<const double> power_scale = {}) const = 0;
+  // Batches of the candidates' own response alone, without the free response
+  // (the state at t0 evolving without load), where the model can leave it
+  // out; nullptr where it cannot. A sum of forecasts made from one state (the
+  // MPC's blocks) then takes the free response once, from a forecast without
+  // power, instead of adding copies of it and taking all but one away.
+  virtual std::unique_ptr<ForecastBatch> begin_own(std::span<const Vec2> laser,
+                                                   std::span<const double> power_scale = {}) const {
+    (void)laser;
+    (void)power_scale;
+    return nullptr;
+  }
   // Whether batches may run concurrently in different threads (false where they
   // share a solver's workspace; then one batch of all candidates is best anyway).
   virtual bool concurrent_batches() const { return true; }
