@@ -220,7 +220,8 @@ void TrackingPredictor::evaluate(std::span<const Vec2> laser, std::span<const do
   const std::size_t superposed = std::size_t(superposed_);
   std::vector<Vec2> gj(n), g_part(n);
   std::vector<double> wj(n), w_part(n);
-  // The field of the candidates at positions x: sum_j F_j - (superposed - 1) F_free.
+  // The field of the candidates at positions x: sum_j F_j - (superposed - 1) F_free
+  // (separate_: the own parts' sum plus F_free).
   auto field = [&](int k, std::span<const Vec2> x, std::span<Vec2> g, std::span<double> w) {
     for (std::size_t b = 0; b < batches.size(); ++b) {
       const bool first = b == 0;

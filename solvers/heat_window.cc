@@ -165,19 +165,19 @@ double gradient_distance(double alpha, double tau, double tolerance, double feat
 HeatWindow::Layout HeatWindow::layout(double alpha, double duration, double step, const HeatWindowOptions& options) {
   Layout l;
   l.trusted = options.trusted > 0.0 ? options.trusted : std::max(3e-3, 7e-3 * duration);
-  const double tau = std::max(0.0, duration);
-  const double d = std::max(value_distance(alpha, tau, options.tolerance),
-                            gradient_distance(alpha, tau, options.tolerance, options.feature_length));
-  // + the stencil's reach and the node offset (check()).
-  l.inner = l.trusted + d + 4.0 * std::sqrt(2.0) * options.spacing;
-  // (Capped at 2^20 nodes a side: beyond it the caller refuses on bytes_estimate.)
-  l.support = int(std::min(std::ceil((l.inner + options.taper) / options.spacing), double(1 << 19)));
-  l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
   // Knots every m-th multiple of step, m the most within knot_interval.
   const double m = step > 0.0 ? std::max(1.0, std::floor(options.knot_interval / step + 1e-9)) : 0.0;
   l.knot_step = step > 0.0 ? m * step : options.knot_interval;
   l.knots = duration > 0.0 ? std::size_t(std::min(std::ceil(duration / l.knot_step - 1e-9), 1e9)) + 1 : 1;
   if (duration > 0.0 && step <= 0.0) l.knot_step = duration / double(l.knots - 1);
+  // D at the last knot (at or past the duration: a probe near the end reads it).
+  const double last = std::max(0.0, double(l.knots - 1) * l.knot_step);
+  const double d = bound_distance(alpha, last, options.tolerance / kLebesgue, options.feature_length);
+  // + the stencil's reach and the node offset (check()).
+  l.inner = l.trusted + d + 4.0 * std::sqrt(2.0) * options.spacing;
+  // (Capped at 2^20 nodes a side: beyond it the caller refuses on bytes_estimate.)
+  l.support = int(std::min(std::ceil((l.inner + options.taper) / options.spacing), double(1 << 19)));
+  l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
   return l;
 }
 
@@ -235,7 +235,10 @@ void HeatWindow::reserve(const Layout& layout) {
   // Touch every page now: a fresh page faults in on first write, ~10 ms for
   // a window's 5 MB on a virtual machine (measured), inside a solve otherwise.
   std::fill_n(fftw_->fields, fftw_->fields_size, 0.0);
-  std::fill_n(fftw_->real, std::size_t(layout.n) * std::size_t(layout.n), 0.0);
+  const std::size_t nn = std::size_t(layout.n) * std::size_t(layout.n);
+  std::fill_n(fftw_->real, nn, 0.0);
+  for (fftw_complex* c : {fftw_->spectrum, fftw_->scratch[0], fftw_->scratch[1], fftw_->scratch[2]})
+    std::fill_n(&c[0][0], 2 * fftw_->complex_size, 0.0);
 }
 
 void HeatWindow::finish(double field_max) {
@@ -345,7 +348,7 @@ void HeatWindow::finish(double field_max) {
   need_.resize(knots_);
   for (std::size_t k = 0; k < knots_; ++k) {
     const double tau = double(k) * knot_step_;
-    need_[k] = bound_distance(alpha_, tau, options_.tolerance, options_.feature_length);
+    need_[k] = bound_distance(alpha_, tau, options_.tolerance / kLebesgue, options_.feature_length);
   }
 }
 
@@ -376,9 +379,24 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
                                     bool in_domain) const {
   if (!(tau >= 0.0 && tau <= duration_ * (1.0 + 1e-12)) || !x.allFinite()) return Trust::kTime;
   // The knots used (knots_at), interpolated by the Lagrange polynomial in
-  // time; the bound's distance and M of the latest (D grows with tau).
+  // time, weights at s (knots at s = 0, 1, 2); the bound's distance and M of
+  // the latest (D and M grow with tau). Each knot's omitted heat is within
+  // the bound, so the interpolated one within sum |weight| <= kLebesgue times
+  // it: the distances are for tolerance / kLebesgue, the wall's bound is
+  // multiplied by sum |weight|.
   const Knots knots = knots_at(tau);
   const std::size_t first = knots.first, used = knots.used, up = first + used - 1;
+  const double s = knots.s;
+  double weight[3] = {1.0, 0.0, 0.0};
+  if (used == 2) {
+    weight[0] = 1.0 - s;
+    weight[1] = s;
+  } else if (used == 3) {
+    weight[0] = 0.5 * (s - 1.0) * (s - 2.0);
+    weight[1] = -s * (s - 2.0);
+    weight[2] = 0.5 * s * (s - 1.0);
+  }
+  const double lebesgue = std::abs(weight[0]) + std::abs(weight[1]) + std::abs(weight[2]);
   const double need = need_[up];
   // The stencil reads nodes up to 3 sqrt(2) h from x: all of them must be as far.
   const double reach = 3.0 * std::sqrt(2.0) * h_;
@@ -403,21 +421,26 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
     }
     if (!(d >= need)) {
       if (!options_.dirichlet_wall) return Trust::kWall;
-      // Dynkin's bound (above) with M at the knot at or after tau.
-      const double hit = d > 0.0 && tau > 0.0 ? std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * tau))) : 1.0;
-      if (!(wall_max_[up] * hit <= options_.tolerance * max_abs_)) return outside_[at] ? Trust::kOutside : Trust::kWall;
+      // Dynkin's bound (above) with M at the latest knot read and the hit
+      // probability at its time (both grow with tau). The gradient's error by
+      // the half-plane's: wall data M for a time t give at distance d a
+      // gradient of at most M exp(-d^2 / (4 alpha t)) / sqrt(pi alpha t) (M
+      // erfc(d / sqrt(4 alpha t)) differentiated), the largest over the knots
+      // read, held to the gradient's criterion (tolerance max|w| / feature_length).
+      const double t_up = double(up) * knot_step_, dd = std::max(0.0, d);
+      const double hit =
+          d > 0.0 && t_up > 0.0 ? std::min(1.0, 4.0 * std::erfc(d / std::sqrt(8.0 * alpha_ * t_up))) : 1.0;
+      const Trust refused = outside_[at] ? Trust::kOutside : Trust::kWall;
+      if (!(lebesgue * wall_max_[up] * hit <= options_.tolerance * max_abs_)) return refused;
+      double slope = 0.0;
+      for (std::size_t a = 0; a < used; ++a) {
+        const double t = double(first + a) * knot_step_;
+        if (t > 0.0)
+          slope = std::max(slope, wall_max_[first + a] * std::exp(-dd * dd / (4.0 * alpha_ * t)) /
+                                      std::sqrt(std::numbers::pi * alpha_ * t));
+      }
+      if (!(lebesgue * slope * options_.feature_length <= options_.tolerance * max_abs_)) return refused;
     }
-  }
-  // Weights at s (knots at s = 0, 1, 2).
-  const double s = knots.s;
-  double weight[3] = {1.0, 0.0, 0.0};
-  if (used == 2) {
-    weight[0] = 1.0 - s;
-    weight[1] = s;
-  } else if (used == 3) {
-    weight[0] = 0.5 * (s - 1.0) * (s - 2.0);
-    weight[1] = -s * (s - 2.0);
-    weight[2] = 0.5 * s * (s - 1.0);
   }
   double w = 0.0;
   Vec2 g = Vec2::Zero();

@@ -4,10 +4,14 @@
 //   free part: the FE state sampled on a lattice around the droplet (oddly
 //     reflected across a Dirichlet wall) and propagated exactly by the heat
 //     equation of the plane (HeatWindow), built once per forecast (at
-//     Horizon::focus, or at the first probe); a probe beyond its edge goes
-//     to the window of its cell on a grid (built on first use); a probe no
-//     window trusts (near a Robin wall, or past the windows' cap) reads the
-//     CHOLMOD free response, stepped once per forecast when first needed;
+//     Horizon::focus, or at the first probe); a probe beyond its edge is 0
+//     where the far-field bound says the FE state near it is too small to
+//     matter (FreePart::far_free), else goes to the window of its cell on a
+//     grid (built on first use); a probe no window trusts (near a Robin wall,
+//     or past the windows' cap) reads the CHOLMOD free response, stepped once
+//     per forecast when first needed. The forecasts made from one state share
+//     their free part (FreePart, LocalForecastPool::share), and their batches
+//     can leave it out (Forecast::begin_own: the MPC's blocks add it once);
 //   own part: the beam's closed form for the horizon's piecewise-constant
 //     power (kernels::beam_schedule_field), exact in time, with the image of a
 //     laser near the wall across the wall's tangent.
@@ -116,10 +120,11 @@ std::unique_ptr<LatticeTile> make_tile(const MeshSpace& space, bool dirichlet, s
       if (node.inside) continue;
       if (!near_made) {
         near_made = true;
-        double d0 = std::numeric_limits<double>::infinity();
-        for (const Segment& s : walls) d0 = std::min(d0, (nearest_point(std::span(&s, 1), centre) - centre).norm());
-        for (const Segment& s : walls)
-          if ((nearest_point(std::span(&s, 1), centre) - centre).norm() <= d0 + 2.0 * r) near.push_back(s);
+        std::vector<double> distance;
+        for (const Segment& s : walls) distance.push_back((nearest_point(std::span(&s, 1), centre) - centre).norm());
+        const double d0 = distance.empty() ? 0.0 : *std::min_element(distance.begin(), distance.end());
+        for (std::size_t e = 0; e < walls.size(); ++e)
+          if (distance[e] <= d0 + 2.0 * r) near.push_back(walls[e]);
       }
       node.wall = nearest_point(near, x);
       if (dirichlet && node.wall.allFinite()) p1(2.0 * node.wall - x, -1.0, &node);
@@ -263,9 +268,15 @@ struct LocalForecastPool {
     return *tiles.try_emplace({ti, tj}, std::move(made)).first->second;
   }
 
-  // The coarse grid of the far-field bound, once (cells of `size`, m).
-  const internal::CoarseGrid& coarse(const MeshSpace& space, double size) {
-    std::call_once(coarse_once, [&] { coarse_ = internal::make_coarse_grid(space, size); });
+  // The coarse grid of the far-field bound, once: cells of 0.5 mm, larger
+  // where the mesh's box would need more than 2^20 of them (~16 MB per state
+  // for the cells' maxima and decisions).
+  const internal::CoarseGrid& coarse(const MeshSpace& space) {
+    std::call_once(coarse_once, [&] {
+      const Vec2 extent = space.mesh().bounding_box().upper - space.mesh().bounding_box().lower;
+      const double size = std::max(0.5e-3, std::sqrt(extent.x() * extent.y() / double(1 << 20)));
+      coarse_ = internal::make_coarse_grid(space, size);
+    });
     return coarse_;
   }
 
@@ -305,11 +316,11 @@ struct LocalForecastPool {
 namespace marangoni::solvers {
 
 std::string LocalForecastCounters::summary() const {
-  const long f = forecasts, p = probes, b = fallbacks, r = far;
-  return fmt::format("{} forecasts, {:.2f} heat windows each; of {} probes of the free part {:.3f} % 0 by the "
-                     "far-field bound, {:.3f} % on the CHOLMOD free response (no window's bound trusted them), in {} "
-                     "forecasts",
-                     f, f > 0 ? double(windows) / double(f) : 0.0, p, p > 0 ? 100.0 * double(r) / double(p) : 0.0,
+  const long f = forecasts, st = states, p = probes, b = fallbacks, r = far;
+  return fmt::format("{} forecasts of {} states, {:.2f} heat windows per state; of {} probes of the free part {:.3f} "
+                     "% 0 by the far-field bound, {:.3f} % on the CHOLMOD free response (no window's bound trusted "
+                     "them), in {} states",
+                     f, st, st > 0 ? double(windows) / double(st) : 0.0, p, p > 0 ? 100.0 * double(r) / double(p) : 0.0,
                      p > 0 ? 100.0 * double(b) / double(p) : 0.0, exact_forecasts.load());
 }
 
@@ -341,9 +352,10 @@ class FreePart {
     layout_ = HeatWindow::layout(alpha_, duration_, step_, options_);
     cell_ = layout_.trusted;
     if (steps_ > 0) model.prepare_step(step_);
+    model.local_counters().states++;
     // The far field's grid, once per model: made here, by the first forecast
     // (the controller's warm-up), not inside a solve.
-    coarse_ = &model.local_pool().coarse(model.space(), kCoarseCell);
+    coarse_ = &model.local_pool().coarse(model.space());
     if (focus_.allFinite()) {
       model.local_pool().reserve(layout_, std::min(options_.windows, LocalForecastPool::kReserved));
       model.local_pool().prebuild(model.space(), model.options().wall == WallCondition::kDirichlet, options_.spacing,
@@ -395,7 +407,8 @@ class FreePart {
         return Source::kFar;
       }
       // The window of x's cell (a grid of the trusted half-width, so that
-      // which window answers does not depend on the order of the probes).
+      // which window answers does not depend on the order of the probes until
+      // the cap is reached: past it, the probes that came first have windows).
       const std::pair<long, long> cell{std::lround(std::floor(x.x() / cell_)), std::lround(std::floor(x.y() / cell_))};
       const HeatWindow* window = nullptr;
       {
@@ -445,7 +458,7 @@ class FreePart {
   // both stay within the windows' criteria (heat_window.h): the free part is
   // taken as 0 there, without a window (a candidate's droplet forecast to run
   // ahead of the heat). m from the coarse grid's cells, each the largest |w0|
-  // of its nodes (made on first use, per forecast). Not near a Robin wall
+  // of its nodes (made on first use, per state). Not near a Robin wall
   // (its kernel is not bounded by the plane's).
   bool far_free(std::size_t k, const Vec2& x) const {
     const double tau = times_[k];
@@ -588,7 +601,6 @@ class FreePart {
   HeatWindow::Layout layout_;  // every window's (the options and horizon fix it)
   double duration_ = 0.0, cell_ = 0.0;
   mutable std::once_flag window_once_, exact_once_, zero_once_, far_once_;
-  static constexpr double kCoarseCell = 0.5e-3;  // m, the far field's cells
   const CoarseGrid* coarse_ = nullptr;
   mutable std::unique_ptr<std::atomic<double>[]> cell_max_;  // per coarse cell, -1: not yet
   mutable std::unique_ptr<std::atomic<std::uint64_t>[]> decided_, far_;  // per coarse cell, bit k: step k
@@ -624,6 +636,7 @@ class LocalForecast final : public Forecast {
       image_sign_ = (1.0 - biot) / (1.0 + biot);
     }
     model.local_counters().forecasts++;
+    dark_ = std::all_of(horizon_.power.begin(), horizon_.power.end(), [](double p) { return p == 0.0; });
     free_ = model.local_pool().share(model, horizon_);
   }
   std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
@@ -638,6 +651,7 @@ class LocalForecast final : public Forecast {
   Horizon horizon_;
   kernels::PulseConstants constants_;
   double image_reach_ = 0.0, image_sign_ = -1.0;
+  bool dark_ = false;  // no power on the horizon
   std::shared_ptr<const FreePart> free_;
 };
 
@@ -656,6 +670,7 @@ class LocalForecastBatch final : public ForecastBatch {
     const Mesh2D& mesh = f_.model_.space().mesh();
     if (laser_.empty()) return;
     free_.build_window(laser_.front());
+    if (f_.dark_) return;  // no own part: no images
     for (std::size_t c = 0; c < laser_.size(); ++c) {
       if (!laser_[c].allFinite() || free_.wall_distance_at_least(laser_[c]) >= f_.image_reach_) continue;
       const Vec2 p = nearest_point(f_.all_walls(), laser_[c]);

@@ -280,9 +280,10 @@ TEST(HeatWindow, PropagatesAGaussianExactlyUpToSixthOrderInterpolation) {
   EXPECT_GT(std::log2(g1 / g2), 5.5);
 }
 
-// Worst error between knots of `interval` (no step given) against the closed
-// form, relative to the peak, at probes off every knot.
-double between_knots_error(double interval, double spacing, std::size_t* knots) {
+// Worst errors between knots of `interval` (no step given) against the closed
+// form, relative to the peak (temperature) and to the largest gradient, at
+// probes off every knot, the pulse's centre among them.
+std::pair<double, double> between_knots_error(double interval, double spacing, std::size_t* knots) {
   const GaussianField g;
   ms::HeatWindowOptions o;
   o.trusted = 2e-3;
@@ -295,38 +296,48 @@ double between_knots_error(double interval, double spacing, std::size_t* knots) 
     return true;
   });
   *knots = window.knots();
-  double worst = 0.0;
-  for (double tau : {0.017, 0.05, 0.5, 0.93, 0.985})
-    for (const Vec2& x : {Vec2(0.0, 0.0), Vec2(1e-3, 0.5e-3), Vec2(-1.5e-3, 1e-3)}) {
+  double worst = 0.0, worst_g = 0.0;
+  for (double tau : {0.017, 0.05, 0.07, 0.45, 0.55, 0.93, 0.985}) {
+    const mk::FieldSample peak = g.at(g.x0, tau);
+    // The largest gradient of the pulse, at r = sqrt(s / 4): 4 T0 / sqrt(e s) with s = 8 alpha a + r_L^2.
+    const double s = 8.0 * g.c.diffusivity * (g.age + tau) + g.c.beam_radius_squared;
+    const double gmax = 4.0 * peak.temperature / std::sqrt(std::exp(1.0) * s);
+    for (const Vec2& x : {g.x0, Vec2(0.0, 0.0), Vec2(1e-3, 0.5e-3), Vec2(-1.5e-3, 1e-3), Vec2(g.x0 + Vec2(0.5e-3, 0.0))}) {
       double w = 0.0;
       Vec2 grad;
       EXPECT_TRUE(window.probe(tau, x, &w, &grad));
-      worst = std::max(worst, std::abs(w - g.at(x, tau).temperature) / g.at(g.x0, tau).temperature);
+      const mk::FieldSample e = g.at(x, tau);
+      worst = std::max(worst, std::abs(w - e.temperature) / peak.temperature);
+      worst_g = std::max(worst_g, (grad - Vec2(e.gradient_x, e.gradient_y)).norm() / gmax);
     }
-  return worst;
+  }
+  return {worst, worst_g};
 }
 
 TEST(HeatWindow, QuadraticInTimeBetweenKnots) {
-  // The sharpest field the forecast sees (a beam-sized pulse 50 ms old)
-  // changes on a ~1 s scale. At a fine lattice (the space error ~1e-7, below
-  // the time error), the quadratic through three knots is third order in the
-  // knot interval: halving it divides the error by ~8 once in the asymptotic
-  // range (linear interpolation: by 4).
+  // The sharpest field the forecast sees (a beam-sized pulse 50 ms old: its
+  // peak falls as s0 / (s0 + 8 alpha t), at ~1.1 / s). At a fine lattice (the
+  // space error ~1e-7, below the time error), the quadratic through three
+  // knots is third order in the knot interval: halving it divides the error
+  // by ~8 once in the asymptotic range (linear interpolation: by 4).
   std::size_t knots = 0;
-  const double e1 = between_knots_error(0.25, 0.0625e-3, &knots);
+  const auto [e1, g1] = between_knots_error(0.25, 0.0625e-3, &knots);
   EXPECT_EQ(knots, 5u);  // 1 / 0.25 + 1
-  const double e2 = between_knots_error(0.125, 0.0625e-3, &knots);
+  const auto [e2, g2] = between_knots_error(0.125, 0.0625e-3, &knots);
   EXPECT_EQ(knots, 9u);
-  const double e3 = between_knots_error(0.0625, 0.0625e-3, &knots);
+  const auto [e3, g3] = between_knots_error(0.0625, 0.0625e-3, &knots);
   // The default (0.12 s) at the default lattice, space and time together.
-  const double as_used = between_knots_error(0.12, 0.25e-3, &knots);
+  const auto [as_used, as_used_g] = between_knots_error(0.12, 0.25e-3, &knots);
   EXPECT_EQ(knots, 10u);  // ceil(1 / 0.12) + 1
-  std::printf("between knots: %.2e, %.2e, %.2e at 0.25, 0.125, 0.0625 s (orders %.2f, %.2f); default (0.12 s, "
-              "0.25 mm) %.2e of the peak\n",
-              e1, e2, e3, std::log2(e1 / e2), std::log2(e2 / e3), as_used);
+  std::printf("between knots: temperature %.2e, %.2e, %.2e at 0.25, 0.125, 0.0625 s (orders %.2f, %.2f); gradient "
+              "%.2e, %.2e, %.2e (orders %.2f, %.2f); default (0.12 s, 0.25 mm) %.2e of the peak, %.2e of the "
+              "largest gradient\n",
+              e1, e2, e3, std::log2(e1 / e2), std::log2(e2 / e3), g1, g2, g3, std::log2(g1 / g2), std::log2(g2 / g3),
+              as_used, as_used_g);
   EXPECT_GT(std::log2(e2 / e3), 2.7);
-  EXPECT_LT(e2, 1e-4);
+  EXPECT_GT(std::log2(g2 / g3), 2.7);
   EXPECT_LT(as_used, 2e-3);
+  EXPECT_LT(as_used_g, 2e-3);
 }
 
 TEST(HeatWindow, RefusesProbesItsBoundDoesNotTrust) {
@@ -643,8 +654,9 @@ std::unique_ptr<ms::MeshFeThermalModel> heated_local_model() {
 TEST(LocalForecast, OwnBatchesPlusTheDarkForecastEqualTheFullBatches) {
   // By linearity a candidate's field is the free response plus its own: the
   // batch without the free part (begin_own) plus the forecast without power
-  // must equal the full batch, and forecasts of one state share one free
-  // part (its window is built once).
+  // must equal the full batch (the two from a clone of the model, so that
+  // their free part is made anew), and forecasts of one model and state
+  // share one free part (its window is built once).
   auto model = heated_local_model();
   ms::Horizon h;
   h.step = 0.03;
@@ -655,8 +667,12 @@ TEST(LocalForecast, OwnBatchesPlusTheDarkForecastEqualTheFullBatches) {
   dark.power.clear();
   const long windows = model->local_counters().windows;
   auto full = model->forecast(h);
-  auto free = model->forecast(dark);
+  auto shared = model->forecast(dark);
   EXPECT_EQ(model->local_counters().windows - windows, 1);  // shared
+  const auto other = model->clone();
+  auto own = other->forecast(h);
+  auto free = other->forecast(dark);
+  EXPECT_EQ(model->local_counters().windows - windows, 2);  // the clone's own (the counters are shared)
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<Vec2> laser, at(16);
@@ -665,7 +681,7 @@ TEST(LocalForecast, OwnBatchesPlusTheDarkForecastEqualTheFullBatches) {
     laser.push_back(h.focus + 2e-3 * Vec2(u(rng), u(rng)));
     scale.push_back(1.0 + 0.5 * u(rng));
   }
-  auto bf = full->begin(laser, scale), bo = full->begin_own(laser, scale), bd = free->begin(laser, {});
+  auto bf = full->begin(laser, scale), bo = own->begin_own(laser, scale), bd = free->begin(laser, {});
   ASSERT_TRUE(bo);
   std::vector<Vec2> gf(16), go(16), gd(16);
   std::vector<double> tf(16), to(16), td(16);
@@ -689,9 +705,12 @@ TEST(LocalForecast, TheMpcsBlocksWithOneFreeResponseEqualTheSuperposition) {
   // The tracking MPC's move blocking (3 blocks and a transit) on the local
   // forecast: its own-response batches plus one free response give the same
   // costs and trajectory, to rounding, as summing the full forecasts and
-  // taking the surplus free responses away (a model without begin_own).
+  // taking the surplus free responses away (a model without begin_own, here
+  // a clone: its free part is made anew); and the free part is probed once
+  // per candidate and step instead of once per block, transit step and dark.
   auto model = heated_local_model();
-  const WithoutOwnBatches classic(*model);
+  const auto copy = model->clone();
+  const WithoutOwnBatches classic(*copy);
   namespace mpc = marangoni::mpc;
   mpc::ReferencePath path;
   std::string error;
@@ -730,8 +749,15 @@ TEST(LocalForecast, TheMpcsBlocksWithOneFreeResponseEqualTheSuperposition) {
     fraction.push_back(0.5 + 0.5 * u(rng));
   }
   std::vector<double> a(n), b(n);
+  ms::LocalForecastCounters& counters = model->local_counters();  // shared with the clone
+  const long p0 = counters.probes;
   separate.costs(laser, fraction, a);
+  const long p1 = counters.probes;
   summed.costs(laser, fraction, b);
+  const long p2 = counters.probes;
+  // Heun: two probes per step; 3 blocks + transit steps + dark in the sum.
+  EXPECT_EQ(p1 - p0, long(n) * 2 * 33);  // 33 steps
+  EXPECT_EQ(p2 - p1, (p1 - p0) * (3 + separate.transit_steps() + 1));
   for (int i = 0; i < n; ++i) EXPECT_NEAR(a[std::size_t(i)], b[std::size_t(i)], 1e-9 * std::abs(b[std::size_t(i)]));
   const auto ta = separate.trajectory(std::span(laser).first(3), std::span(fraction).first(3));
   const auto tb = summed.trajectory(std::span(laser).first(3), std::span(fraction).first(3));

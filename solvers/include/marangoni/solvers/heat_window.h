@@ -9,10 +9,11 @@
 // polynomials (order h^6). The knots are every m-th multiple of the caller's
 // step (the horizon's), m the most that fits in knot_interval (default 0.12 s:
 // every fourth of the seed's 30 ms steps); between knots by the quadratic
-// through three consecutive knots (order dt^3: for a fresh beam-sized pulse,
-// whose field changes at the rate alpha / (r_L / 2)^2 ~ 0.6 / s, ~2e-5 of
-// the peak at 0.12 s, against ~1.5e-4 for linear at 0.06 s with twice the
-// knots).
+// through three consecutive knots (order dt^3). A fresh beam-sized pulse, the
+// sharpest field a forecast sees, peaks as s0 / (s0 + 8 alpha t), a rate of
+// 8 alpha / r_L^2 ~ 1.1 / s: the quadratic at 0.12 s is off by 7.2e-4 of
+// its peak and 6.8e-4 of its largest gradient at the default lattice
+// (tests/local_forecast_test.cc; order 2.9-3.0 in the knot interval).
 //
 // What it leaves out, and the bound used to decide where it is trusted: the
 // field beyond the inner square (half-width `inner`, where the taper starts),
@@ -22,8 +23,10 @@
 // exp(-D^2 / (4 alpha tau)) beyond D, so the temperature they add or take
 // away at the probe is at most
 //   max|w| * exp(-D^2 / (4 alpha tau)).
-// A probe is trusted when that is below `tolerance` * max|w|, i.e.
-//   D^2 >= 4 alpha tau ln(1 / tolerance)
+// A probe is trusted when that is below `tolerance` * max|w| at every knot it
+// reads, with a margin for the time interpolation (its weights sum to at most
+// kLebesgue in absolute value), i.e.
+//   D^2 >= 4 alpha tau ln(kLebesgue / tolerance)
 // (the gradient's tail has the same Gaussian factor; heat_kernel_tail gives
 // both). A wall of the real domain is such an omission (nodes outside the
 // domain sample 0): a probe closer than D to it is not trusted, except at a
@@ -35,7 +38,11 @@
 // wall, and with M(tau) = max |w_window| on the wall up to tau and d the
 // distance to it (the reflection principle per axis):
 //   |e| <= M(tau) P(s < tau) <= M(tau) min(1, 4 erfc(d / sqrt(8 alpha tau))).
-// Such a probe is trusted when that is below tolerance * max|w|.
+// Such a probe is trusted when that, times the interpolation's sum |weight|,
+// is below tolerance * max|w| (M and the hit probability at the latest knot
+// read), and the gradient's error by the half-plane's worst case, wall data M
+// for a time t giving at distance d at most M exp(-d^2 / (4 alpha t)) /
+// sqrt(pi alpha t), is below tolerance * max|w| / feature_length.
 //
 // max|w| is the caller's bound on the whole field (field_max; the window's
 // own samples when larger). The gradient has a tail of its own: a probe is
@@ -86,6 +93,10 @@ struct HeatWindowOptions {
 
 class HeatWindow {
  public:
+  // The largest sum of |weight| of the quadratic through three equally spaced
+  // knots (its Lebesgue constant, at s = 1/2 and 3/2): the bound's margin.
+  static constexpr double kLebesgue = 1.25;
+
   HeatWindow();
   ~HeatWindow();
   HeatWindow(HeatWindow&&) noexcept;

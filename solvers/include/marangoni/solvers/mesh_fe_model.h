@@ -109,8 +109,9 @@ struct MeshFeOptions {
 struct LocalForecastPool;  // heat windows kept for the next forecasts (solvers/local_forecast.cc)
 
 struct LocalForecastCounters {
-  // far: probes beyond the windows answered 0 by the far-field bound (solvers/local_forecast.cc).
-  std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0}, far{0};
+  // far: probes beyond the windows answered 0 by the far-field bound; states:
+  // the free parts made, one per FE state forecast (solvers/local_forecast.cc).
+  std::atomic<long> probes{0}, fallbacks{0}, exact_forecasts{0}, forecasts{0}, windows{0}, far{0}, states{0};
   std::string summary() const;  // one line for the CLI
 };
 
