@@ -121,7 +121,7 @@ void TrackingPredictor::prepare(const solvers::ThermalModel& model, const Start&
     free_ = model.forecast(dark);
   }
   // Forecasts that leave the free response out of a batch on request add it once.
-  auto separable = [](const std::unique_ptr<solvers::Forecast>& f) { return !f || f->begin_own({}, {}) != nullptr; };
+  auto separable = [](const std::unique_ptr<solvers::Forecast>& f) { return !f || f->has_own_batches(); };
   separate_ = free_ && std::all_of(forecasts_.begin(), forecasts_.end(), separable) &&
               std::all_of(transit_forecasts_.begin(), transit_forecasts_.end(), separable);
   start_ = start;

@@ -14,6 +14,7 @@
 #include <new>
 #include <numbers>
 #include <stdexcept>
+#include <tuple>
 
 namespace marangoni::solvers {
 
@@ -258,32 +259,32 @@ void HeatWindow::finish(double field_max) {
   if (outside_count_ > 0) {
     std::vector<char> front(nn, 0);
     const int lo = n / 2 - support_, hi = n / 2 + support_;
+    const auto index = [n](int i, int j) { return std::size_t(j) * std::size_t(n) + std::size_t(i); };
+    // The sampled inside nodes beside (i, j), by their index.
+    std::vector<std::size_t> beside;
+    const auto inside_neighbours = [&](int i, int j) {
+      beside.clear();
+      for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
+        const int a = i + di, b = j + dj;
+        if (a >= lo && a <= hi && b >= lo && b <= hi && !outside_[index(a, b)]) beside.push_back(index(a, b));
+      }
+    };
     for (int j = lo; j <= hi; ++j)
       for (int i = lo; i <= hi; ++i) {
-        if (!outside_[std::size_t(j) * std::size_t(n) + std::size_t(i)]) continue;
-        bool touches = false;
-        for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
-          const int a = i + di, b = j + dj;
-          if (a >= lo && a <= hi && b >= lo && b <= hi && !outside_[std::size_t(b) * std::size_t(n) + std::size_t(a)])
-            touches = true;
+        if (!outside_[index(i, j)]) continue;
+        inside_neighbours(i, j);
+        if (beside.empty()) continue;
+        front[index(i, j)] = 1;
+        // The wall's points within the untapered square (farther ones lie
+        // beyond the edge criterion's D of every trusted probe).
+        const Vec2& wp = wall_point_[index(i, j)];
+        if (wp.allFinite()) {
+          const Vec2 r = wp - centre_;
+          if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - 3.0 * std::sqrt(2.0) * h_) wall_points_.push_back(wp);
+          continue;
         }
-        if (touches) {
-          front[std::size_t(j) * std::size_t(n) + std::size_t(i)] = 1;
-          // The wall's points within the untapered square (farther ones lie
-          // beyond the edge criterion's D of every trusted probe).
-          const Vec2& wp = wall_point_[std::size_t(j) * std::size_t(n) + std::size_t(i)];
-          if (wp.allFinite()) {
-            const Vec2 r = wp - centre_;
-            if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - 3.0 * std::sqrt(2.0) * h_) wall_points_.push_back(wp);
-            continue;
-          }
-          wall_nodes_.push_back(std::size_t(j) * std::size_t(n) + std::size_t(i));
-          for (auto [di, dj] : {std::pair{1, 0}, {-1, 0}, {0, 1}, {0, -1}}) {
-            const int a = i + di, b = j + dj;
-            if (a >= lo && a <= hi && b >= lo && b <= hi && !outside_[std::size_t(b) * std::size_t(n) + std::size_t(a)])
-              wall_nodes_.push_back(std::size_t(b) * std::size_t(n) + std::size_t(a));
-          }
-        }
+        wall_nodes_.push_back(index(i, j));
+        wall_nodes_.insert(wall_nodes_.end(), beside.begin(), beside.end());
       }
     kernels::squared_distance_transform(front, n, n, wall_distance_);
     for (double& d : wall_distance_) d = std::sqrt(d) * h_;  // (inf stays inf: no front)
@@ -353,7 +354,23 @@ void HeatWindow::finish(double field_max) {
 }
 
 double HeatWindow::bound_distance(double alpha, double tau, double tolerance, double feature_length) {
-  return std::max(value_distance(alpha, tau, tolerance), gradient_distance(alpha, tau, tolerance, feature_length));
+  // Every window of a model and every far-field bound asks for the same
+  // (alpha, tau, tolerance, feature) at the same knots and steps, every solve:
+  // the bisection runs once per key (at most 4096 kept).
+  using Key = std::tuple<double, double, double, double>;
+  static std::mutex mutex;
+  static std::map<Key, double> known;
+  const Key key{alpha, tau, tolerance, feature_length};
+  {
+    const std::lock_guard lock(mutex);
+    if (auto it = known.find(key); it != known.end()) return it->second;
+  }
+  const double d =
+      std::max(value_distance(alpha, tau, tolerance), gradient_distance(alpha, tau, tolerance, feature_length));
+  const std::lock_guard lock(mutex);
+  if (known.size() >= 4096) known.clear();
+  known.emplace(key, d);
+  return d;
 }
 
 HeatWindow::Knots HeatWindow::knots_at(double tau) const {

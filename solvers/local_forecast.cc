@@ -641,6 +641,7 @@ class LocalForecast final : public Forecast {
   }
   std::unique_ptr<ForecastBatch> begin(std::span<const Vec2> laser,
                                        std::span<const double> power_scale) const override;
+  bool has_own_batches() const override { return true; }
   std::unique_ptr<ForecastBatch> begin_own(std::span<const Vec2> laser,
                                            std::span<const double> power_scale) const override;
 

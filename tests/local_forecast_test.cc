@@ -681,6 +681,7 @@ TEST(LocalForecast, OwnBatchesPlusTheDarkForecastEqualTheFullBatches) {
     laser.push_back(h.focus + 2e-3 * Vec2(u(rng), u(rng)));
     scale.push_back(1.0 + 0.5 * u(rng));
   }
+  ASSERT_TRUE(own->has_own_batches());
   auto bf = full->begin(laser, scale), bo = own->begin_own(laser, scale), bd = free->begin(laser, {});
   ASSERT_TRUE(bo);
   std::vector<Vec2> gf(16), go(16), gd(16);

@@ -53,6 +53,8 @@ class Forecast {
   // out; nullptr where it cannot. A sum of forecasts made from one state (the
   // MPC's blocks) then takes the free response once, from a forecast without
   // power, instead of adding copies of it and taking all but one away.
+  // has_own_batches: whether begin_own is supported.
+  virtual bool has_own_batches() const { return false; }
   virtual std::unique_ptr<ForecastBatch> begin_own(std::span<const Vec2> laser,
                                                    std::span<const double> power_scale = {}) const {
     (void)laser;
