@@ -1,6 +1,6 @@
 # xsimd is header-only; its CMake package drags in xtl, which we do not use.
 find_path(XSIMD_INCLUDE_DIR xsimd/xsimd.hpp REQUIRED)
-add_library(marangoni_kernels parallel_for.cc pulse_kernels.cc distance_transform.cc pulse_simd.cc moving_source.cc
+add_library(marangoni_kernels parallel_for.cc pulse_kernels.cc distance_transform.cc exponential_integral.cc pulse_simd.cc moving_source.cc
   pulse_simd_sse42.cc pulse_simd_avx2.cc pulse_simd_avx512.cc)
 add_library(marangoni::kernels ALIAS marangoni_kernels)
 set_target_properties(marangoni_kernels PROPERTIES EXPORT_NAME kernels OUTPUT_NAME marangoni_kernels)

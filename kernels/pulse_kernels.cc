@@ -4,6 +4,7 @@
 #include <limits>
 #include <numbers>
 
+#include "marangoni/kernels/exponential_integral.h"
 #include "marangoni/kernels/parallel_for.h"
 
 namespace marangoni::kernels {
@@ -58,10 +59,8 @@ double e1_difference(double u_small, double u_large, double ln_ratio) {
     }
     return ln_ratio + sum;
   }
-  // std::expint is Ei; E1(u) = -Ei(-u). Past u = 700, E1 < e^-700: 0 (no subnormals).
-  const double e_small = u_small > 700.0 ? 0.0 : -std::expint(-u_small);
-  const double e_large = u_large > 700.0 ? 0.0 : -std::expint(-u_large);
-  return e_small - e_large;
+  // Past u = 700, E1 < e^-700: 0 (no subnormals; exponential_integral.h).
+  return exponential_integral_e1(u_small) - exponential_integral_e1(u_large);
 }
 
 }  // namespace
@@ -82,7 +81,7 @@ FieldSample beam_interval_field(const PulseConstants& c, double power, double ag
     if (!(cc > 0.0) || !(s_old > 0.0)) return {};
     const double u = cc / s_old;
     if (u > 700.0) return {};
-    const double w = 0.25 * a * -std::expint(-u);
+    const double w = 0.25 * a * exponential_integral_e1(u);
     const double g = -a * std::exp(-u) / cc;
     return {w, g * dx, g * dy};
   }

@@ -2,10 +2,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 
 #include "marangoni/kernels/distance_transform.h"
+#include "marangoni/kernels/exponential_integral.h"
 #include "marangoni/kernels/pulse_kernels.h"
 
 namespace mk = marangoni::kernels;
@@ -261,3 +263,73 @@ TEST(DistanceTransform, ClosedForms) {
   std::vector<double> wrong(3);
   EXPECT_THROW(marangoni::kernels::squared_distance_transform(seed, nx, ny, wrong), std::invalid_argument);
 }
+
+namespace {
+
+// E1 computed apart from the code under test, in long double: the series
+// A&S 5.1.11 below 2 (80 terms); above, the continued fraction A&S 5.1.22 in
+// its even form, e^-x / (x + 1 - 1^2 / (x + 3 - 2^2 / (x + 5 - ...))), by
+// Lentz's method.
+long double e1_independent(long double x) {
+  if (x < 2.0L) {
+    long double sum = 0.0L, power = 1.0L, factorial = 1.0L;
+    for (int n = 1; n <= 80; ++n) {
+      power *= x;
+      factorial *= n;
+      sum += (n % 2 == 1 ? 1.0L : -1.0L) * power / (n * factorial);
+    }
+    return -std::numbers::egamma_v<long double> - std::log(x) + sum;
+  }
+  const long double tiny = 1e-300L;
+  long double b = x + 1.0L, c = 1.0L / tiny, d = 1.0L / b, f = d;
+  for (int i = 1; i < 10000; ++i) {
+    const long double a = -static_cast<long double>(i) * static_cast<long double>(i);
+    b += 2.0L;
+    d = 1.0L / (a * d + b);
+    c = b + a / c;
+    const long double delta = c * d;
+    f *= delta;
+    if (std::abs(delta - 1.0L) < 1e-21L) break;
+  }
+  return f * std::exp(-x);
+}
+
+}  // namespace
+
+TEST(ExponentialIntegral, MatchesTheTableOfAbramowitzAndStegun) {
+  // A&S Table 5.1 and DLMF 6.3, relative 1e-14 (the fast version's bound).
+  EXPECT_NEAR(mk::exponential_integral_e1(0.5) / 0.5597735947761608, 1.0, 1e-14);
+  EXPECT_NEAR(mk::exponential_integral_e1(1.0) / 0.2193839343955203, 1.0, 1e-14);
+  EXPECT_NEAR(mk::exponential_integral_e1(2.0) / 0.04890051070806112, 1.0, 1e-14);
+  EXPECT_NEAR(mk::exponential_integral_e1(5.0) / 1.148295591275326e-3, 1.0, 1e-14);
+  EXPECT_NEAR(mk::exponential_integral_e1(10.0) / 4.156968929685324e-6, 1.0, 1e-14);
+  EXPECT_EQ(mk::exponential_integral_e1(0.0), std::numeric_limits<double>::infinity());
+  EXPECT_TRUE(std::isnan(mk::exponential_integral_e1(-1.0)));
+  EXPECT_TRUE(std::isnan(mk::exponential_integral_e1(std::numeric_limits<double>::quiet_NaN())));
+  EXPECT_EQ(mk::exponential_integral_e1(700.0), 0.0);
+}
+
+TEST(ExponentialIntegral, FastAndNaiveEqualAnIndependentEvaluationAtRandomPoints) {
+  // Log-uniform in [1e-6, 700): every segment of the fast version, and the
+  // naive twin (std::expint; the asymptotic series from 100) with it.
+  std::mt19937_64 rng(5111);
+  std::uniform_real_distribution<double> log_x(std::log(1e-6), std::log(699.9));
+  double worst_fast = 0.0, worst_naive = 0.0;
+  for (int i = 0; i < 20000; ++i) {
+    const double x = std::exp(log_x(rng));
+    const long double ref = e1_independent(x);
+    worst_fast = std::max(worst_fast, double(std::abs((mk::exponential_integral_e1(x) - ref) / ref)));
+    worst_naive = std::max(worst_naive, double(std::abs((mk::exponential_integral_e1_naive(x) - ref) / ref)));
+  }
+  EXPECT_LT(worst_fast, 3e-14);
+  EXPECT_LT(worst_naive, 3e-14);
+  // Every segment's ends and middle, on both sides of every octave boundary.
+  for (int e = 0; e <= 10; ++e)
+    for (double m : {0.5, 0.5625, 0.625, 0.6875, 0.75, 0.8125, 0.875, 0.9375, std::nextafter(1.0, 0.0)}) {
+      const double x = std::ldexp(m, e);
+      if (x >= 700.0) continue;
+      const long double ref = e1_independent(x);
+      EXPECT_LT(std::abs((mk::exponential_integral_e1(x) - ref) / ref), 3e-14) << "x = " << x;
+    }
+}
+

@@ -1,0 +1,31 @@
+// The exponential integral E1(x) = integral_x^inf e^-t / t dt (A&S 5.1.1),
+// which the beam's closed form over an interval of constant power needs
+// (kernels::beam_interval_field: the time integral of the corrected Lemma 2).
+// The MPC's local forecast evaluates it twice per candidate and probe, so it
+// is fast here: std::expint (libstdc++: a series below 1, a continued
+// fraction of up to ~1000 terms above) was a quarter of a dish solve
+// (results/fe.md).
+//
+// The fast version, for x > 0:
+//   x < 1/2:       the series -gamma - ln x + sum_{n>=1} (-1)^(n+1) x^n / (n n!)
+//                  (A&S 5.1.11), 16 terms (the 17th is < 4e-22);
+//   1/2 <= x < 700: E1(x) = g(x) e^-x / x with g(x) = x e^x E1(x) in (0.4, 1),
+//                  a smooth function interpolated on each octave [2^(e-1), 2^e)
+//                  by the Chebyshev series of degree 23 through the reference at
+//                  24 Chebyshev points. g is analytic but for the branch point
+//                  at 0, which lies 3 half-widths left of each octave's centre:
+//                  the series converges as (3 + sqrt 8)^-n, ~5e-19 at n = 24;
+//   x >= 700:      0 (E1 < e^-700 / 700, ~1e-307: no subnormals, issue 11).
+// Relative error <= 1e-14 against the reference (tests/kernels_test.cc),
+// which is -std::expint(-x) (Ei of minus x) below 700 and the asymptotic
+// series above.
+#pragma once
+
+namespace marangoni::kernels {
+
+// E1(x); +inf at 0, NaN below 0 or for NaN; 0 from x = 700.
+double exponential_integral_e1(double x);
+// The naive twin: -std::expint(-x) (no cut-off at 700).
+double exponential_integral_e1_naive(double x);
+
+}  // namespace marangoni::kernels
