@@ -95,19 +95,25 @@ double smooth_step(double t) {
   return a / (a + b);
 }
 
-// The 6-point Lagrange weights at nodes -2..3 for 0 <= f < 1 (interpolation
-// error O(h^6): the window's fields are band-limited, so a wider stencil
-// costs a few multiplies and buys two orders).
-constexpr int kTaps = 6;
-void lagrange_weights(double f, double w[kTaps]) {
+// The 8-point Lagrange weights at nodes -3..4 for 0 <= f < 1, and their
+// derivatives d/df: the window's field is band-limited, so the interpolant is
+// of order h^8 and its derivative of order h^7 (the gradient from the one
+// propagated field, not from two more inverse transforms of i k w^).
+constexpr int kTaps = 8;
+constexpr int kBack = 3;  // nodes before floor(g)
+void lagrange_weights(double f, double w[kTaps], double dw[kTaps]) {
+  double x[kTaps];
+  for (int b = 0; b < kTaps; ++b) x[b] = f - double(b - kBack);
   for (int a = 0; a < kTaps; ++a) {
-    double num = 1.0, den = 1.0;
+    double num = 1.0, den = 1.0, dnum = 0.0;
     for (int b = 0; b < kTaps; ++b) {
       if (b == a) continue;
-      num *= f - double(b - 2);
+      dnum = dnum * x[b] + num;  // (num * x_b)' = num' x_b + num
+      num *= x[b];
       den *= double(a - b);
     }
     w[a] = num / den;
+    dw[a] = dnum / den;
   }
 }
 
@@ -116,17 +122,17 @@ void lagrange_weights(double f, double w[kTaps]) {
 struct HeatWindow::Fftw {
   double* real = nullptr;
   fftw_complex* spectrum = nullptr;  // of the tapered samples
-  fftw_complex* scratch[3] = {nullptr, nullptr, nullptr};  // w, dw/dx, dw/dy
+  fftw_complex* scratch = nullptr;  // w^ at a knot (c2r destroys its input)
   std::size_t complex_size = 0;
-  // The propagated fields, planar: (knot k, component c) at fields + (3 k + c) * slice,
-  // written by the inverse transforms in place (slices 64-byte aligned as
-  // fftw_alloc's arrays, which the plans were made for).
+  // The propagated field at knot k at fields + k * slice, written by the
+  // inverse transforms in place (slices 64-byte aligned as fftw_alloc's
+  // arrays, which the plans were made for).
   double* fields = nullptr;
   std::size_t fields_size = 0;
   ~Fftw() {
     fftw_free(real);
     fftw_free(spectrum);
-    for (fftw_complex* s : scratch) fftw_free(s);
+    fftw_free(scratch);
     fftw_free(fields);
   }
 };
@@ -175,7 +181,7 @@ HeatWindow::Layout HeatWindow::layout(double alpha, double duration, double step
   const double last = std::max(0.0, double(l.knots - 1) * l.knot_step);
   const double d = bound_distance(alpha, last, options.tolerance / kLebesgue, options.feature_length);
   // + the stencil's reach and the node offset (check()).
-  l.inner = l.trusted + d + 4.0 * std::sqrt(2.0) * options.spacing;
+  l.inner = l.trusted + d + (kTaps - kBack + 1) * std::sqrt(2.0) * options.spacing;
   // (Capped at 2^20 nodes a side: beyond it the caller refuses on bytes_estimate.)
   l.support = int(std::min(std::ceil((l.inner + options.taper) / options.spacing), double(1 << 19)));
   l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
@@ -215,19 +221,18 @@ void HeatWindow::allocate(int n, std::size_t knots) {
     fftw_ = std::make_unique<Fftw>();
     fftw_->real = fftw_alloc_real(nn);
     fftw_->spectrum = fftw_alloc_complex(nc);
-    for (fftw_complex*& sc : fftw_->scratch) sc = fftw_alloc_complex(nc);
+    fftw_->scratch = fftw_alloc_complex(nc);
     fftw_->complex_size = nc;
   }
   slice_ = (nn + 7) / 8 * 8;
-  if (fftw_->fields_size < knots * 3 * slice_) {  // (a reused window keeps its memory)
+  if (fftw_->fields_size < knots * slice_) {  // (a reused window keeps its memory)
     fftw_free(fftw_->fields);
     fftw_->fields = nullptr;
     fftw_->fields_size = 0;
-    fftw_->fields = fftw_alloc_real(knots * 3 * slice_);
-    if (fftw_->fields) fftw_->fields_size = knots * 3 * slice_;
+    fftw_->fields = fftw_alloc_real(knots * slice_);
+    if (fftw_->fields) fftw_->fields_size = knots * slice_;
   }
-  if (!fftw_->real || !fftw_->spectrum || !fftw_->scratch[0] || !fftw_->scratch[1] || !fftw_->scratch[2] ||
-      !fftw_->fields)
+  if (!fftw_->real || !fftw_->spectrum || !fftw_->scratch || !fftw_->fields)
     throw std::bad_alloc();
 }
 
@@ -238,7 +243,7 @@ void HeatWindow::reserve(const Layout& layout) {
   std::fill_n(fftw_->fields, fftw_->fields_size, 0.0);
   const std::size_t nn = std::size_t(layout.n) * std::size_t(layout.n);
   std::fill_n(fftw_->real, nn, 0.0);
-  for (fftw_complex* c : {fftw_->spectrum, fftw_->scratch[0], fftw_->scratch[1], fftw_->scratch[2]})
+  for (fftw_complex* c : {fftw_->spectrum, fftw_->scratch})
     std::fill_n(&c[0][0], 2 * fftw_->complex_size, 0.0);
 }
 
@@ -280,7 +285,8 @@ void HeatWindow::finish(double field_max) {
         const Vec2& wp = wall_point_[index(i, j)];
         if (wp.allFinite()) {
           const Vec2 r = wp - centre_;
-          if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - 3.0 * std::sqrt(2.0) * h_) wall_points_.push_back(wp);
+          if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - (kTaps - kBack) * std::sqrt(2.0) * h_)
+            wall_points_.push_back(wp);
           continue;
         }
         wall_nodes_.push_back(index(i, j));
@@ -304,14 +310,13 @@ void HeatWindow::finish(double field_max) {
     }
   fftw_execute_dft_r2c(plans.forward, fftw_->real, fftw_->spectrum);
 
-  // Per time: multiply by the heat kernel's transform (and i k for the
-  // derivatives), three inverse transforms. FFTW's c2r is unnormalised: 1/n^2.
+  // Per time: multiply by the heat kernel's transform, one inverse
+  // transform. FFTW's c2r is unnormalised: 1/n^2.
   const double dk = 2.0 * std::numbers::pi / (double(n) * h_);
   const double norm = 1.0 / double(nn);
   wall_max_.assign(knots_, 0.0);
   auto* spec = reinterpret_cast<std::complex<double>*>(fftw_->spectrum);
-  std::complex<double>* scratch[3];
-  for (int c = 0; c < 3; ++c) scratch[c] = reinterpret_cast<std::complex<double>*>(fftw_->scratch[c]);
+  auto* scratch = reinterpret_cast<std::complex<double>*>(fftw_->scratch);
   const int half = n / 2 + 1;
   std::vector<double> ex(static_cast<std::size_t>(half)), ey(static_cast<std::size_t>(n));
   for (std::size_t k = 0; k < knots_; ++k) {
@@ -319,26 +324,22 @@ void HeatWindow::finish(double field_max) {
     // exp(-alpha (kx^2 + ky^2) tau) = exp(-alpha kx^2 tau) exp(-alpha ky^2 tau).
     for (int i = 0; i < half; ++i) ex[std::size_t(i)] = std::exp(-alpha_ * sq(dk * i) * tau) * norm;
     for (int j = 0; j < n; ++j) ey[std::size_t(j)] = std::exp(-alpha_ * sq(dk * (j <= n / 2 ? j : j - n)) * tau);
-    for (int j = 0; j < n; ++j) {
-      const double ky = j == n / 2 ? 0.0 : dk * double(j <= n / 2 ? j : j - n);
+    for (int j = 0; j < n; ++j)
       for (int i = 0; i < half; ++i) {
-        const double kx = i == n / 2 ? 0.0 : dk * double(i);  // Nyquist: no derivative of a real field
         const std::size_t at = std::size_t(j) * std::size_t(half) + std::size_t(i);
-        const std::complex<double> v = spec[at] * (ex[std::size_t(i)] * ey[std::size_t(j)]);
-        scratch[0][at] = v;
-        scratch[1][at] = std::complex<double>(-kx * v.imag(), kx * v.real());  // i kx v
-        scratch[2][at] = std::complex<double>(-ky * v.imag(), ky * v.real());
+        scratch[at] = spec[at] * (ex[std::size_t(i)] * ey[std::size_t(j)]);
       }
-    }
-    double* out = fftw_->fields + 3 * k * slice_;
-    for (std::size_t c = 0; c < 3; ++c) fftw_execute_dft_c2r(plans.inverse, fftw_->scratch[c], out + c * slice_);
+    double* out = fftw_->fields + k * slice_;
+    fftw_execute_dft_c2r(plans.inverse, fftw_->scratch, out);
     double m = k > 0 ? wall_max_[k - 1] : 0.0;
     for (std::size_t at : wall_nodes_) m = std::max(m, std::abs(out[at]));
     for (const Vec2& wp : wall_points_) {
       // The field on the wall itself, interpolated (the stencil stays on the lattice).
       const Vec2 r = wp - centre_;
       const double gx = r.x() / h_ + double(n / 2), gy = r.y() / h_ + double(n / 2);
-      if (!(gx >= 3.0 && gy >= 3.0 && gx <= double(n - 4) && gy <= double(n - 4))) continue;
+      if (!(gx >= double(kBack) && gy >= double(kBack) && gx <= double(n - kTaps + kBack) &&
+            gy <= double(n - kTaps + kBack)))
+        continue;
       double w = 0.0;
       Vec2 g;
       probe_knot(k, gx, gy, &w, &g);
@@ -415,8 +416,8 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
   }
   const double lebesgue = std::abs(weight[0]) + std::abs(weight[1]) + std::abs(weight[2]);
   const double need = need_[up];
-  // The stencil reads nodes up to 3 sqrt(2) h from x: all of them must be as far.
-  const double reach = 3.0 * std::sqrt(2.0) * h_;
+  // The stencil reads nodes up to 4 sqrt(2) h from x: all of them must be as far.
+  const double reach = (kTaps - kBack) * std::sqrt(2.0) * h_;
   const Vec2 r = x - centre_;
   const double margin = inner_ - std::max(std::abs(r.x()), std::abs(r.y())) - reach;
   if (!(margin >= need)) return Trust::kEdge;
@@ -475,26 +476,24 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
 
 void HeatWindow::probe_knot(std::size_t k, double gx, double gy, double* temperature, Vec2* gradient) const {
   const int i0 = int(std::floor(gx)), j0 = int(std::floor(gy));
-  double wx[kTaps], wy[kTaps];
-  lagrange_weights(gx - double(i0), wx);
-  lagrange_weights(gy - double(j0), wy);
-  const double* f = fftw_->fields + 3 * k * slice_;
+  double wx[kTaps], wy[kTaps], dx[kTaps], dy[kTaps];
+  lagrange_weights(gx - double(i0), wx, dx);
+  lagrange_weights(gy - double(j0), wy, dy);
+  const double* f = fftw_->fields + k * slice_;
   double w = 0.0, ddx = 0.0, ddy = 0.0;
   for (int b = 0; b < kTaps; ++b) {
-    const std::size_t row = std::size_t(j0 - 2 + b) * std::size_t(n_) + std::size_t(i0 - 2);
-    const double *rw0 = f + row, *rx0 = f + slice_ + row, *ry0 = f + 2 * slice_ + row;
-    double rw = 0.0, rx = 0.0, ry = 0.0;
+    const double* row = f + std::size_t(j0 - kBack + b) * std::size_t(n_) + std::size_t(i0 - kBack);
+    double rw = 0.0, rx = 0.0;
     for (int a = 0; a < kTaps; ++a) {
-      rw += wx[a] * rw0[a];
-      rx += wx[a] * rx0[a];
-      ry += wx[a] * ry0[a];
+      rw += wx[a] * row[a];
+      rx += dx[a] * row[a];
     }
     w += wy[b] * rw;
     ddx += wy[b] * rx;
-    ddy += wy[b] * ry;
+    ddy += dy[b] * rw;
   }
   *temperature = w;
-  *gradient = Vec2(ddx, ddy);
+  *gradient = Vec2(ddx, ddy) / h_;
 }
 
 }  // namespace marangoni::solvers

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <limits>
 #include <map>
@@ -75,6 +76,17 @@ void triangle_gradients(const Vec2& p0, const Vec2& p1, const Vec2& p2, Vec2 g[3
   g[1] = Vec2(p2.y() - p0.y(), p0.x() - p2.x()) / a2;
   g[2] = Vec2(p0.y() - p1.y(), p1.x() - p0.x()) / a2;
 }
+
+// Dunavant's 7-point rule, degree 5 (barycentric points; weights summing to 1).
+constexpr double kA1 = 0.059715871789770, kB1 = 0.470142064105115;
+constexpr double kA2 = 0.797426985353087, kB2 = 0.101286507323456;
+constexpr double kDunavant7[7][3] = {{1.0 / 3, 1.0 / 3, 1.0 / 3}, {kA1, kB1, kB1}, {kB1, kA1, kB1}, {kB1, kB1, kA1},
+                                     {kA2, kB2, kB2}, {kB2, kA2, kB2}, {kB2, kB2, kA2}};
+constexpr double kDunavant7Weight[7] = {0.225, 0.132394152788506, 0.132394152788506, 0.132394152788506,
+                                        0.125939180544827, 0.125939180544827, 0.125939180544827};
+// 4-point Gauss-Legendre on [0, 1] per axis (quadrilaterals).
+constexpr double kGauss4[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281, 0.9305681557970263};
+constexpr double kGauss4Weight[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731, 0.1739274225687269};
 
 // Merges duplicate indices of a load (sorted by node).
 SparseLoad merged(SparseLoad load) {
@@ -560,18 +572,98 @@ SparseLoad Mesh2D::point_load(const Vec2& x) const {
 }
 
 SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
+  // The same sums as gaussian_load_quadrature_naive, in another order: the
+  // cells from the buckets once each (a stamp per cell, not a sort), the
+  // nodal sums in a dense per-thread accumulator (not a sort of the ~6 k
+  // entries and a merge). The plant asks for one load per T_MPC; on the
+  // dish's 0.14 mm band that was 2.2 ms, as much as two CN steps.
+  const double reach = 4.0 * rl, peak = 2.0 / (std::numbers::pi * rl * rl);
+  const double inv_rl2 = 1.0 / (rl * rl);
+  auto psi = [&](const Vec2& q) { return peak * std::exp(-2.0 * (q - x).squaredNorm() * inv_rl2); };
+  thread_local std::vector<std::uint32_t> cell_stamp;
+  thread_local std::uint32_t stamp = 0;
+  thread_local std::vector<double> sum;    // per node, 0 outside the touched ones
+  thread_local std::vector<int> touched;   // nodes with a sum
+  if (cell_stamp.size() != cells_.size()) cell_stamp.assign(cells_.size(), 0);
+  if (sum.size() != nodes_.size()) sum.assign(nodes_.size(), 0.0);
+  if (++stamp == 0) {  // wrapped: clear the stamps
+    std::fill(cell_stamp.begin(), cell_stamp.end(), 0);
+    stamp = 1;
+  }
+  touched.clear();
+  auto add = [&](int node, double v) {
+    double& s = sum[std::size_t(node)];
+    if (s == 0.0) touched.push_back(node);  // (a node whose sum returns to 0 is pushed again: harmless)
+    s += v;
+  };
+  const Vec2 lo = (x.array() - reach).matrix(), hi = (x.array() + reach).matrix();
+  if (!(hi.x() < box_.lower.x() || hi.y() < box_.lower.y() || lo.x() > box_.upper.x() || lo.y() > box_.upper.y())) {
+    auto index = [&](double v, double lower, std::size_t n) {
+      return std::size_t(std::clamp(std::floor((v - lower) / bucket_), 0.0, double(n - 1)));
+    };
+    const std::size_t i0 = index(lo.x(), box_.lower.x(), bnx_), i1 = index(hi.x(), box_.lower.x(), bnx_);
+    const std::size_t j0 = index(lo.y(), box_.lower.y(), bny_), j1 = index(hi.y(), box_.lower.y(), bny_);
+    for (std::size_t bj = j0; bj <= j1; ++bj)
+      for (std::size_t bi = i0; bi <= i1; ++bi)
+        for (int c : buckets_[bj * bnx_ + bi]) {
+          if (cell_stamp[std::size_t(c)] == stamp) continue;
+          cell_stamp[std::size_t(c)] = stamp;
+          const Cell& e = cells_[std::size_t(c)];
+          Vec2 clo = nodes_[std::size_t(e.node[0])], chi = clo;
+          for (int k = 1; k < e.size(); ++k) {
+            clo = clo.cwiseMin(nodes_[std::size_t(e.node[k])]);
+            chi = chi.cwiseMax(nodes_[std::size_t(e.node[k])]);
+          }
+          // The cell's nearest point beyond the reach (cells_near's box test is implied).
+          if ((x.cwiseMax(clo).cwiseMin(chi) - x).squaredNorm() > reach * reach) continue;
+          if (e.size() == 3) {
+            const Vec2 &p0 = nodes_[std::size_t(e.node[0])], &p1 = nodes_[std::size_t(e.node[1])],
+                       &p2 = nodes_[std::size_t(e.node[2])];
+            const double area = 0.5 * cross(p1 - p0, p2 - p0);
+            double f[3] = {0, 0, 0};
+            for (int q = 0; q < 7; ++q) {
+              const Vec2 xq = kDunavant7[q][0] * p0 + kDunavant7[q][1] * p1 + kDunavant7[q][2] * p2;
+              const double v = kDunavant7Weight[q] * area * psi(xq);
+              for (int a = 0; a < 3; ++a) f[a] += v * kDunavant7[q][a];
+            }
+            for (int a = 0; a < 3; ++a)
+              if (f[a] != 0.0) add(e.node[a], f[a]);
+          } else {
+            double f[4] = {0, 0, 0, 0};
+            for (int qi = 0; qi < 4; ++qi)
+              for (int qj = 0; qj < 4; ++qj) {
+                const QuadMap m = quad_map(nodes_, e, kGauss4[qi], kGauss4[qj]);
+                const double v = kGauss4Weight[qi] * kGauss4Weight[qj] * m.det * psi(m.x);
+                for (int a = 0; a < 4; ++a) f[a] += v * m.n[a];
+              }
+            for (int a = 0; a < 4; ++a)
+              if (f[a] != 0.0) add(e.node[a], f[a]);
+          }
+        }
+  }
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  double peak_load = 0.0;
+  for (int i : touched) peak_load = std::max(peak_load, std::abs(sum[std::size_t(i)]));
+  SparseLoad load;
+  load.reserve(touched.size());
+  // As the naive twin: loads below 1e-12 of the largest dropped (and zeros).
+  for (int i : touched) {
+    const double v = sum[std::size_t(i)];
+    if (v != 0.0 && std::abs(v) >= 1e-12 * peak_load) load.emplace_back(i, v);
+    sum[std::size_t(i)] = 0.0;
+  }
+  return load;
+}
+
+SparseLoad Mesh2D::gaussian_load_quadrature_naive(const Vec2& x, double rl) const {
   // (2.65) with psi = 2/(pi r_L^2) exp(-2 r^2 / r_L^2), per watt.
   const double reach = 4.0 * rl, peak = 2.0 / (std::numbers::pi * rl * rl);
   auto psi = [&](const Vec2& q) { return peak * std::exp(-2.0 * (q - x).squaredNorm() / (rl * rl)); };
-  // Dunavant's 7-point rule, degree 5 (barycentric points, weights of 1).
-  static const double a1 = 0.059715871789770, b1 = 0.470142064105115;
-  static const double a2 = 0.797426985353087, b2 = 0.101286507323456;
-  static const double bary[7][3] = {{1.0 / 3, 1.0 / 3, 1.0 / 3}, {a1, b1, b1}, {b1, a1, b1}, {b1, b1, a1},
-                                    {a2, b2, b2}, {b2, a2, b2}, {b2, b2, a2}};
-  static const double wt[7] = {0.225, 0.132394152788506, 0.132394152788506, 0.132394152788506,
-                               0.125939180544827, 0.125939180544827, 0.125939180544827};
-  static const double gp[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281, 0.9305681557970263};
-  static const double gw[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731, 0.1739274225687269};
+  const auto& bary = kDunavant7;
+  const auto& wt = kDunavant7Weight;
+  const auto& gp = kGauss4;
+  const auto& gw = kGauss4Weight;
   std::vector<int> near;
   cells_near(x, reach, &near);
   SparseLoad load;

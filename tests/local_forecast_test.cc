@@ -356,10 +356,14 @@ TEST(HeatWindow, RefusesProbesItsBoundDoesNotTrust) {
   Vec2 grad;
   const double d1 = window.required_distance(1.0);  // D at tau = 1 s
   EXPECT_GE(d1, std::sqrt(4 * alpha * 1.0 * std::log(1.0 / o.tolerance)));  // at least the value's D
-  // At tau = 0 nothing has moved: trusted up to the stencil's reach from the wall.
-  EXPECT_TRUE(window.probe(0.0, Vec2(2e-3 - 6 * o.spacing, 0.0), &w, &grad));
-  // At tau = 1 s, a probe D + 7 h from the wall is trusted, one D - h from it is not (not Dirichlet).
-  EXPECT_TRUE(window.probe(1.0, Vec2(2e-3 - d1 - 7 * o.spacing, 0.0), &w, &grad));
+  // At tau = 0 nothing has moved: trusted up to the stencil's reach (4 sqrt 2 h)
+  // plus the wall's offset from the outside nodes (sqrt 2 h) from the wall.
+  EXPECT_TRUE(window.probe(0.0, Vec2(2e-3 - 8 * o.spacing, 0.0), &w, &grad));
+  EXPECT_EQ(window.check(0.0, Vec2(2e-3 - 6 * o.spacing, 0.0), &w, &grad), ms::HeatWindow::Trust::kWall);
+  // At tau = 1 s, a probe D + 9 h from the wall is trusted (the reach, the
+  // wall's offset, the probe's from its node: up to 7.6 h, and the outside
+  // nodes begin within h of the wall), one D - h from it is not (not Dirichlet).
+  EXPECT_TRUE(window.probe(1.0, Vec2(2e-3 - d1 - 9 * o.spacing, 0.0), &w, &grad));
   EXPECT_EQ(window.check(1.0, Vec2(2e-3 - d1 + o.spacing, 0.0), &w, &grad), ms::HeatWindow::Trust::kWall);
   EXPECT_EQ(window.check(0.0, Vec2(2.6e-3, 0.0), &w, &grad), ms::HeatWindow::Trust::kOutside);
   // Beyond the trusted square at the last time (earlier, D is smaller and

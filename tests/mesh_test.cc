@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -219,6 +220,44 @@ TEST(Mesh2D, MassIntegratesAreaAndStiffnessAnnihilatesConstantsOnGmshMeshes) {
       EXPECT_EQ(m.cell_count(), 762u) << f;
       EXPECT_NEAR(m.area(), std::numbers::pi * 25e-6, 0.01 * 25e-6) << f;
       EXPECT_NEAR(perimeter, 2 * std::numbers::pi * 5e-3, 0.01 * 5e-3) << f;
+    }
+  }
+}
+
+TEST(Mesh2D, FastGaussianLoadEqualsItsNaiveTwinAndIntegratesTheBeam) {
+  // Random spots on triangles (the disc, also beside and beyond its wall)
+  // and quadrilaterals, beams from 0.3 to 2 mm: the fast load's entries equal
+  // the naive twin's to rounding (the same cell sums in another order), and
+  // far from the wall they add up to the beam's one watt (2.65: integral of
+  // psi = 1), to the quadrature's accuracy.
+  std::mt19937_64 rng(1224);
+  for (const char* f : {"disc_r5.msh", "square_quads.msh"}) {
+    ms::Mesh2D m;
+    std::string error;
+    ASSERT_TRUE(ms::read_gmsh(kData + f, 1e-3, &m, &error)) << f << ": " << error;
+    const bool disc = std::string(f) == "disc_r5.msh";
+    for (int trial = 0; trial < 200; ++trial) {
+      const double rl = std::uniform_real_distribution<double>(0.3e-3, 2e-3)(rng);
+      const Vec2 x = disc ? Vec2(std::uniform_real_distribution<double>(-7e-3, 7e-3)(rng),
+                                 std::uniform_real_distribution<double>(-7e-3, 7e-3)(rng))
+                          : Vec2(std::uniform_real_distribution<double>(-1e-3, 5e-3)(rng),
+                                 std::uniform_real_distribution<double>(-1e-3, 5e-3)(rng));
+      const ms::SparseLoad fast = m.gaussian_load_quadrature(x, rl);
+      const ms::SparseLoad naive = m.gaussian_load_quadrature_naive(x, rl);
+      double peak = 0.0, total = 0.0;
+      for (const auto& [i, v] : naive) peak = std::max(peak, std::abs(v));
+      // Entries near the 1e-12 cut may fall on either side of it.
+      std::map<int, double> a(fast.begin(), fast.end()), b(naive.begin(), naive.end());
+      for (int node = 0; node < int(m.node_count()); ++node) {
+        const double va = a.count(node) ? a[node] : 0.0, vb = b.count(node) ? b[node] : 0.0;
+        ASSERT_LE(std::abs(va - vb), 1e-14 * peak + 1.01e-12 * peak * double((a.count(node) != b.count(node))))
+            << f << " trial " << trial << " node " << node;
+        total += va;
+      }
+      ASSERT_TRUE(std::is_sorted(fast.begin(), fast.end())) << f << " trial " << trial;
+      if (disc && x.norm() + 4.0 * rl < 5e-3 * 0.98) {
+        EXPECT_NEAR(total, 1.0, 2e-3) << f << " trial " << trial;
+      }
     }
   }
 }

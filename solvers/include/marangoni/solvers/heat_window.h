@@ -4,15 +4,17 @@
 // heat equation of the unbounded layer, dw/dt = alpha lap w (the FE model's
 // (2.58) without load), as one FFT and, per time knot tau_i, one multiply
 //   w^(kx, ky; tau) = w^(kx, ky; 0) exp(-alpha (kx^2 + ky^2) tau)
-// and three inverse FFTs (w, dw/dx, dw/dy on the lattice). Between lattice
-// nodes the three fields are interpolated by 6 x 6-point Lagrange
-// polynomials (order h^6). The knots are every m-th multiple of the caller's
+// and one inverse FFT. Between lattice nodes the field is interpolated by the
+// 8 x 8-point Lagrange polynomial (order h^8), the gradient by its derivative
+// (order h^7; measured at 0.25 mm: 2.4e-4 of a fresh beam's peak, 6.1e-4 of
+// its largest gradient, orders 8.2 and 6.3, tests/local_forecast_test.cc),
+// not by two more inverse FFTs of i k w^: a third of the transforms. The knots are every m-th multiple of the caller's
 // step (the horizon's), m the most that fits in knot_interval (default 0.12 s:
 // every fourth of the seed's 30 ms steps); between knots by the quadratic
 // through three consecutive knots (order dt^3). A fresh beam-sized pulse, the
 // sharpest field a forecast sees, peaks as s0 / (s0 + 8 alpha t), a rate of
-// 8 alpha / r_L^2 ~ 1.1 / s: the quadratic at 0.12 s is off by 7.2e-4 of
-// its peak and 6.8e-4 of its largest gradient at the default lattice
+// 8 alpha / r_L^2 ~ 1.1 / s: the quadratic at 0.12 s is off by 2.0e-4 of
+// its peak and 7.8e-4 of its largest gradient at the default lattice
 // (tests/local_forecast_test.cc; order 2.9-3.0 in the knot interval).
 //
 // What it leaves out, and the bound used to decide where it is trusted: the
@@ -50,7 +52,7 @@
 // tolerance * max|w| / feature_length (the steepest gradient a field of
 // that size has at the scale of the beam, r_L / 2). The distances are
 // conservative: the probe's offset from its lattice node, the wall's from the
-// outside nodes (sqrt(2) h) and the interpolation stencil's reach (3 sqrt(2) h)
+// outside nodes (sqrt(2) h) and the interpolation stencil's reach (4 sqrt(2) h)
 // are subtracted.
 #pragma once
 
@@ -80,7 +82,7 @@ struct HeatWindowOptions {
   // in the seed's 1 s horizon).
   double trusted = 0.0;
   double taper = 1.5e-3;       // width of the smooth taper to zero, m
-  double tolerance = 2e-3;     // of max|w| (above): twice the interpolation error (~1e-3 at 0.25 mm)
+  double tolerance = 2e-3;     // of max|w| (above): over twice the interpolation error (< 8e-4 at 0.25 mm)
   double knot_interval = 0.12; // s, the longest time between propagated fields
   bool dirichlet_wall = false; // outside the domain the field is 0 (the wall is Dirichlet)
   double feature_length = 0.5e-3;  // m, the gradient criterion's scale (r_L / 2)
@@ -142,7 +144,7 @@ class HeatWindow {
     double trusted = 0.0, inner = 0.0, knot_step = 0.0;
     std::size_t knots = 0;
     // The fields' memory (double: no overflow for absurd layouts).
-    double bytes() const { return double(knots) * double(n) * double(n) * 3.0 * double(sizeof(double)); }
+    double bytes() const { return double(knots) * double(n) * double(n) * double(sizeof(double)); }
   };
   static Layout layout(double alpha, double duration, double step, const HeatWindowOptions& options);
   // Allocates (and touches) the memory of a window of this layout now, so
@@ -193,7 +195,7 @@ class HeatWindow {
   std::vector<char> outside_;          // n x n
   std::vector<double> wall_distance_;  // n x n, m, to the nearest outside node (inf: none)
   std::size_t outside_count_ = 0;
-  std::size_t slice_ = 0;              // of the fields (w, dw/dx, dw/dy per knot; Fftw::fields)
+  std::size_t slice_ = 0;              // of the fields (w per knot; Fftw::fields)
   std::vector<std::size_t> wall_nodes_;  // outside nodes touching inside ones, and those inside ones
   std::vector<Vec2> wall_point_;         // n x n: outside nodes' nearest wall point (NaN: not given)
   std::vector<Vec2> wall_points_;        // the front nodes' wall points, where M is measured

@@ -114,6 +114,9 @@ class Mesh2D {
   // partition (2.66)-(2.67) over the nodes within 4 r_L.
   SparseLoad point_load(const Vec2& x) const;
   SparseLoad gaussian_load_quadrature(const Vec2& x, double beam_radius) const;
+  // Its naive twin: the same sums through cells_near and a sort-and-merge
+  // (the fast one sums the same cell terms in another order: equal to rounding).
+  SparseLoad gaussian_load_quadrature_naive(const Vec2& x, double beam_radius) const;
   SparseLoad gaussian_load_partition(const Vec2& x, double beam_radius) const;
 
   // Gradient recovery: the nodal gradient is the area-weighted mean of the
