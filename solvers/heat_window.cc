@@ -6,6 +6,7 @@
 #include <fftw3.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <complex>
 #include <limits>
@@ -99,21 +100,36 @@ double smooth_step(double t) {
 // derivatives d/df: the window's field is band-limited, so the interpolant is
 // of order h^8 and its derivative of order h^7 (the gradient from the one
 // propagated field, not from two more inverse transforms of i k w^).
-constexpr int kTaps = 8;
+constexpr int kTaps = HeatWindow::kStencilTaps;
 constexpr int kBack = 3;  // nodes before floor(g)
-void lagrange_weights(double f, double w[kTaps], double dw[kTaps]) {
-  double x[kTaps];
-  for (int b = 0; b < kTaps; ++b) x[b] = f - double(b - kBack);
+// 1 / prod_{b != a} (a - b), the weights' constant denominators.
+constexpr std::array<double, kTaps> kInverseDenominator = [] {
+  std::array<double, kTaps> d{};
   for (int a = 0; a < kTaps; ++a) {
-    double num = 1.0, den = 1.0, dnum = 0.0;
-    for (int b = 0; b < kTaps; ++b) {
-      if (b == a) continue;
-      dnum = dnum * x[b] + num;  // (num * x_b)' = num' x_b + num
-      num *= x[b];
-      den *= double(a - b);
-    }
-    w[a] = num / den;
-    dw[a] = dnum / den;
+    double den = 1.0;
+    for (int b = 0; b < kTaps; ++b)
+      if (b != a) den *= double(a - b);
+    d[std::size_t(a)] = 1.0 / den;
+  }
+  return d;
+}();
+// The numerators prod_{b != a} (f - x_b) and their derivatives from prefix
+// and suffix products (value and derivative carried together): O(kTaps).
+void lagrange_weights(double f, double w[kTaps], double dw[kTaps]) {
+  double x[kTaps], pre[kTaps], dpre[kTaps];
+  for (int b = 0; b < kTaps; ++b) x[b] = f - double(b - kBack);
+  pre[0] = 1.0;
+  dpre[0] = 0.0;
+  for (int b = 1; b < kTaps; ++b) {
+    pre[b] = pre[b - 1] * x[b - 1];
+    dpre[b] = dpre[b - 1] * x[b - 1] + pre[b - 1];
+  }
+  double suf = 1.0, dsuf = 0.0;
+  for (int a = kTaps - 1; a >= 0; --a) {
+    w[a] = pre[a] * suf * kInverseDenominator[std::size_t(a)];
+    dw[a] = (dpre[a] * suf + pre[a] * dsuf) * kInverseDenominator[std::size_t(a)];
+    dsuf = dsuf * x[a] + suf;
+    suf *= x[a];
   }
 }
 
@@ -342,7 +358,7 @@ void HeatWindow::finish(double field_max) {
         continue;
       double w = 0.0;
       Vec2 g;
-      probe_knot(k, gx, gy, &w, &g);
+      probe_knot(k, stencil_at(gx, gy), &w, &g);
       m = std::max(m, std::abs(w));
     }
     wall_max_[k] = m;
@@ -462,10 +478,11 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
   }
   double w = 0.0;
   Vec2 g = Vec2::Zero();
+  const Stencil stencil = stencil_at(gx, gy);
   for (std::size_t a = 0; a < used; ++a) {
     double wa = 0.0;
     Vec2 ga;
-    probe_knot(first + a, gx, gy, &wa, &ga);
+    probe_knot(first + a, stencil, &wa, &ga);
     w += weight[a] * wa;
     g += weight[a] * ga;
   }
@@ -474,23 +491,28 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
   return Trust::kYes;
 }
 
-void HeatWindow::probe_knot(std::size_t k, double gx, double gy, double* temperature, Vec2* gradient) const {
-  const int i0 = int(std::floor(gx)), j0 = int(std::floor(gy));
-  double wx[kTaps], wy[kTaps], dx[kTaps], dy[kTaps];
-  lagrange_weights(gx - double(i0), wx, dx);
-  lagrange_weights(gy - double(j0), wy, dy);
+HeatWindow::Stencil HeatWindow::stencil_at(double gx, double gy) {
+  Stencil st;
+  st.i0 = int(std::floor(gx)) - kBack;
+  st.j0 = int(std::floor(gy)) - kBack;
+  lagrange_weights(gx - double(st.i0 + kBack), st.wx, st.dx);
+  lagrange_weights(gy - double(st.j0 + kBack), st.wy, st.dy);
+  return st;
+}
+
+void HeatWindow::probe_knot(std::size_t k, const Stencil& st, double* temperature, Vec2* gradient) const {
   const double* f = fftw_->fields + k * slice_;
   double w = 0.0, ddx = 0.0, ddy = 0.0;
   for (int b = 0; b < kTaps; ++b) {
-    const double* row = f + std::size_t(j0 - kBack + b) * std::size_t(n_) + std::size_t(i0 - kBack);
+    const double* row = f + std::size_t(st.j0 + b) * std::size_t(n_) + std::size_t(st.i0);
     double rw = 0.0, rx = 0.0;
     for (int a = 0; a < kTaps; ++a) {
-      rw += wx[a] * row[a];
-      rx += dx[a] * row[a];
+      rw += st.wx[a] * row[a];
+      rx += st.dx[a] * row[a];
     }
-    w += wy[b] * rw;
-    ddx += wy[b] * rx;
-    ddy += dy[b] * rw;
+    w += st.wy[b] * rw;
+    ddx += st.wy[b] * rx;
+    ddy += st.dy[b] * rw;
   }
   *temperature = w;
   *gradient = Vec2(ddx, ddy) / h_;

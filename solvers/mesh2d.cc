@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
@@ -575,8 +576,9 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
   // The same sums as gaussian_load_quadrature_naive, in another order: the
   // cells from the buckets once each (a stamp per cell, not a sort), the
   // nodal sums in a dense per-thread accumulator (not a sort of the ~6 k
-  // entries and a merge). The plant asks for one load per T_MPC; on the
-  // dish's 0.14 mm band that was 2.2 ms, as much as two CN steps.
+  // entries and a merge), psi's exp vectorised over batches of triangles
+  // (Eigen's, within an ulp or two of std::exp). The plant asks for one load
+  // per T_MPC; on the dish's 0.14 mm band that was 2.2 ms, four CN steps.
   const double reach = 4.0 * rl, peak = 2.0 / (std::numbers::pi * rl * rl);
   const double inv_rl2 = 1.0 / (rl * rl);
   auto psi = [&](const Vec2& q) { return peak * std::exp(-2.0 * (q - x).squaredNorm() * inv_rl2); };
@@ -595,6 +597,26 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
     double& s = sum[std::size_t(node)];
     if (s == 0.0) touched.push_back(node);  // (a node whose sum returns to 0 is pushed again: harmless)
     s += v;
+  };
+  // The triangles' quadrature points, batched: psi = peak exp(exponent).
+  constexpr int kBatch = 64;
+  Eigen::Array<double, 7 * kBatch, 1> exponent, value;
+  std::array<int, kBatch> queued_cell{};
+  std::array<double, kBatch> queued_area{};
+  int queued = 0;
+  auto flush_triangles = [&] {
+    value.head(7 * queued) = exponent.head(7 * queued).exp();
+    for (int t = 0; t < queued; ++t) {
+      const Cell& e = cells_[std::size_t(queued_cell[std::size_t(t)])];
+      double f[3] = {0, 0, 0};
+      for (int q = 0; q < 7; ++q) {
+        const double v = kDunavant7Weight[q] * queued_area[std::size_t(t)] * peak * value[7 * t + q];
+        for (int a = 0; a < 3; ++a) f[a] += v * kDunavant7[q][a];
+      }
+      for (int a = 0; a < 3; ++a)
+        if (f[a] != 0.0) add(e.node[a], f[a]);
+    }
+    queued = 0;
   };
   const Vec2 lo = (x.array() - reach).matrix(), hi = (x.array() + reach).matrix();
   if (!(hi.x() < box_.lower.x() || hi.y() < box_.lower.y() || lo.x() > box_.upper.x() || lo.y() > box_.upper.y())) {
@@ -617,17 +639,18 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
           // The cell's nearest point beyond the reach (cells_near's box test is implied).
           if ((x.cwiseMax(clo).cwiseMin(chi) - x).squaredNorm() > reach * reach) continue;
           if (e.size() == 3) {
+            // Triangles are queued and their psi evaluated in batches (one
+            // vectorised exp over the batch's 7-point rules, flush_triangles).
+            if (queued == kBatch) flush_triangles();
             const Vec2 &p0 = nodes_[std::size_t(e.node[0])], &p1 = nodes_[std::size_t(e.node[1])],
                        &p2 = nodes_[std::size_t(e.node[2])];
-            const double area = 0.5 * cross(p1 - p0, p2 - p0);
-            double f[3] = {0, 0, 0};
             for (int q = 0; q < 7; ++q) {
               const Vec2 xq = kDunavant7[q][0] * p0 + kDunavant7[q][1] * p1 + kDunavant7[q][2] * p2;
-              const double v = kDunavant7Weight[q] * area * psi(xq);
-              for (int a = 0; a < 3; ++a) f[a] += v * kDunavant7[q][a];
+              exponent[std::size_t(7 * queued + q)] = -2.0 * (xq - x).squaredNorm() * inv_rl2;
             }
-            for (int a = 0; a < 3; ++a)
-              if (f[a] != 0.0) add(e.node[a], f[a]);
+            queued_cell[std::size_t(queued)] = c;
+            queued_area[std::size_t(queued)] = 0.5 * cross(p1 - p0, p2 - p0);
+            ++queued;
           } else {
             double f[4] = {0, 0, 0, 0};
             for (int qi = 0; qi < 4; ++qi)
@@ -641,6 +664,7 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
           }
         }
   }
+  flush_triangles();
   std::sort(touched.begin(), touched.end());
   touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
   double peak_load = 0.0;

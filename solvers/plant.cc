@@ -10,6 +10,7 @@ Plant::Plant(const PlantOptions& options, const GantryParameters& gantry,
     : options_(options), gantry_(gantry), droplet_(droplet), thermal_(std::move(thermal)),
       state_(initial) {
   state_.time = thermal_->time();
+  thermal_->prepare_step(options_.step);  // the FE factor now, not inside the first step
   probe_droplet();
 }
 

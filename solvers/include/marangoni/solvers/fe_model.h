@@ -61,6 +61,8 @@ class FeThermalModel final : public ThermalModel {
   void sample(const Grid& grid, std::span<double> out) const override;
   std::unique_ptr<Forecast> forecast(const Horizon& horizon) const override;
   std::unique_ptr<ThermalModel> clone() const override;
+  // Factors the Crank-Nicolson matrix of dt now.
+  void prepare_step(double dt) const override { stepper(dt); }
 
   // Advances k states (columns of `states`, n x k column-major) by one step
   // of dt with per-column loads (n x k): one multi-RHS solve.

@@ -98,6 +98,8 @@ class HeatWindow {
   // The largest sum of |weight| of the quadratic through three equally spaced
   // knots (its Lebesgue constant, at s = 1/2 and 3/2): the bound's margin.
   static constexpr double kLebesgue = 1.25;
+  // Lattice nodes per axis of the interpolation stencil (8-point Lagrange).
+  static constexpr int kStencilTaps = 8;
 
   HeatWindow();
   ~HeatWindow();
@@ -175,7 +177,14 @@ class HeatWindow {
   void begin(const Vec2& centre, double alpha, double duration, double step, const HeatWindowOptions& options);
   void allocate(int n, std::size_t knots);  // the FFT arrays and fields (Fftw), kept when large enough
   void finish(double field_max);  // taper, wall distances, FFT, propagation, the bound's distances
-  void probe_knot(std::size_t knot, double gx, double gy, double* temperature, Vec2* gradient) const;
+  // The 8 x 8 interpolation stencil at lattice coordinates (gx, gy): its
+  // first node and the Lagrange weights and their derivatives per axis.
+  struct Stencil {
+    int i0 = 0, j0 = 0;
+    double wx[kStencilTaps], dx[kStencilTaps], wy[kStencilTaps], dy[kStencilTaps];
+  };
+  static Stencil stencil_at(double gx, double gy);
+  void probe_knot(std::size_t knot, const Stencil& stencil, double* temperature, Vec2* gradient) const;
   // The knots a probe at tau reads: `used` (1 to 3) from `first`, tau at
   // first + s knot steps.
   struct Knots {

@@ -159,7 +159,7 @@ class MeshFeThermalModel final : public ThermalModel {
   const std::string& warning() const { return warning_; }
   // Factors the Crank-Nicolson matrix of dt now (the forecasts' batches may
   // then step concurrently without creating it).
-  void prepare_step(double dt) const { stepper(dt); }
+  void prepare_step(double dt) const override { stepper(dt); }
   LocalForecastCounters& local_counters() const { return *local_counters_; }
   LocalForecastPool& local_pool() const { return *local_pool_; }
   const LiquidProperties& liquid() const { return liquid_; }

@@ -98,6 +98,10 @@ class ThermalModel {
   // t -> t + dt; the laser moves from `from` to `to` and its power ramps p0 -> p1
   // (W). Implementations state how they discretise the load.
   virtual void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) = 0;
+  // Makes now what step(dt) needs once (the FE models' Crank-Nicolson
+  // factor), so that the first step costs what the others do: the Plant
+  // calls it at construction, outside a loop's clock.
+  virtual void prepare_step(double /*dt*/) const {}
   virtual double time() const = 0;
   // time() after one more step(dt): what a schedule compares with (StepClock).
   virtual double time_after(double dt) const { return time() + dt; }
