@@ -132,9 +132,13 @@ void BM_DishStep(benchmark::State& state) {
   Models& m = models(dish);
   std::unique_ptr<ms::ThermalModel> model = modes == 0 ? m.fe->clone() : m.modal.at(modes)->clone();
   const marangoni::kernels::ScopedDenormalMode ftz(marangoni::kernels::kFlushDenormals);
-  Vec2 x = kDishes[dish].droplet - Vec2(1.5e-3, 0.0);
+  // The spot moves 10 um a step over 1 mm and back to its start (the same
+  // places however many iterations the benchmark runs).
+  const Vec2 start = kDishes[dish].droplet - Vec2(1.5e-3, 0.0);
+  Vec2 x = start;
+  long k = 0;
   for (auto _ : state) {
-    const Vec2 next = x + Vec2(1e-5, 0.0);
+    const Vec2 next = start + Vec2(1e-5 * double(++k % 100), 0.0);
     model->step(0.01, x, next, kPower, kPower);
     x = next;
   }
@@ -142,6 +146,41 @@ void BM_DishStep(benchmark::State& state) {
 }
 BENCHMARK(BM_DishStep)->Args({0, 0})->Args({0, 200})->Args({0, 800})->Args({1, 0})->Args({1, 800})
     ->Unit(benchmark::kMicrosecond);
+
+// The floor of a plant step: CHOLMOD with the laser still (its load reused,
+// as within a T_MPC of the closed loop): the stencil multiply and the solve.
+// dt over it is the most any closed loop on this plant runs faster than real time.
+void BM_DishStepStill(benchmark::State& state) {
+  const int dish = int(state.range(0));
+  Models& m = models(dish);
+  std::unique_ptr<ms::ThermalModel> model = m.fe->clone();
+  const marangoni::kernels::ScopedDenormalMode ftz(marangoni::kernels::kFlushDenormals);
+  const Vec2 x = kDishes[dish].droplet - Vec2(1.5e-3, 0.0);
+  model->step(0.01, x, x, kPower, kPower);
+  for (auto _ : state) model->step(0.01, x, x, kPower, kPower);
+  state.SetLabel(std::string(kDishes[dish].name) + " CHOLMOD, laser still");
+}
+BENCHMARK(BM_DishStepStill)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
+
+// The Gaussian load (2.65) at a new spot, fast and naive (range(1) = 1).
+void BM_DishLoad(benchmark::State& state) {
+  const int dish = int(state.range(0));
+  const bool naive = state.range(1) != 0;
+  Models& m = models(dish);
+  const Vec2 start = kDishes[dish].droplet - Vec2(1.5e-3, 0.0);
+  std::size_t entries = 0;
+  long k = 0;
+  for (auto _ : state) {
+    const Vec2 x = start + Vec2(1e-5 * double(++k % 100), 0.0);  // 100 spots over 1 mm
+    const ms::SparseLoad load = naive ? m.mesh->gaussian_load_quadrature_naive(x, kBeam.radius)
+                                      : m.mesh->gaussian_load_quadrature(x, kBeam.radius);
+    entries = load.size();
+    benchmark::DoNotOptimize(load.data());
+  }
+  state.counters["entries"] = double(entries);
+  state.SetLabel(std::string(kDishes[dish].name) + (naive ? " naive" : " fast"));
+}
+BENCHMARK(BM_DishLoad)->Args({0, 0})->Args({0, 1})->Args({1, 0})->Args({1, 1})->Unit(benchmark::kMicrosecond);
 
 // The MPC forecast: one free trajectory, then batches of K = 8 candidates
 // over N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun).

@@ -76,8 +76,28 @@ def main():
               "well under a second.", "", "### One plant step (a moving laser: a new load every step)", "",
               "| mesh, model | step [µs] |", "|---|---|"]
     for name, b in runs.items():
-        if name.startswith("BM_DishStep"):
+        if name.startswith("BM_DishStep") and not name.startswith("BM_DishStepStill"):
             lines.append(f"| {b.get('label', name)} | {b['real_time']:.1f} |")
+    lines += ["", "The floor of a step: the laser still (its load reused, as within each T_MPC of the closed "
+              "loop), the stencil multiply and the CHOLMOD solve alone. dt = 10 ms over it is the most any "
+              "closed loop with this plant can run faster than real time, with a free controller:", "",
+              "| mesh | step, laser still [µs] | plant-alone ceiling (10 ms / step) |", "|---|---|---|"]
+    for name, b in runs.items():
+        if name.startswith("BM_DishStepStill"):
+            lines.append(f"| {b.get('label', name).split(' CHOLMOD')[0]} | {b['real_time']:.1f} | "
+                         f"{10e3 / b['real_time']:.1f}× |")
+    lines += ["", "The Gaussian load (2.65) at a new spot (the plant makes one per T_MPC), fast against its naive "
+              "twin (tests/mesh_test.cc: equal to rounding):", "",
+              "| mesh | fast [µs] | naive [µs] | naive / fast | entries |", "|---|---|---|---|---|"]
+    loads = {}
+    for name, b in runs.items():
+        if name.startswith("BM_DishLoad"):
+            mesh, kind = b["label"].rsplit(" ", 1)
+            loads.setdefault(mesh, {})[kind] = b
+    for mesh, d in loads.items():
+        if "fast" in d and "naive" in d:
+            lines.append(f"| {mesh} | {d['fast']['real_time']:.0f} | {d['naive']['real_time']:.0f} | "
+                         f"{d['naive']['real_time'] / d['fast']['real_time']:.1f}× | {d['fast']['entries']:.0f} |")
     lines += ["", "### The MPC forecast: per candidate and horizon step (dt_int of Eq. 4.55)", "",
               "K = 8 candidates, N = 33 steps of 30 ms (T_horiz = 1 s), two probes per step (Heun). dt_int is the "
               "whole forecast (its free part, built once per forecast, included) over K N; `candidate` is what "

@@ -231,14 +231,20 @@ TEST(Mesh2D, FastGaussianLoadEqualsItsNaiveTwinAndIntegratesTheBeam) {
   // far from the wall they add up to the beam's one watt (2.65: integral of
   // psi = 1), to the quadrature's accuracy.
   std::mt19937_64 rng(1224);
-  for (const char* f : {"disc_r5.msh", "square_quads.msh"}) {
+  // The two meshes alternate (the fast load's per-thread scratch follows the
+  // mesh), and the graded dish (the plant's) follows them.
+  const std::string dish = MARANGONI_SOURCE_DIR "/scenarios/meshes/dish_sec45.msh";
+  for (const std::string& f : {kData + "disc_r5.msh", kData + "square_quads.msh", kData + "disc_r5.msh", dish}) {
     ms::Mesh2D m;
     std::string error;
-    ASSERT_TRUE(ms::read_gmsh(kData + f, 1e-3, &m, &error)) << f << ": " << error;
-    const bool disc = std::string(f) == "disc_r5.msh";
-    for (int trial = 0; trial < 200; ++trial) {
+    ASSERT_TRUE(ms::read_gmsh(f, 1e-3, &m, &error)) << f << ": " << error;
+    const bool disc = f.ends_with("disc_r5.msh");
+    const int trials = f == dish ? 20 : 200;
+    for (int trial = 0; trial < trials; ++trial) {
       const double rl = std::uniform_real_distribution<double>(0.3e-3, 2e-3)(rng);
-      const Vec2 x = disc ? Vec2(std::uniform_real_distribution<double>(-7e-3, 7e-3)(rng),
+      const Vec2 x = f == dish ? Vec2(std::uniform_real_distribution<double>(-8e-3, 8e-3)(rng),
+                                      std::uniform_real_distribution<double>(-8e-3, 8e-3)(rng))
+                     : disc ? Vec2(std::uniform_real_distribution<double>(-7e-3, 7e-3)(rng),
                                  std::uniform_real_distribution<double>(-7e-3, 7e-3)(rng))
                           : Vec2(std::uniform_real_distribution<double>(-1e-3, 5e-3)(rng),
                                  std::uniform_real_distribution<double>(-1e-3, 5e-3)(rng));
