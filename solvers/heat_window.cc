@@ -102,6 +102,9 @@ double smooth_step(double t) {
 // propagated field, not from two more inverse transforms of i k w^).
 constexpr int kTaps = HeatWindow::kStencilTaps;
 constexpr int kBack = 3;  // nodes before floor(g)
+// The farthest stencil node from a probe per axis, in h (nodes floor(g) - 3
+// .. floor(g) + 4, g - floor(g) in [0, 1)): the stencil's reach is this sqrt 2 h.
+constexpr int kReach = kTaps - kBack - 1;
 // 1 / prod_{b != a} (a - b), the weights' constant denominators.
 constexpr std::array<double, kTaps> kInverseDenominator = [] {
   std::array<double, kTaps> d{};
@@ -197,7 +200,7 @@ HeatWindow::Layout HeatWindow::layout(double alpha, double duration, double step
   const double last = std::max(0.0, double(l.knots - 1) * l.knot_step);
   const double d = bound_distance(alpha, last, options.tolerance / kLebesgue, options.feature_length);
   // + the stencil's reach and the node offset (check()).
-  l.inner = l.trusted + d + (kTaps - kBack + 1) * std::sqrt(2.0) * options.spacing;
+  l.inner = l.trusted + d + (kReach + 1) * std::sqrt(2.0) * options.spacing;
   // (Capped at 2^20 nodes a side: beyond it the caller refuses on bytes_estimate.)
   l.support = int(std::min(std::ceil((l.inner + options.taper) / options.spacing), double(1 << 19)));
   l.n = fft_size(2 * l.support + 8);  // the taper is 0 four nodes before the periodic seam
@@ -301,7 +304,7 @@ void HeatWindow::finish(double field_max) {
         const Vec2& wp = wall_point_[index(i, j)];
         if (wp.allFinite()) {
           const Vec2 r = wp - centre_;
-          if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - (kTaps - kBack) * std::sqrt(2.0) * h_)
+          if (std::max(std::abs(r.x()), std::abs(r.y())) <= inner_ - kReach * std::sqrt(2.0) * h_)
             wall_points_.push_back(wp);
           continue;
         }
@@ -433,7 +436,7 @@ HeatWindow::Trust HeatWindow::check(double tau, const Vec2& x, double* temperatu
   const double lebesgue = std::abs(weight[0]) + std::abs(weight[1]) + std::abs(weight[2]);
   const double need = need_[up];
   // The stencil reads nodes up to 4 sqrt(2) h from x: all of them must be as far.
-  const double reach = (kTaps - kBack) * std::sqrt(2.0) * h_;
+  const double reach = kReach * std::sqrt(2.0) * h_;
   const Vec2 r = x - centre_;
   const double margin = inner_ - std::max(std::abs(r.x()), std::abs(r.y())) - reach;
   if (!(margin >= need)) return Trust::kEdge;

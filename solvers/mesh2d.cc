@@ -593,6 +593,13 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
     stamp = 1;
   }
   touched.clear();
+  // Every touched sum is 0 again when this returns or throws (bad_alloc): the
+  // next call on this thread starts from a clean accumulator.
+  struct Clear {
+    ~Clear() {
+      for (int i : touched) sum[std::size_t(i)] = 0.0;
+    }
+  } clear_on_exit;
   auto add = [&](int node, double v) {
     double& s = sum[std::size_t(node)];
     if (s == 0.0) touched.push_back(node);  // (a node whose sum returns to 0 is pushed again: harmless)
@@ -675,7 +682,6 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
   for (int i : touched) {
     const double v = sum[std::size_t(i)];
     if (v != 0.0 && std::abs(v) >= 1e-12 * peak_load) load.emplace_back(i, v);
-    sum[std::size_t(i)] = 0.0;
   }
   return load;
 }

@@ -267,17 +267,20 @@ std::pair<double, double> window_errors(double spacing, int* probed) {
 
 }  // namespace
 
-TEST(HeatWindow, PropagatesAGaussianExactlyUpToSixthOrderInterpolation) {
+TEST(HeatWindow, PropagatesAGaussianExactlyUpToEighthOrderInterpolation) {
   int probed = 0;
   const auto [t1, g1] = window_errors(0.25e-3, &probed);
   EXPECT_EQ(probed, 11 * 200);  // all trusted: no wall, inside the square
   const auto [t2, g2] = window_errors(0.125e-3, &probed);
   std::printf("h = 0.25 mm: temperature %.2e, gradient %.2e of the peak; h = 0.125 mm: %.2e, %.2e; orders %.2f, %.2f\n",
               t1, g1, t2, g2, std::log2(t1 / t2), std::log2(g1 / g2));
-  EXPECT_LT(t1, 2e-3);
-  EXPECT_LT(g1, 5e-3);
-  EXPECT_GT(std::log2(t1 / t2), 5.5);  // 6-point Lagrange: h^6
-  EXPECT_GT(std::log2(g1 / g2), 5.5);
+  // 8-point Lagrange: h^8 for the value, h^7 for its derivative (measured
+  // 8.2 and 6.3 here, still pre-asymptotic); a 6-point stencil gives 6.4 and
+  // 4.5 (the gradient from its derivative), and fails these.
+  EXPECT_LT(t1, 3e-4);
+  EXPECT_LT(g1, 8e-4);
+  EXPECT_GT(std::log2(t1 / t2), 7.5);
+  EXPECT_GT(std::log2(g1 / g2), 5.8);
 }
 
 // Worst errors between knots of `interval` (no step given) against the closed

@@ -6,8 +6,8 @@
 //   w^(kx, ky; tau) = w^(kx, ky; 0) exp(-alpha (kx^2 + ky^2) tau)
 // and one inverse FFT. Between lattice nodes the field is interpolated by the
 // 8 x 8-point Lagrange polynomial (order h^8), the gradient by its derivative
-// (order h^7; measured at 0.25 mm: 2.4e-4 of a fresh beam's peak, 6.1e-4 of
-// its largest gradient, orders 8.2 and 6.3, tests/local_forecast_test.cc),
+// (measured at 0.25 mm: 2.4e-4 of a fresh beam's peak, 6.1e-4 of its largest
+// gradient; orders 8.2 and 6.3 from 0.25 to 0.125 mm, tests/local_forecast_test.cc),
 // not by two more inverse FFTs of i k w^: a third of the transforms. The knots are every m-th multiple of the caller's
 // step (the horizon's), m the most that fits in knot_interval (default 0.12 s:
 // every fourth of the seed's 30 ms steps); between knots by the quadratic
@@ -145,8 +145,11 @@ class HeatWindow {
     int n = 0, support = 0;
     double trusted = 0.0, inner = 0.0, knot_step = 0.0;
     std::size_t knots = 0;
-    // The fields' memory (double: no overflow for absurd layouts).
-    double bytes() const { return double(knots) * double(n) * double(n) * double(sizeof(double)); }
+    // A window's memory (double: no overflow for absurd layouts): per lattice
+    // node the field at every knot (8 B each) and what build keeps besides
+    // (samples, wall distances 8 B each, wall points 16 B, the outside flag
+    // 1 B, the FFT's real array 8 B, its spectrum and scratch ~8 B each).
+    double bytes() const { return double(n) * double(n) * (8.0 * double(knots) + 57.0); }
   };
   static Layout layout(double alpha, double duration, double step, const HeatWindowOptions& options);
   // Allocates (and touches) the memory of a window of this layout now, so

@@ -100,7 +100,8 @@ class ThermalModel {
   virtual void step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) = 0;
   // Makes now what step(dt) needs once (the FE models' Crank-Nicolson
   // factor), so that the first step costs what the others do: the Plant
-  // calls it at construction, outside a loop's clock.
+  // calls it at construction, outside a loop's clock. Not thread-safe: call
+  // it before the model (or its clones) is shared.
   virtual void prepare_step(double /*dt*/) const {}
   virtual double time() const = 0;
   // time() after one more step(dt): what a schedule compares with (StepClock).
