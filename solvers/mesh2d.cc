@@ -89,6 +89,16 @@ constexpr double kDunavant7Weight[7] = {0.225, 0.132394152788506, 0.132394152788
 constexpr double kGauss4[4] = {0.0694318442029737, 0.3300094782075719, 0.6699905217924281, 0.9305681557970263};
 constexpr double kGauss4Weight[4] = {0.1739274225687269, 0.3260725774312731, 0.3260725774312731, 0.1739274225687269};
 
+// The squared distance from x to a cell's bounding box (0 inside it), m^2.
+double squared_distance_to_box(const std::vector<Vec2>& nodes, const Cell& e, const Vec2& x) {
+  Vec2 lo = nodes[std::size_t(e.node[0])], hi = lo;
+  for (int k = 1; k < e.size(); ++k) {
+    lo = lo.cwiseMin(nodes[std::size_t(e.node[k])]);
+    hi = hi.cwiseMax(nodes[std::size_t(e.node[k])]);
+  }
+  return (x.cwiseMax(lo).cwiseMin(hi) - x).squaredNorm();
+}
+
 // Merges duplicate indices of a load (sorted by node).
 SparseLoad merged(SparseLoad load) {
   std::sort(load.begin(), load.end());
@@ -638,13 +648,8 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
           if (cell_stamp[std::size_t(c)] == stamp) continue;
           cell_stamp[std::size_t(c)] = stamp;
           const Cell& e = cells_[std::size_t(c)];
-          Vec2 clo = nodes_[std::size_t(e.node[0])], chi = clo;
-          for (int k = 1; k < e.size(); ++k) {
-            clo = clo.cwiseMin(nodes_[std::size_t(e.node[k])]);
-            chi = chi.cwiseMax(nodes_[std::size_t(e.node[k])]);
-          }
-          // The cell's nearest point beyond the reach (cells_near's box test is implied).
-          if ((x.cwiseMax(clo).cwiseMin(chi) - x).squaredNorm() > reach * reach) continue;
+          // The cell's box beyond the reach (cells_near's box test is implied).
+          if (squared_distance_to_box(nodes_, e, x) > reach * reach) continue;
           if (e.size() == 3) {
             // Triangles are queued and their psi evaluated in batches (one
             // vectorised exp over the batch's 7-point rules, flush_triangles).
@@ -699,15 +704,8 @@ SparseLoad Mesh2D::gaussian_load_quadrature_naive(const Vec2& x, double rl) cons
   SparseLoad load;
   for (int c : near) {
     const Cell& e = cells_[std::size_t(c)];
-    {
-      // Skip a cell whose nearest point is beyond the reach (the square's corners).
-      Vec2 lo = nodes_[std::size_t(e.node[0])], hi = lo;
-      for (int k = 1; k < e.size(); ++k) {
-        lo = lo.cwiseMin(nodes_[std::size_t(e.node[k])]);
-        hi = hi.cwiseMax(nodes_[std::size_t(e.node[k])]);
-      }
-      if ((x.cwiseMax(lo).cwiseMin(hi) - x).squaredNorm() > reach * reach) continue;
-    }
+    // Skip a cell whose nearest point is beyond the reach (the square's corners).
+    if (squared_distance_to_box(nodes_, e, x) > reach * reach) continue;
     if (e.size() == 3) {
       const Vec2 &p0 = nodes_[std::size_t(e.node[0])], &p1 = nodes_[std::size_t(e.node[1])], &p2 = nodes_[std::size_t(e.node[2])];
       const double area = 0.5 * cross(p1 - p0, p2 - p0);
