@@ -548,17 +548,27 @@ bool Mesh2D::locate(const Vec2& x, CellPoint* p) const {
   return false;
 }
 
-void Mesh2D::cells_near(const Vec2& x, double radius, std::vector<int>* out) const {
-  out->clear();
+bool Mesh2D::bucket_range(const Vec2& x, double radius, BucketRange* r) const {
   const Vec2 lo = (x.array() - radius).matrix(), hi = (x.array() + radius).matrix();
+  if (hi.x() < box_.lower.x() || hi.y() < box_.lower.y() || lo.x() > box_.upper.x() || lo.y() > box_.upper.y())
+    return false;
   auto index = [&](double v, double lower, std::size_t n) {
     return std::size_t(std::clamp(std::floor((v - lower) / bucket_), 0.0, double(n - 1)));
   };
-  if (hi.x() < box_.lower.x() || hi.y() < box_.lower.y() || lo.x() > box_.upper.x() || lo.y() > box_.upper.y()) return;
-  const std::size_t i0 = index(lo.x(), box_.lower.x(), bnx_), i1 = index(hi.x(), box_.lower.x(), bnx_);
-  const std::size_t j0 = index(lo.y(), box_.lower.y(), bny_), j1 = index(hi.y(), box_.lower.y(), bny_);
-  for (std::size_t j = j0; j <= j1; ++j)
-    for (std::size_t i = i0; i <= i1; ++i)
+  r->i0 = index(lo.x(), box_.lower.x(), bnx_);
+  r->i1 = index(hi.x(), box_.lower.x(), bnx_);
+  r->j0 = index(lo.y(), box_.lower.y(), bny_);
+  r->j1 = index(hi.y(), box_.lower.y(), bny_);
+  return true;
+}
+
+void Mesh2D::cells_near(const Vec2& x, double radius, std::vector<int>* out) const {
+  out->clear();
+  const Vec2 lo = (x.array() - radius).matrix(), hi = (x.array() + radius).matrix();
+  BucketRange r;
+  if (!bucket_range(x, radius, &r)) return;
+  for (std::size_t j = r.j0; j <= r.j1; ++j)
+    for (std::size_t i = r.i0; i <= r.i1; ++i)
       for (int c : buckets_[j * bnx_ + i]) out->push_back(c);
   std::sort(out->begin(), out->end());
   out->erase(std::unique(out->begin(), out->end()), out->end());
@@ -635,15 +645,9 @@ SparseLoad Mesh2D::gaussian_load_quadrature(const Vec2& x, double rl) const {
     }
     queued = 0;
   };
-  const Vec2 lo = (x.array() - reach).matrix(), hi = (x.array() + reach).matrix();
-  if (!(hi.x() < box_.lower.x() || hi.y() < box_.lower.y() || lo.x() > box_.upper.x() || lo.y() > box_.upper.y())) {
-    auto index = [&](double v, double lower, std::size_t n) {
-      return std::size_t(std::clamp(std::floor((v - lower) / bucket_), 0.0, double(n - 1)));
-    };
-    const std::size_t i0 = index(lo.x(), box_.lower.x(), bnx_), i1 = index(hi.x(), box_.lower.x(), bnx_);
-    const std::size_t j0 = index(lo.y(), box_.lower.y(), bny_), j1 = index(hi.y(), box_.lower.y(), bny_);
-    for (std::size_t bj = j0; bj <= j1; ++bj)
-      for (std::size_t bi = i0; bi <= i1; ++bi)
+  if (BucketRange r; bucket_range(x, reach, &r)) {
+    for (std::size_t bj = r.j0; bj <= r.j1; ++bj)
+      for (std::size_t bi = r.i0; bi <= r.i1; ++bi)
         for (int c : buckets_[bj * bnx_ + bi]) {
           if (cell_stamp[std::size_t(c)] == stamp) continue;
           cell_stamp[std::size_t(c)] = stamp;

@@ -166,16 +166,23 @@ const MeshFeThermalModel::Stepper& MeshFeThermalModel::stepper(double dt) const 
 void MeshFeThermalModel::step(double dt, const Vec2& from, const Vec2& to, double p0, double p1) {
   const Stepper& s = stepper(dt);
   if (!(from == load_from_position_) || !load_from_valid_) load_from_ = load_at(from);
-  SparseLoad load_to = to == from ? load_from_ : load_at(to);
   const Eigen::Map<const Eigen::VectorXd> w(w_.data(), Eigen::Index(w_.size()));
   Eigen::VectorXd rhs = s.b * w;  // (M - dt/2 K) w
-  for (const auto& [i, v] : load_from_) rhs[i] += 0.5 * dt * p0 * v;
-  for (const auto& [i, v] : load_to) rhs[i] += 0.5 * dt * p1 * v;
+  if (to == from) {  // the laser still (within a T_MPC): the one load, not a copy of it
+    for (const auto& [i, v] : load_from_) {
+      rhs[i] += 0.5 * dt * p0 * v;
+      rhs[i] += 0.5 * dt * p1 * v;
+    }
+  } else {
+    SparseLoad load_to = load_at(to);
+    for (const auto& [i, v] : load_from_) rhs[i] += 0.5 * dt * p0 * v;
+    for (const auto& [i, v] : load_to) rhs[i] += 0.5 * dt * p1 * v;
+    load_from_ = std::move(load_to);
+  }
   {
     const std::lock_guard lock(s.mutex);
     s.factor->solve(rhs.data(), w_.data(), 1);
   }
-  load_from_ = std::move(load_to);
   load_from_position_ = to;
   load_from_valid_ = true;
   clock_.advance(dt);

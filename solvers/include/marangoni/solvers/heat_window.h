@@ -8,8 +8,9 @@
 // 8 x 8-point Lagrange polynomial (order h^8), the gradient by its derivative
 // (measured at 0.25 mm: 2.4e-4 of a fresh beam's peak, 6.1e-4 of its largest
 // gradient; orders 8.2 and 6.3 from 0.25 to 0.125 mm, tests/local_forecast_test.cc),
-// not by two more inverse FFTs of i k w^: a third of the transforms. The knots are every m-th multiple of the caller's
-// step (the horizon's), m the most that fits in knot_interval (default 0.12 s:
+// not by two more inverse FFTs of i k w^: a third of the transforms. The
+// knots are every m-th multiple of the caller's step (the horizon's), m the
+// most that fits in knot_interval (default 0.12 s:
 // every fourth of the seed's 30 ms steps); between knots by the quadratic
 // through three consecutive knots (order dt^3). A fresh beam-sized pulse, the
 // sharpest field a forecast sees, peaks as s0 / (s0 + 8 alpha t), a rate of

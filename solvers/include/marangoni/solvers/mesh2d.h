@@ -129,6 +129,12 @@ class Mesh2D {
   bool finish(std::string* error);
   void compute_integral_weights();
   bool locate_in(int c, const Vec2& x, CellPoint* p) const;
+  // The buckets [i0, i1] x [j0, j1] that the square of half-width radius
+  // around x touches; false when it misses the mesh's box.
+  struct BucketRange {
+    std::size_t i0 = 0, i1 = 0, j0 = 0, j1 = 0;
+  };
+  bool bucket_range(const Vec2& x, double radius, BucketRange* range) const;
   std::vector<Vec2> nodes_;
   std::vector<Cell> cells_;
   std::vector<char> boundary_node_;
