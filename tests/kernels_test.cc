@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
+#include <string>
 #include <limits>
 #include <numbers>
 #include <random>
@@ -331,5 +333,24 @@ TEST(ExponentialIntegral, FastAndNaiveEqualAnIndependentEvaluationAtRandomPoints
       const long double ref = e1_independent(x);
       EXPECT_LT(std::abs((mk::exponential_integral_e1(x) - ref) / ref), 3e-14) << "x = " << x;
     }
+}
+
+TEST(ExponentialIntegral, MatchesScipyAtItsCommittedPoints) {
+  // A peer: scipy.special.exp1 at 240 random points and every segment
+  // boundary (tests/data/make_e1_scipy.py wrote tests/data/e1_scipy.csv once).
+  std::ifstream in(MARANGONI_SOURCE_DIR "/tests/data/e1_scipy.csv");
+  ASSERT_TRUE(in) << "tests/data/e1_scipy.csv";
+  std::string line;
+  int rows = 0;
+  double worst = 0.0;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    const std::size_t comma = line.find(',');
+    const double x = std::stod(line.substr(0, comma)), e1 = std::stod(line.substr(comma + 1));
+    worst = std::max(worst, std::abs(mk::exponential_integral_e1(x) - e1) / e1);
+    ++rows;
+  }
+  EXPECT_EQ(rows, 284);
+  EXPECT_LT(worst, 3e-14);
 }
 
